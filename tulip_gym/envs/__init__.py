@@ -1,0 +1,19 @@
+"""Tulip environments and their Gymnasium registration."""
+
+from gymnasium.envs.registration import register
+
+from tulip_gym.envs.base import TulipEnv
+
+__all__ = ["TulipEnv", "ENV_IDS"]
+
+#: Every registered Tulip environment id (tests and tools iterate over this).
+ENV_IDS: list[str] = []
+
+
+def _register(env_id: str, entry_point: str, max_episode_steps: int, **kwargs) -> None:
+    register(id=env_id, entry_point=entry_point, max_episode_steps=max_episode_steps, kwargs=kwargs)
+    ENV_IDS.append(env_id)
+
+
+# 10 s at the default 50 Hz control rate.
+_register("TulipStand-v0", "tulip_gym.envs.stand:TulipStandEnv", max_episode_steps=500)

@@ -1,0 +1,290 @@
+"""TulipEnv: the base environment that owns physics, actuation, sensing and rendering.
+
+A task subclasses :class:`TulipEnv` and supplies, through a few hooks, only what makes it a
+task: its start pose, its baseline setpoints (the scripted controller the policy acts on top
+of), extra observations, reward terms, termination and episode metrics.
+
+Action (all tasks): the 12 driven joints' setpoints in thesis order, float32 in [-1, 1].
+
+* residual mode (default): ``q_set = q_ref + action_scale * a``, where ``q_ref`` (and the
+  velocity setpoint ``qd_ref``) come from the task's baseline, so a zero action reproduces
+  the baseline exactly;
+* absolute mode (``residual=False``, learning from scratch): ``q_set`` spans each joint's
+  range linearly (the shoulders span ``absolute_shoulder_range``), ``qd_set = 0``.
+
+The setpoints go to MuJoCo's native PID servos (:mod:`tulip_gym.control.pid`), which run at
+every physics step; the policy and baseline run every ``control_dt``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
+
+from tulip_gym.control.pid import PidGains, ServoBank
+from tulip_gym.robot import params as P
+from tulip_gym.robot.model import SCENE_XML, TulipModel
+
+__all__ = ["TulipEnv", "ObsLayout"]
+
+ObsLayout = list[tuple[str, int]]
+
+N_DRIVEN = len(P.DRIVEN_JOINTS)
+N_JOINTS = len(P.JOINT_NAMES)
+
+
+class TulipEnv(MujocoEnv):
+    """Tulip in MuJoCo with PID actuation; subclasses define the task (see module doc)."""
+
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        *,
+        residual: bool = True,
+        action_scale: float | np.ndarray = 0.3,
+        timestep: float = P.TIMESTEP.value,
+        control_dt: float = P.CONTROL_DT.value,
+        reset_noise_scale: float = 0.01,
+        model_path: str = str(SCENE_XML),
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        camera_name: str | None = "track",
+        **kwargs: Any,
+    ) -> None:
+        if timestep <= 0 or control_dt <= 0:
+            raise ValueError(f"timestep and control_dt must be positive, got {timestep}, {control_dt}")
+        frame_skip = int(round(control_dt / timestep))
+        if frame_skip < 1 or abs(frame_skip * timestep - control_dt) > 1e-9:
+            raise ValueError(
+                f"control_dt ({control_dt} s) must be a whole multiple of timestep ({timestep} s)"
+            )
+        self.residual = residual
+        self.action_scale = np.broadcast_to(np.asarray(action_scale, dtype=float), (N_DRIVEN,)).copy()
+        if np.any(self.action_scale < 0) or not np.all(np.isfinite(self.action_scale)):
+            raise ValueError(f"action_scale must be finite and >= 0, got {action_scale}")
+        self.reset_noise_scale = float(reset_noise_scale)
+        self._timestep = float(timestep)
+        self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / control_dt))}
+        self._obs_layout: ObsLayout | None = None
+        # MujocoEnv loads the model, then asks for an observation space; ours is built after.
+        super().__init__(
+            model_path,
+            frame_skip,
+            observation_space=None,
+            render_mode=render_mode,
+            width=width,
+            height=height,
+            camera_name=camera_name,
+            **kwargs,
+        )
+        self.robot = TulipModel(self.model)
+        self.servos = ServoBank(self.robot, self._default_gains())
+        lo = self.robot.joint_range[:N_DRIVEN, 0].copy()
+        hi = self.robot.joint_range[:N_DRIVEN, 1].copy()
+        for i, name in enumerate(P.DRIVEN_JOINTS):
+            if name.endswith("shoulder"):
+                lo[i], hi[i] = P.ABSOLUTE_SHOULDER_RANGE.value
+        self._abs_center, self._abs_half = (hi + lo) / 2, (hi - lo) / 2
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(N_DRIVEN,), dtype=np.float32)
+        self._last_action = np.zeros(N_DRIVEN)
+        self._q_set = np.zeros(N_DRIVEN)
+        self._qd_set = np.zeros(N_DRIVEN)
+        self._q_ref = np.zeros(N_DRIVEN)
+        self._qd_ref = np.zeros(N_DRIVEN)
+        self._push_until = -1.0
+        self._episode: dict[str, float] = {}
+        obs = self._get_obs_dict()
+        self._obs_layout = [(k, int(np.size(v))) for k, v in obs.items()]
+        size = sum(n for _, n in self._obs_layout)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float64)
+
+    # ------------------------------------------------------------------ MujocoEnv plumbing
+    def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        model, data = super()._initialize_simulation()
+        model.opt.timestep = self._timestep
+        return model, data
+
+    # ------------------------------------------------------------------ hooks for tasks
+    def _default_gains(self) -> PidGains:
+        return PidGains.stand()
+
+    def _initial_qpos(self) -> np.ndarray:
+        """The 14 joint angles of the start pose (thesis order). Default: standing straight."""
+        return np.zeros(N_JOINTS)
+
+    def _initial_root_quat(self) -> np.ndarray:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+
+    def _reference(self) -> tuple[np.ndarray, np.ndarray]:
+        """Baseline setpoints (q_ref, qd_ref) for the coming control step. Default: hold the
+        start pose."""
+        return self._initial_qpos()[:N_DRIVEN], np.zeros(N_DRIVEN)
+
+    def _task_obs(self) -> dict[str, np.ndarray]:
+        return {}
+
+    def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
+        raise NotImplementedError
+
+    def _terminated(self) -> bool:
+        return self.fallen()
+
+    def _episode_metrics(self) -> dict[str, float]:
+        return {}
+
+    def _on_reset(self) -> None:
+        """Called at the end of reset, before the first observation (reset task state)."""
+
+    # ------------------------------------------------------------------ shared helpers
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def observation_layout(self) -> ObsLayout:
+        """Names and sizes of the observation's parts, in order."""
+        assert self._obs_layout is not None
+        return list(self._obs_layout)
+
+    def fallen(self) -> bool:
+        up = self.robot.torso_up(self.data)
+        tilt = np.arccos(np.clip(up[2], -1.0, 1.0))
+        return self.robot.torso_height(self.data) < P.FALL_HEIGHT.value or tilt > P.FALL_TILT.value
+
+    def action_to_setpoints(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Map a validated action to (q_set, qd_set) on top of the current reference."""
+        if self.residual:
+            return self._q_ref + self.action_scale * action, self._qd_ref.copy()
+        return self._abs_center + self._abs_half * action, np.zeros(N_DRIVEN)
+
+    def baseline_action(self) -> np.ndarray:
+        """The action that makes the servos track the baseline (zero in residual mode)."""
+        if self.residual:
+            return np.zeros(N_DRIVEN, dtype=np.float32)
+        a = (self._q_ref - self._abs_center) / self._abs_half
+        return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+    def _validate_action(self, action: Any) -> np.ndarray:
+        a = np.asarray(action, dtype=float)
+        if a.shape != (N_DRIVEN,):
+            raise ValueError(
+                f"action must have shape ({N_DRIVEN},) (the driven joints {P.DRIVEN_JOINTS}), "
+                f"got shape {a.shape}"
+            )
+        if not np.all(np.isfinite(a)):
+            bad = [P.DRIVEN_JOINTS[i] for i in np.flatnonzero(~np.isfinite(a))]
+            raise ValueError(f"action has non-finite entries (NaN or inf) for joints {bad}")
+        if np.any(np.abs(a) > 1.0 + 1e-6):
+            bad = [P.DRIVEN_JOINTS[i] for i in np.flatnonzero(np.abs(a) > 1.0 + 1e-6)]
+            raise ValueError(f"action outside [-1, 1] for joints {bad}: {a}")
+        return a
+
+    # ------------------------------------------------------------------ observation
+    def _get_obs_dict(self) -> dict[str, np.ndarray]:
+        r, d = self.robot, self.data
+        quat = r.sensor(d, "torso_quat")
+        gravity = np.zeros(3)
+        mujoco.mju_rotVecQuat(gravity, np.array([0.0, 0.0, -1.0]), _quat_conj(quat))
+        obs = {
+            "torso_height": np.array([r.torso_height(d)]),
+            "gravity_in_torso": gravity,
+            "torso_linvel": r.sensor(d, "torso_vel"),
+            "torso_gyro": r.sensor(d, "torso_gyro"),
+            "joint_pos": r.qpos(d),
+            "joint_vel": r.qvel(d),
+            "reference": self._q_ref.copy(),
+            "foot_force": np.array([r.sensor(d, f"{s}_foot_touch")[0] for s in P.SIDES]),
+            "last_action": self._last_action.copy(),
+        }
+        obs.update(self._task_obs())
+        return obs
+
+    def _get_obs(self) -> np.ndarray:
+        return np.concatenate([np.ravel(v) for v in self._get_obs_dict().values()])
+
+    # ------------------------------------------------------------------ gym API
+    def reset_model(self) -> np.ndarray:
+        noise = self.reset_noise_scale
+        qpos = self.init_qpos.copy()
+        qvel = np.zeros(self.model.nv)
+        self.data.qpos[:] = qpos
+        adr = self.robot.root_qpos_adr
+        self.data.qpos[adr + 3 : adr + 7] = self._initial_root_quat()
+        q0 = self._initial_qpos() + self.np_random.uniform(-noise, noise, N_JOINTS)
+        self.robot.set_qpos(self.data, q0)
+        qvel[self.robot.dof_adr] = self.np_random.uniform(-noise, noise, N_JOINTS)
+        self.data.qvel[:] = qvel
+        self.robot.place_on_floor(self.data)
+        self.servos.reset(self.data)
+        self._last_action = np.zeros(N_DRIVEN)
+        self._push_until = -1.0
+        self._episode = {"energy": 0.0, "peak_torque_ratio": 0.0, "steps": 0}
+        self._on_reset()
+        self._q_ref, self._qd_ref = self._reference()
+        self._q_set, self._qd_set = self._q_ref.copy(), self._qd_ref.copy()
+        self.robot.set_setpoints(self.data, self._q_set, self._qd_set)
+        mujoco.mj_forward(self.model, self.data)
+        return self._get_obs()
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        a = self._validate_action(action)
+        self._q_ref, self._qd_ref = self._reference()
+        self._q_set, self._qd_set = self.action_to_setpoints(a)
+        self.robot.set_setpoints(self.data, self._q_set, self._qd_set)
+        self._apply_disturbance()
+        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+        mujoco.mj_rnePostConstraint(self.model, self.data)
+        self._last_action = a
+        self._account(a)
+        terms = self._reward_terms(a)
+        reward = float(sum(terms.values()))
+        terminated = bool(self._terminated())
+        info: dict[str, Any] = {f"reward_{k}": float(v) for k, v in terms.items()}
+        info.update(self._step_info())
+        if self.render_mode == "human":
+            self.render()
+        return self._get_obs(), reward, terminated, False, info
+
+    def _step_info(self) -> dict[str, Any]:
+        return {
+            "time": self.time,
+            "torso_height": self.robot.torso_height(self.data),
+            "fallen": self.fallen(),
+            "energy": self._episode["energy"],
+            "peak_torque_ratio": self._episode["peak_torque_ratio"],
+        }
+
+    def episode_metrics(self) -> dict[str, float]:
+        """Metrics of the episode so far (tasks add theirs); evaluation reads these."""
+        out = {"energy": self._episode["energy"], "peak_torque_ratio": self._episode["peak_torque_ratio"],
+               "duration": self.time}
+        out.update(self._episode_metrics())
+        return out
+
+    def _account(self, action: np.ndarray) -> None:
+        """Energy (time integral of sum |tau qd|, sampled at the control rate) and torque ratio."""
+        tau = self.robot.actuator_torque(self.data)
+        qd = self.robot.qvel(self.data)[:N_DRIVEN]
+        self._episode["energy"] += float(np.abs(tau * qd).sum()) * self.dt
+        ratio = float(np.max(np.abs(tau) / self.robot.torque_limit))
+        self._episode["peak_torque_ratio"] = max(self._episode["peak_torque_ratio"], ratio)
+        self._episode["steps"] += 1
+
+    def _apply_disturbance(self) -> None:
+        """Hook for pushes; clears the external wrench by default."""
+        self.data.xfrc_applied[self.robot.torso_id] = 0.0
+
+    def power(self) -> float:
+        """Absolute mechanical power of the driven joints now [W]."""
+        tau = self.robot.actuator_torque(self.data)
+        return float(np.abs(tau * self.robot.qvel(self.data)[:N_DRIVEN]).sum())
+
+
+def _quat_conj(q: np.ndarray) -> np.ndarray:
+    return np.array([q[0], -q[1], -q[2], -q[3]])

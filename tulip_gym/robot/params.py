@@ -1,0 +1,302 @@
+"""The one table of Tulip's numbers.
+
+Every physical number of the robot and its simulation is defined here exactly once, with its
+unit and its source: a section of the thesis (P. Daemen, "ZMP based control in 3D passive
+dynamic walking", MSc report, University of Twente, 2008) or ``assumption`` with the reason.
+The MJCF in ``tulip_gym/envs/assets/`` is *generated* from this table
+(``python -m tulip_gym.robot.mjcf``), and ``docs/parameters.md`` is rendered from it
+(``python -m tulip_gym.robot.params``); tests check that both are up to date.
+
+Conventions (assumption, chosen so that the thesis' posture tables carry over unchanged):
+world and body frames are x forward, y left, z up. At all-zero joint angles the robot stands
+straight with its arms hanging down. Pitch joints (``ankle_y``, ``knee``, ``hip_y``,
+``shoulder``) turn about +y on both sides, so knee > 0 flexes the knee, hip_y < 0 lifts the
+thigh forward, ankle_y < 0 lifts the toes and shoulder > 0 swings the arm backwards (180 deg
+is straight overhead). Roll and yaw joints (``hip_x``, ``hip_z``, ``ankle_x``) are mirrored:
+the left side turns about +x/+z, the right side about -x/-z, so one angle means the same
+motion on both sides (hip_x > 0 abducts, hip_z > 0 turns the toes outwards, ankle_x < 0 tilts
+the shank inwards over a flat foot, i.e. the splayed-leg stance of the compass walker).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = [
+    "Quantity",
+    "TABLE",
+    "SIDES",
+    "LIMB_JOINTS",
+    "JOINT_NAMES",
+    "DRIVEN_JOINTS",
+    "PASSIVE_JOINTS",
+    "render_markdown",
+]
+
+DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """One entry of the table: a value (scalar, tuple or per-joint dict), its unit and source."""
+
+    name: str
+    value: Any
+    unit: str
+    source: str
+    note: str = ""
+
+
+TABLE: dict[str, Quantity] = {}
+
+
+def _q(name: str, value: Any, unit: str, source: str, note: str = "") -> Quantity:
+    if name in TABLE:
+        raise ValueError(f"parameter {name!r} is defined twice")
+    quantity = Quantity(name, value, unit, source, note)
+    TABLE[name] = quantity
+    return quantity
+
+
+# --------------------------------------------------------------------------------------
+# Joints: names and order (app. E.6, F)
+# --------------------------------------------------------------------------------------
+SIDES: tuple[str, str] = ("left", "right")
+LIMB_JOINTS: tuple[str, ...] = ("ankle_y", "knee", "hip_y", "hip_x", "hip_z", "shoulder")
+DRIVEN_JOINTS: tuple[str, ...] = tuple(f"{s}_{j}" for s in SIDES for j in LIMB_JOINTS)
+PASSIVE_JOINTS: tuple[str, ...] = ("left_ankle_x", "right_ankle_x")
+#: The thesis' 14-vector order: per side ankle_y, knee, hip_y, hip_x, hip_z, shoulder (left,
+#: then right), then the two passive ankle rolls (app. E.6, F).
+JOINT_NAMES: tuple[str, ...] = DRIVEN_JOINTS + PASSIVE_JOINTS
+
+
+def _per_joint(values: dict[str, Any]) -> dict[str, Any]:
+    """Expand a dict keyed by limb joint kind (``knee``) to every side's joint name."""
+    out: dict[str, Any] = {}
+    for side in SIDES:
+        for kind, value in values.items():
+            out[f"{side}_{kind}"] = value
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# Mass and geometry (ch. 2, ch. 4, app. E.1)
+# --------------------------------------------------------------------------------------
+TOTAL_MASS = _q("total_mass", 11.6, "kg", "ch. 4 §IV-A (table I says 11.5)",
+                "sum of the body masses below; a test checks it")
+LEG_LENGTH = _q("leg_length", 0.48, "m", "ch. 4 table I", "hip axis to sole at zero angles")
+GRAVITY = _q("gravity", 9.81, "m/s^2", "ch. 4 (g in eq. 8, 13)")
+
+BODY_MASS = _q(
+    "body_mass",
+    {"torso": 4.6, "arm": 0.3, "hip": 0.4, "upper_leg": 1.3, "lower_leg": 1.0, "foot": 0.5},
+    "kg",
+    "assumption: app. A (lost) gave the masses; split of the 11.6 kg so that the torso carries "
+    "the ankle motors (§2.2.1) and the battery, legs the other motors",
+    "11 bodies with mass: torso, 2 arms, per leg hip, upper leg, lower leg, foot; the "
+    "4 helper bodies between the hip and ankle joints are massless (ch. 2.1.1)",
+)
+HELPER_MASS = _q("helper_mass", 1e-4, "kg", "assumption: ch. 2.1.1 'negligible mass'",
+                 "MuJoCo needs a positive mass on a body with joints; 0.1 g, 0.001 % of total")
+#: Half sizes of the boxes whose inertia each body is given (uniform box about the COM).
+INERTIA_BOX = _q(
+    "inertia_box",
+    {"torso": (0.04, 0.12, 0.12), "arm": (0.015, 0.015, 0.12), "hip": (0.03, 0.03, 0.03),
+     "upper_leg": (0.03, 0.03, 0.12), "lower_leg": (0.025, 0.025, 0.10),
+     "foot": (0.09, 0.065, 0.02)},
+    "m",
+    "assumption: inertias of app. A are lost; uniform boxes of the link's outline",
+)
+
+HIP_OFFSET_Y = _q("hip_offset_y", 0.07, "m", "assumption: hip half-width; feet 0.13 m wide "
+                  "(app. E.1.4) leave 0.01 m between the soles")
+TORSO_COM_Z = _q("torso_com_z", 0.14, "m", "assumption: torso COM above the hip axis")
+TORSO_ELLIPSOID = _q("torso_ellipsoid", (0.03, 0.125, 0.1185), "m", "app. E.1.3",
+                     "contact ellipsoid radii (x, y, z), centred on the torso COM")
+SHOULDER_POS = _q("shoulder_pos", (0.0, 0.145, 0.25), "m",
+                  "assumption: at the top corners of the torso ellipsoid (x, +-y, z above hip)")
+UPPER_LEG_LENGTH = _q("upper_leg_length", 0.24, "m", "assumption: hip to knee; "
+                      "with the two below sums to the leg length 0.48 m")
+LOWER_LEG_LENGTH = _q("lower_leg_length", 0.20, "m", "assumption: knee to ankle")
+ANKLE_HEIGHT = _q("ankle_height", 0.04, "m", "assumption: ankle axis above the sole")
+FOOT_SIZE = _q("foot_size", (0.18, 0.13), "m", "app. E.1.4", "sole length x width")
+HEEL_TO_ANKLE = _q("heel_to_ankle", 0.05, "m", "ch. 4 §IV-B (ZMP bounds -0.05..0.13)",
+                   "ankle 0.05 m from the heel, 0.13 m from the toe")
+SOLE_THICKNESS = _q("sole_thickness", 0.01, "m", "assumption: the thesis' sole is a cap of a "
+                    "10 m sphere, flat to 0.4 mm over the foot; a flat box is used instead")
+KNEE_CAP_RADIUS = _q("knee_cap_radius", 0.025, "m", "assumption: ch. 2.1.2 gives spheres at "
+                     "the top of the lower legs, radius not given")
+KNEE_CAP_OFFSET_X = _q("knee_cap_offset_x", 0.01, "m", "assumption: kneecap sphere centre in "
+                       "front of the knee axis, so the knees touch first when kneeling")
+ARM_UPPER_LENGTH = _q("arm_upper_length", 0.12, "m", "assumption: shoulder to elbow")
+ARM_LOWER_LENGTH = _q("arm_lower_length", 0.12, "m", "assumption: elbow to tip")
+ELBOW_ANGLE = _q("elbow_angle", 20 * DEG, "rad", "assumption: fixed elbow (ch. 2.1.2), "
+                 "forearm bent 20 deg forwards")
+ARM_TIP_RADIUS = _q("arm_tip_radius", 0.01, "m", "assumption: the thesis' arm tips are "
+                    "contact points; MuJoCo needs a small sphere")
+
+# --------------------------------------------------------------------------------------
+# Joint ranges and end-stops (§2.1.4, app. A lost, app. E.3)
+# --------------------------------------------------------------------------------------
+JOINT_RANGE = _q(
+    "joint_range",
+    {**_per_joint({"ankle_y": (-70 * DEG, 45 * DEG), "knee": (-2 * DEG, 155 * DEG),
+                   "hip_y": (-160 * DEG, 45 * DEG), "hip_x": (-25 * DEG, 35 * DEG),
+                   "hip_z": (-30 * DEG, 30 * DEG), "shoulder": None}),
+     "left_ankle_x": (-30 * DEG, 30 * DEG), "right_ankle_x": (-30 * DEG, 30 * DEG)},
+    "rad",
+    "assumption: app. A (lost); human-like, wide enough for the get-up postures of ch. 3 "
+    "(ankle_y -60, knee 150, hip_y -150 deg) with 5-10 deg to spare; shoulders unlimited "
+    "(get-up targets reach 360 deg, app. E.6)",
+    "None = unlimited (no end-stop)",
+)
+ABSOLUTE_SHOULDER_RANGE = _q("absolute_shoulder_range", (-90 * DEG, 390 * DEG), "rad",
+                             "assumption: the shoulders are unlimited; policies without a "
+                             "baseline map action -1..1 onto this span, which covers the "
+                             "get-up targets 10..360 deg (app. E.6) with 90 deg and 30 deg to spare")
+ENDSTOP_SOLREF = _q("endstop_solref", (0.01, 1.0), "(s, -)",
+                    "assumption: eq. 2.12 Hunt-Crossley end-stop; MuJoCo's soft limit as a "
+                    "critically damped (ratio 1) spring of 10 ms time constant, i.e. stiffness "
+                    "I/tau^2 for the joint's inertia I; like eq. 2.4 it never pulls")
+
+# --------------------------------------------------------------------------------------
+# Springs and dampers on the joints (§2.1.1, ch. 4 table I)
+# --------------------------------------------------------------------------------------
+ANKLE_SPRING = _q("ankle_spring", 58.0, "Nm/rad", "ch. 4 table I (K)",
+                  "torsional spring on the passive ankle_x joints")
+ANKLE_SPRING_REST = _q("ankle_spring_rest", -7 * DEG, "rad", "ch. 4 table I (phi_N0)",
+                       "same angle both sides (mirrored axes): shank tilted 7 deg inwards")
+ANKLE_X_DAMPING = _q("ankle_x_damping", 0.5, "Nm s/rad", "assumption: §2.1.1 has dampers on "
+                     "all joints, values not given; about 5 % of critical for the spring "
+                     "with the robot's 11.6 kg at 0.48 m")
+DRIVEN_DAMPING = _q("driven_damping", 0.05, "Nm s/rad", "assumption: §2.1.1 linear joint "
+                    "friction, value not given; small gearbox viscous friction")
+
+# --------------------------------------------------------------------------------------
+# Motors and gears (§2.2, app. B)
+# --------------------------------------------------------------------------------------
+MOTOR_CONT_TORQUE = _q("motor_cont_torque", {"RE30": 0.0850, "RE25": 0.0267}, "Nm",
+                       "app. B: RE30 60 W 24 V winding (310007) 85.0 mNm; RE25 20 W 24 V "
+                       "winding (302005) 26.7 mNm (max continuous torque)")
+MOTOR_ROTOR_INERTIA = _q("motor_rotor_inertia", {"RE30": 33.3e-7, "RE25": 10.7e-7}, "kg m^2",
+                         "app. B: rotor inertia 33.3 g cm^2 (RE30), 10.7 g cm^2 (RE25)")
+JOINT_MOTOR = _q(
+    "joint_motor",
+    _per_joint({"ankle_y": "RE30", "knee": "RE30", "hip_y": "RE30", "hip_x": "RE30",
+                "hip_z": "RE25", "shoulder": "RE25"}),
+    "-",
+    "assumption: app. A (lost); the big RE30 on the sagittal leg joints and hip roll, which "
+    "carry the body, the RE25 on hip yaw and the shoulder (ch. 3: shoulder weakest)",
+)
+GEAR_RATIO = _q(
+    "gear_ratio",
+    _per_joint({"ankle_y": 66.0, "knee": 66.0, "hip_y": 66.0, "hip_x": 66.0, "hip_z": 71.0,
+                "shoulder": 43.0}),
+    "-",
+    "assumption: app. A (lost); maxon planetary ratios: 66:1 on the 32 mm gearhead "
+    "(5.6 Nm out, under its 6 Nm rating), 71:1 and 43:1 on the 26 mm one (under 2 Nm)",
+)
+TORQUE_LIMIT = _q(
+    "torque_limit",
+    {j: MOTOR_CONT_TORQUE.value[JOINT_MOTOR.value[j]] * GEAR_RATIO.value[j]
+     for j in DRIVEN_JOINTS},
+    "Nm",
+    "§2.2: max continuous motor torque x gear ratio (derived from the rows above)",
+    "ankle_y/knee/hip_y/hip_x 5.61, hip_z 1.90, shoulder 1.15: the shoulder is the weakest",
+)
+ARMATURE = _q(
+    "armature",
+    {j: MOTOR_ROTOR_INERTIA.value[JOINT_MOTOR.value[j]] * GEAR_RATIO.value[j] ** 2
+     for j in DRIVEN_JOINTS},
+    "kg m^2",
+    "derived: rotor inertia x ratio^2 (reflected motor inertia). The thesis models ideal "
+    "torque sources (§2.2.1) and asks for the motor inertia later; it is kept because it "
+    "is real and steadies the servo at the physics rate",
+)
+
+# --------------------------------------------------------------------------------------
+# PID (eq. 2.13, app. E.4)
+# --------------------------------------------------------------------------------------
+STAND_GAINS = _q(
+    "stand_gains",
+    _per_joint({"ankle_y": (40.0, 10.0, 1.0), "knee": (40.0, 10.0, 1.0),
+                "hip_y": (40.0, 10.0, 1.0), "hip_x": (40.0, 10.0, 1.0),
+                "hip_z": (10.0, 2.0, 0.3), "shoulder": (4.0, 0.5, 0.1)}),
+    "(Nm/rad, Nm/(rad s), Nm s/rad)",
+    "assumption: (kp, ki, kv) for holding a posture; the thesis sets gains per task and "
+    "state (§2.2.2), values not printed. ki > 0 in the MJCF gives every servo its integral "
+    "state, so controllers can change ki at run time",
+    "the get-up and gait controllers write their own gains at run time",
+)
+PID_IMAX = _q("pid_imax", 0.5, "rad s", "assumption: anti-windup bound of the integral state "
+              "(E.4 has none); at ki = 10 it is a 5 Nm contribution, near the torque limit")
+PID_TAMENESS = _q("pid_tameness", 0.1, "-", "assumption: beta of eq. 2.13 for the reference "
+                  "PID (20-sim's default tameness); MuJoCo's native PID has no filter")
+
+# --------------------------------------------------------------------------------------
+# Ground contact and friction (§2.1.2-2.1.3, app. E.2)
+# --------------------------------------------------------------------------------------
+CONTACT_PENETRATION = _q("contact_penetration", 0.001, "m",
+                         "assumption: eps_ss of eq. 2.3, admissible steady penetration")
+CONTACT_SOLREF = _q(
+    "contact_solref",
+    (math.sqrt(0.001 / 9.81), 1.0),
+    "(s, -)",
+    "eq. 2.3 with the D typo fixed (D = 2 sqrt(K M), critical damping): K = M g / eps_ss "
+    "gives a natural frequency sqrt(g / eps_ss) whatever M, hence MuJoCo's solref time "
+    "constant sqrt(eps_ss / g) = 10.1 ms and damping ratio 1",
+    "MuJoCo's soft contact, like Hunt-Crossley eq. 2.4, only pushes",
+)
+FRICTION = _q("friction", (0.5, 0.02, 0.0), "(-, m, m)",
+              "app. E.2: translational mu_st 0.5, rotational about z mu_c 0.02; rolling zero "
+              "(§2.1.2 'rolling friction assumed zero')",
+              "MuJoCo's Coulomb cone takes one coefficient per direction: the static value "
+              "for sliding, the Coulomb value for torsion; no Stribeck or viscous term")
+
+# --------------------------------------------------------------------------------------
+# Simulation (assumption; justified in docs/environments.md)
+# --------------------------------------------------------------------------------------
+TIMESTEP = _q("timestep", 0.002, "s", "assumption: 5x below the contact time constant "
+              "(10.1 ms) as MuJoCo advises (>= 2x), 20-sim used a variable step")
+FALL_HEIGHT = _q("fall_height", 0.30, "m", "assumption: torso COM below half its standing "
+                 "height (0.62 m) counts as a fall for the upright tasks")
+FALL_TILT = _q("fall_tilt", 60 * DEG, "rad", "assumption: torso axis tilted more than this "
+               "from vertical counts as a fall for the upright tasks")
+CONTROL_DT = _q("control_dt", 0.02, "s", "assumption: 50 Hz policy/setpoint rate; the PID "
+                "itself runs natively at every physics step")
+
+
+def render_markdown() -> str:
+    """Render the table as markdown (``docs/parameters.md``)."""
+
+    def fmt(value: Any, unit: str) -> str:
+        if isinstance(value, dict):
+            return "<br>".join(f"{k}: {fmt(v, unit)}" for k, v in value.items())
+        if isinstance(value, (tuple, list)):
+            return "(" + ", ".join(fmt(v, unit) for v in value) + ")"
+        if value is None:
+            return "unlimited"
+        if isinstance(value, float):
+            if unit == "rad":
+                return f"{value:.4g} ({value / DEG:.3g} deg)"
+            return f"{value:.4g}"
+        return str(value)
+
+    lines = [
+        "# Tulip parameters",
+        "",
+        "Generated from `tulip_gym/robot/params.py` by `python -m tulip_gym.robot.params`; "
+        "do not edit by hand.",
+        "",
+        "| name | value | unit | source | note |",
+        "|---|---|---|---|---|",
+    ]
+    for q in TABLE.values():
+        lines.append(f"| `{q.name}` | {fmt(q.value, q.unit)} | {q.unit} | {q.source} | {q.note} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    print(render_markdown(), end="")
