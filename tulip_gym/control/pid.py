@@ -181,12 +181,14 @@ class ThesisPid:
         if not self._started:  # start the filter settled on the first error: no kick
             self._started = True
             self.d_state = self.kp * e
-        # uD = K Td s/(1 + beta Td s) e  ==  (K e - x) / beta with x' = (K e - x) / (beta Td)
+        # uD = K Td s/(1 + beta Td s) e = Td x' with x the first-order lag of K e
+        # (time constant beta Td); x is advanced exactly (zero-order hold), so uD tends to
+        # the backward-difference derivative K Td (e_k - e_k-1)/dt as beta -> 0.
         td = np.divide(self.kv, self.kp, out=np.zeros_like(self.kp), where=self.kp > 0)
         tau_f = self.beta * td
-        alpha = np.where(tau_f > 0, np.exp(-dt / np.where(tau_f > 0, tau_f, 1.0)), 0.0)
-        target = self.kp * e
-        self.d_state = alpha * self.d_state + (1 - alpha) * target
-        u_d = np.where(tau_f > 0, (target - self.d_state) / self.beta, 0.0)
+        alpha = np.exp(-dt / np.where(tau_f > 0, tau_f, 1.0)) * (tau_f > 0)
+        x_old = self.d_state
+        self.d_state = alpha * x_old + (1 - alpha) * self.kp * e
+        u_d = td * (self.d_state - x_old) / dt
         self.integral += self.ki * e * dt
         return np.clip(self.kp * e + self.integral + u_d, -self.limit, self.limit)

@@ -20,7 +20,7 @@ SCENE_XML = ASSETS / "scene.xml"
 
 
 def _f(*values: float) -> str:
-    return " ".join(f"{v:.6g}" for v in values)
+    return " ".join(f"{v:.10g}" for v in values)
 
 
 def box_inertia(mass: float, half: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -32,13 +32,13 @@ def box_inertia(mass: float, half: tuple[float, float, float]) -> tuple[float, f
 def _inertial(kind: str, pos: tuple[float, float, float]) -> str:
     mass = P.BODY_MASS.value[kind]
     inertia = box_inertia(mass, P.INERTIA_BOX.value[kind])
-    return f'<inertial pos="{_f(*pos)}" mass="{mass:.6g}" diaginertia="{_f(*inertia)}"/>'
+    return f'<inertial pos="{_f(*pos)}" mass="{mass:.10g}" diaginertia="{_f(*inertia)}"/>'
 
 
 def _helper_inertial() -> str:
     m = P.HELPER_MASS.value
     i = m * 1e-4
-    return f'<inertial pos="0 0 0" mass="{m:.6g}" diaginertia="{_f(i, i, i)}"/>'
+    return f'<inertial pos="0 0 0" mass="{m:.10g}" diaginertia="{_f(i, i, i)}"/>'
 
 
 def _joint(name: str, cls: str, mirror: float = 1.0, axis: str = "x") -> str:
@@ -50,7 +50,7 @@ def _joint(name: str, cls: str, mirror: float = 1.0, axis: str = "x") -> str:
     if rng is not None:
         attrs += f' range="{_f(*rng)}"'
     if name in P.DRIVEN_JOINTS:
-        attrs += f' armature="{P.ARMATURE.value[name]:.6g}"'
+        attrs += f' armature="{P.ARMATURE.value[name]:.10g}"'
     return f"<joint {attrs}/>"
 
 
@@ -78,7 +78,7 @@ def _leg(side: str) -> str:
               {_inertial("lower_leg", (0, 0, -ll / 2))}
               {_joint(f"{side}_knee", "pitch", axis="y")}
               <geom class="visual" type="capsule" fromto="{_f(0, 0, 0, 0, 0, -ll)}" size="0.022"/>
-              <geom name="{side}_knee_cap" class="knee_cap" pos="{_f(kx, 0, 0)}" size="{kr:.6g}"/>
+              <geom name="{side}_knee_cap" class="knee_cap" pos="{_f(kx, 0, 0)}" size="{kr:.10g}"/>
               <body name="{side}_ankle_helper" pos="{_f(0, 0, -ll)}">
                 {_helper_inertial()}
                 {_joint(f"{side}_ankle_y", "pitch", axis="y")}
@@ -110,7 +110,7 @@ def _arm(side: str) -> str:
         {_joint(f"{side}_shoulder", "shoulder", axis="y")}
         <geom class="visual" type="capsule" fromto="{_f(0, 0, 0, 0, 0, -lu)}" size="0.015"/>
         <geom class="visual" type="capsule" fromto="{_f(0, 0, -lu, *tip)}" size="0.013"/>
-        <geom name="{side}_arm_tip" class="arm_tip" pos="{_f(*tip)}" size="{P.ARM_TIP_RADIUS.value:.6g}"/>
+        <geom name="{side}_arm_tip" class="arm_tip" pos="{_f(*tip)}" size="{P.ARM_TIP_RADIUS.value:.10g}"/>
         <site name="{side}_arm_tip" pos="{_f(*tip)}" size="0.005"/>
       </body>"""
 
@@ -121,8 +121,8 @@ def _actuators() -> str:
         kp, ki, kv = P.STAND_GAINS.value[name]
         lim = P.TORQUE_LIMIT.value[name]
         lines.append(
-            f'    <pid name="{name}" joint="{name}" kp="{kp:.6g}" kv="{kv:.6g}" ki="{ki:.6g}" '
-            f'imax="{P.PID_IMAX.value:.6g}" forcerange="{_f(-lim, lim)}"/>'
+            f'    <pid name="{name}" joint="{name}" kp="{kp:.10g}" kv="{kv:.10g}" ki="{ki:.10g}" '
+            f'imax="{P.PID_IMAX.value:.10g}" forcerange="{_f(-lim, lim)}"/>'
         )
     return "\n".join(lines)
 
@@ -154,17 +154,17 @@ def robot_xml() -> str:
 <mujoco model="tulip">
   <compiler angle="radian" autolimits="true"/>
 
-  <option timestep="{P.TIMESTEP.value:.6g}" integrator="implicitfast"/>
+  <option timestep="{P.TIMESTEP.value:.10g}" integrator="implicitfast"/>
 
   <default>
     <default class="tulip">
-      <joint type="hinge" axis="0 1 0" damping="{P.DRIVEN_DAMPING.value:.6g}" solreflimit="{_f(lt, ld)}"/>
+      <joint type="hinge" axis="0 1 0" damping="{P.DRIVEN_DAMPING.value:.10g}" solreflimit="{_f(lt, ld)}"/>
       <default class="pitch"/>
       <default class="roll"/>
       <default class="yaw"/>
       <default class="shoulder"/>
       <default class="passive_roll">
-        <joint stiffness="{P.ANKLE_SPRING.value:.6g}" springref="{P.ANKLE_SPRING_REST.value:.6g}" damping="{P.ANKLE_X_DAMPING.value:.6g}"/>
+        <joint stiffness="{P.ANKLE_SPRING.value:.10g}" springref="{P.ANKLE_SPRING_REST.value:.10g}" damping="{P.ANKLE_X_DAMPING.value:.10g}"/>
       </default>
       <default class="visual">
         <geom group="2" contype="0" conaffinity="0" density="0" material="body"/>
@@ -189,7 +189,7 @@ def robot_xml() -> str:
   </asset>
 
   <worldbody>
-    <body name="torso" pos="0 0 {P.LEG_LENGTH.value:.6g}" childclass="tulip">
+    <body name="torso" pos="0 0 {P.LEG_LENGTH.value:.10g}" childclass="tulip">
       <freejoint name="root"/>
       {_inertial("torso", (0, 0, zc))}
       <geom class="visual" type="ellipsoid" pos="{_f(0, 0, zc)}" size="{_f(rx, ry, rz)}"/>

@@ -17,6 +17,6 @@
 
   <worldbody>
     <light pos="0 0 3" dir="0 0 -1" directional="true"/>
-    <geom name="floor" type="plane" size="0 0 0.05" material="groundplane" contype="0" conaffinity="1" condim="4" friction="0.5 0.02 0" solref="0.0100964 1"/>
+    <geom name="floor" type="plane" size="0 0 0.05" material="groundplane" contype="0" conaffinity="1" condim="4" friction="0.5 0.02 0" solref="0.01009637555 1"/>
   </worldbody>
 </mujoco>

@@ -12,13 +12,13 @@
       <default class="yaw"/>
       <default class="shoulder"/>
       <default class="passive_roll">
-        <joint stiffness="58" springref="-0.122173" damping="0.5"/>
+        <joint stiffness="58" springref="-0.1221730476" damping="0.5"/>
       </default>
       <default class="visual">
         <geom group="2" contype="0" conaffinity="0" density="0" material="body"/>
       </default>
       <default class="collision">
-        <geom group="3" contype="1" conaffinity="0" condim="4" friction="0.5 0.02 0" solref="0.0100964 1" material="collision"/>
+        <geom group="3" contype="1" conaffinity="0" condim="4" friction="0.5 0.02 0" solref="0.01009637555 1" material="collision"/>
         <default class="sole"><geom type="box"/></default>
         <default class="knee_cap"><geom type="sphere"/></default>
         <default class="arm_tip"><geom type="sphere"/></default>
@@ -39,50 +39,50 @@
   <worldbody>
     <body name="torso" pos="0 0 0.48" childclass="tulip">
       <freejoint name="root"/>
-      <inertial pos="0 0 0.14" mass="4.6" diaginertia="0.04416 0.0245333 0.0245333"/>
+      <inertial pos="0 0 0.14" mass="4.6" diaginertia="0.04416 0.02453333333 0.02453333333"/>
       <geom class="visual" type="ellipsoid" pos="0 0 0.14" size="0.03 0.125 0.1185"/>
       <geom name="torso_shell" class="torso_shell" pos="0 0 0.14" size="0.03 0.125 0.1185"/>
       <site name="imu" pos="0 0 0.14" size="0.01"/>
       <camera name="track" mode="trackcom" pos="1.6 -1.6 0.4" xyaxes="0.707 0.707 0 -0.15 0.15 0.98"/>
 
       <body name="left_arm" pos="0 0.145 0.25">
-        <inertial pos="0.0205212 0 -0.116382" mass="0.3" diaginertia="0.0014625 0.0014625 4.5e-05"/>
+        <inertial pos="0.0205212086 0 -0.1163815572" mass="0.3" diaginertia="0.0014625 0.0014625 4.5e-05"/>
         <joint name="left_shoulder" class="shoulder" armature="0.00197843"/>
         <geom class="visual" type="capsule" fromto="0 0 0 0 0 -0.12" size="0.015"/>
-        <geom class="visual" type="capsule" fromto="0 0 -0.12 0.0410424 0 -0.232763" size="0.013"/>
-        <geom name="left_arm_tip" class="arm_tip" pos="0.0410424 0 -0.232763" size="0.01"/>
-        <site name="left_arm_tip" pos="0.0410424 0 -0.232763" size="0.005"/>
+        <geom class="visual" type="capsule" fromto="0 0 -0.12 0.0410424172 0 -0.2327631145" size="0.013"/>
+        <geom name="left_arm_tip" class="arm_tip" pos="0.0410424172 0 -0.2327631145" size="0.01"/>
+        <site name="left_arm_tip" pos="0.0410424172 0 -0.2327631145" size="0.005"/>
       </body>
       <body name="right_arm" pos="0 -0.145 0.25">
-        <inertial pos="0.0205212 0 -0.116382" mass="0.3" diaginertia="0.0014625 0.0014625 4.5e-05"/>
+        <inertial pos="0.0205212086 0 -0.1163815572" mass="0.3" diaginertia="0.0014625 0.0014625 4.5e-05"/>
         <joint name="right_shoulder" class="shoulder" armature="0.00197843"/>
         <geom class="visual" type="capsule" fromto="0 0 0 0 0 -0.12" size="0.015"/>
-        <geom class="visual" type="capsule" fromto="0 0 -0.12 0.0410424 0 -0.232763" size="0.013"/>
-        <geom name="right_arm_tip" class="arm_tip" pos="0.0410424 0 -0.232763" size="0.01"/>
-        <site name="right_arm_tip" pos="0.0410424 0 -0.232763" size="0.005"/>
+        <geom class="visual" type="capsule" fromto="0 0 -0.12 0.0410424172 0 -0.2327631145" size="0.013"/>
+        <geom name="right_arm_tip" class="arm_tip" pos="0.0410424172 0 -0.2327631145" size="0.01"/>
+        <site name="right_arm_tip" pos="0.0410424172 0 -0.2327631145" size="0.005"/>
       </body>
       <body name="left_hip" pos="0 0.07 0">
         <inertial pos="0 0 0" mass="0.4" diaginertia="0.00024 0.00024 0.00024"/>
-        <joint name="left_hip_z" class="yaw" axis="0 0 1" range="-0.523599 0.523599" armature="0.00539387"/>
+        <joint name="left_hip_z" class="yaw" axis="0 0 1" range="-0.5235987756 0.5235987756" armature="0.00539387"/>
         <geom class="visual" type="sphere" size="0.03" material="joint"/>
         <body name="left_hip_helper">
           <inertial pos="0 0 0" mass="0.0001" diaginertia="1e-08 1e-08 1e-08"/>
-          <joint name="left_hip_x" class="roll" axis="1 0 0" range="-0.436332 0.610865" armature="0.0145055"/>
+          <joint name="left_hip_x" class="roll" axis="1 0 0" range="-0.436332313 0.6108652382" armature="0.01450548"/>
           <body name="left_upper_leg">
             <inertial pos="0 0 -0.12" mass="1.3" diaginertia="0.00663 0.00663 0.00078"/>
-            <joint name="left_hip_y" class="pitch" range="-2.79253 0.785398" armature="0.0145055"/>
+            <joint name="left_hip_y" class="pitch" range="-2.792526803 0.7853981634" armature="0.01450548"/>
             <geom class="visual" type="capsule" fromto="0 0 0 0 0 -0.24" size="0.025"/>
             <body name="left_lower_leg" pos="0 0 -0.24">
-              <inertial pos="0 0 -0.1" mass="1" diaginertia="0.00354167 0.00354167 0.000416667"/>
-              <joint name="left_knee" class="pitch" range="-0.0349066 2.70526" armature="0.0145055"/>
+              <inertial pos="0 0 -0.1" mass="1" diaginertia="0.003541666667 0.003541666667 0.0004166666667"/>
+              <joint name="left_knee" class="pitch" range="-0.03490658504 2.705260341" armature="0.01450548"/>
               <geom class="visual" type="capsule" fromto="0 0 0 0 0 -0.2" size="0.022"/>
               <geom name="left_knee_cap" class="knee_cap" pos="0.01 0 0" size="0.025"/>
               <body name="left_ankle_helper" pos="0 0 -0.2">
                 <inertial pos="0 0 0" mass="0.0001" diaginertia="1e-08 1e-08 1e-08"/>
-                <joint name="left_ankle_y" class="pitch" range="-1.22173 0.785398" armature="0.0145055"/>
+                <joint name="left_ankle_y" class="pitch" range="-1.221730476 0.7853981634" armature="0.01450548"/>
                 <body name="left_foot">
-                  <inertial pos="0.04 0 -0.02" mass="0.5" diaginertia="0.000770833 0.00141667 0.00205417"/>
-                  <joint name="left_ankle_x" class="passive_roll" axis="1 0 0" range="-0.523599 0.523599"/>
+                  <inertial pos="0.04 0 -0.02" mass="0.5" diaginertia="0.0007708333333 0.001416666667 0.002054166667"/>
+                  <joint name="left_ankle_x" class="passive_roll" axis="1 0 0" range="-0.5235987756 0.5235987756"/>
                   <geom class="visual" type="box" pos="0.04 0 -0.02" size="0.09 0.065 0.015" material="foot"/>
                   <geom name="left_sole" class="sole" pos="0.04 0 -0.035" size="0.09 0.065 0.005"/>
                   <site name="left_ankle" size="0.01"/>
@@ -96,26 +96,26 @@
       </body>
       <body name="right_hip" pos="0 -0.07 0">
         <inertial pos="0 0 0" mass="0.4" diaginertia="0.00024 0.00024 0.00024"/>
-        <joint name="right_hip_z" class="yaw" axis="0 0 -1" range="-0.523599 0.523599" armature="0.00539387"/>
+        <joint name="right_hip_z" class="yaw" axis="0 0 -1" range="-0.5235987756 0.5235987756" armature="0.00539387"/>
         <geom class="visual" type="sphere" size="0.03" material="joint"/>
         <body name="right_hip_helper">
           <inertial pos="0 0 0" mass="0.0001" diaginertia="1e-08 1e-08 1e-08"/>
-          <joint name="right_hip_x" class="roll" axis="-1 0 0" range="-0.436332 0.610865" armature="0.0145055"/>
+          <joint name="right_hip_x" class="roll" axis="-1 0 0" range="-0.436332313 0.6108652382" armature="0.01450548"/>
           <body name="right_upper_leg">
             <inertial pos="0 0 -0.12" mass="1.3" diaginertia="0.00663 0.00663 0.00078"/>
-            <joint name="right_hip_y" class="pitch" range="-2.79253 0.785398" armature="0.0145055"/>
+            <joint name="right_hip_y" class="pitch" range="-2.792526803 0.7853981634" armature="0.01450548"/>
             <geom class="visual" type="capsule" fromto="0 0 0 0 0 -0.24" size="0.025"/>
             <body name="right_lower_leg" pos="0 0 -0.24">
-              <inertial pos="0 0 -0.1" mass="1" diaginertia="0.00354167 0.00354167 0.000416667"/>
-              <joint name="right_knee" class="pitch" range="-0.0349066 2.70526" armature="0.0145055"/>
+              <inertial pos="0 0 -0.1" mass="1" diaginertia="0.003541666667 0.003541666667 0.0004166666667"/>
+              <joint name="right_knee" class="pitch" range="-0.03490658504 2.705260341" armature="0.01450548"/>
               <geom class="visual" type="capsule" fromto="0 0 0 0 0 -0.2" size="0.022"/>
               <geom name="right_knee_cap" class="knee_cap" pos="0.01 0 0" size="0.025"/>
               <body name="right_ankle_helper" pos="0 0 -0.2">
                 <inertial pos="0 0 0" mass="0.0001" diaginertia="1e-08 1e-08 1e-08"/>
-                <joint name="right_ankle_y" class="pitch" range="-1.22173 0.785398" armature="0.0145055"/>
+                <joint name="right_ankle_y" class="pitch" range="-1.221730476 0.7853981634" armature="0.01450548"/>
                 <body name="right_foot">
-                  <inertial pos="0.04 0 -0.02" mass="0.5" diaginertia="0.000770833 0.00141667 0.00205417"/>
-                  <joint name="right_ankle_x" class="passive_roll" axis="-1 0 0" range="-0.523599 0.523599"/>
+                  <inertial pos="0.04 0 -0.02" mass="0.5" diaginertia="0.0007708333333 0.001416666667 0.002054166667"/>
+                  <joint name="right_ankle_x" class="passive_roll" axis="-1 0 0" range="-0.5235987756 0.5235987756"/>
                   <geom class="visual" type="box" pos="0.04 0 -0.02" size="0.09 0.065 0.015" material="foot"/>
                   <geom name="right_sole" class="sole" pos="0.04 0 -0.035" size="0.09 0.065 0.005"/>
                   <site name="right_ankle" size="0.01"/>
