@@ -1,0 +1,1 @@
+"""Evaluation and export scripts (``python eval/evaluate.py``, ``python eval/export.py``)."""

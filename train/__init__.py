@@ -1,0 +1,1 @@
+"""Training scripts for the Tulip environments (``python train/ppo.py --env TulipWalk``)."""
