@@ -18,6 +18,7 @@ every physics step; the policy and baseline run every ``control_dt``.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -84,6 +85,9 @@ class TulipEnv(MujocoEnv):
             **kwargs,
         )
         self.robot = TulipModel(self.model)
+        self._driven_dof = self.robot.dof_adr[:N_DRIVEN].copy()
+        self._inv_limit = 1.0 / self.robot.torque_limit
+        self._control_dt = self.dt
         self.servos = ServoBank(self.robot, self._default_gains())
         lo = self.robot.joint_range[:N_DRIVEN, 0].copy()
         hi = self.robot.joint_range[:N_DRIVEN, 1].copy()
@@ -98,7 +102,13 @@ class TulipEnv(MujocoEnv):
         self._q_ref = np.zeros(N_DRIVEN)
         self._qd_ref = np.zeros(N_DRIVEN)
         self._push_until = -1.0
+        self._power = 0.0
         self._episode: dict[str, float] = {}
+        sensor_adr = {n: self.robot._sensors[n] for n in ("torso_vel", "torso_gyro")}
+        self._obs_sensor_idx = np.concatenate(
+            [np.arange(s.adr, s.adr + s.dim) for s in sensor_adr.values()]
+            + [[self.robot._sensors[f"{side}_foot_touch"].adr] for side in P.SIDES]
+        )
         obs = self._get_obs_dict()
         self._obs_layout = [(k, int(np.size(v))) for k, v in obs.items()]
         size = sum(n for _, n in self._obs_layout)
@@ -153,9 +163,14 @@ class TulipEnv(MujocoEnv):
         return list(self._obs_layout)
 
     def fallen(self) -> bool:
-        up = self.robot.torso_up(self.data)
-        tilt = np.arccos(np.clip(up[2], -1.0, 1.0))
-        return self.robot.torso_height(self.data) < P.FALL_HEIGHT.value or tilt > P.FALL_TILT.value
+        """Torso below ``fall_height`` or its axis tilted past ``fall_tilt`` from vertical."""
+        return bool(self.robot.torso_height(self.data) < P.FALL_HEIGHT.value
+                    or self.tilt() > P.FALL_TILT.value)
+
+    def tilt(self) -> float:
+        """Angle between the torso's z axis and the vertical [rad]."""
+        cos_tilt = float(self.data.site_xmat[self.robot.imu_site, 8])  # R[2, 2]
+        return math.acos(min(1.0, max(-1.0, cos_tilt)))
 
     def action_to_setpoints(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Map a validated action to (q_set, qd_set) on top of the current reference."""
@@ -177,23 +192,22 @@ class TulipEnv(MujocoEnv):
                 f"action must have shape ({N_DRIVEN},) (the driven joints {P.DRIVEN_JOINTS}), "
                 f"got shape {a.shape}"
             )
-        if not np.all(np.isfinite(a)):
-            bad = [P.DRIVEN_JOINTS[i] for i in np.flatnonzero(~np.isfinite(a))]
-            raise ValueError(f"action has non-finite entries (NaN or inf) for joints {bad}")
-        if np.any(np.abs(a) > 1.0 + 1e-6):
+        if not np.abs(a).max() <= 1.0 + 1e-6:  # one pass; NaN fails the comparison too
+            if not np.all(np.isfinite(a)):
+                bad = [P.DRIVEN_JOINTS[i] for i in np.flatnonzero(~np.isfinite(a))]
+                raise ValueError(f"action has non-finite entries (NaN or inf) for joints {bad}")
             bad = [P.DRIVEN_JOINTS[i] for i in np.flatnonzero(np.abs(a) > 1.0 + 1e-6)]
             raise ValueError(f"action outside [-1, 1] for joints {bad}: {a}")
         return a
 
     # ------------------------------------------------------------------ observation
     def _get_obs_dict(self) -> dict[str, np.ndarray]:
+        """The observation by part (names and sizes give ``observation_layout``)."""
         r, d = self.robot, self.data
-        quat = r.sensor(d, "torso_quat")
-        gravity = np.zeros(3)
-        mujoco.mju_rotVecQuat(gravity, np.array([0.0, 0.0, -1.0]), _quat_conj(quat))
         obs = {
             "torso_height": np.array([r.torso_height(d)]),
-            "gravity_in_torso": gravity,
+            # gravity direction in the torso frame: R^T (0, 0, -1) = -(row 2 of R)
+            "gravity_in_torso": -d.site_xmat[r.imu_site, 6:9].copy(),
             "torso_linvel": r.sensor(d, "torso_vel"),
             "torso_gyro": r.sensor(d, "torso_gyro"),
             "joint_pos": r.qpos(d),
@@ -206,7 +220,21 @@ class TulipEnv(MujocoEnv):
         return obs
 
     def _get_obs(self) -> np.ndarray:
-        return np.concatenate([np.ravel(v) for v in self._get_obs_dict().values()])
+        """Same vector as concatenating ``_get_obs_dict()``, built with few array ops (hot path)."""
+        r, d = self.robot, self.data
+        sens = d.sensordata[self._obs_sensor_idx]
+        parts = [
+            d.site_xpos[r.imu_site, 2:3],
+            -d.site_xmat[r.imu_site, 6:9],
+            sens[:6],
+            d.qpos[r.qpos_adr],
+            d.qvel[r.dof_adr],
+            self._q_ref,
+            sens[6:],
+            self._last_action,
+        ]
+        parts.extend(np.ravel(v) for v in self._task_obs().values())
+        return np.concatenate(parts)
 
     # ------------------------------------------------------------------ gym API
     def reset_model(self) -> np.ndarray:
@@ -225,6 +253,7 @@ class TulipEnv(MujocoEnv):
         self._last_action = np.zeros(N_DRIVEN)
         self._push_until = -1.0
         self._episode = {"energy": 0.0, "peak_torque_ratio": 0.0, "steps": 0}
+        self._power = 0.0
         self._on_reset()
         self._q_ref, self._qd_ref = self._reference()
         self._q_set, self._qd_set = self._q_ref.copy(), self._qd_ref.copy()
@@ -239,7 +268,6 @@ class TulipEnv(MujocoEnv):
         self.robot.set_setpoints(self.data, self._q_set, self._qd_set)
         self._apply_disturbance()
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-        mujoco.mj_rnePostConstraint(self.model, self.data)
         self._last_action = a
         self._account(a)
         terms = self._reward_terms(a)
@@ -269,22 +297,20 @@ class TulipEnv(MujocoEnv):
 
     def _account(self, action: np.ndarray) -> None:
         """Energy (time integral of sum |tau qd|, sampled at the control rate) and torque ratio."""
-        tau = self.robot.actuator_torque(self.data)
-        qd = self.robot.qvel(self.data)[:N_DRIVEN]
-        self._episode["energy"] += float(np.abs(tau * qd).sum()) * self.dt
-        ratio = float(np.max(np.abs(tau) / self.robot.torque_limit))
-        self._episode["peak_torque_ratio"] = max(self._episode["peak_torque_ratio"], ratio)
-        self._episode["steps"] += 1
+        tau = self.data.actuator_force[self.robot.actuator_ids]
+        qd = self.data.qvel[self._driven_dof]
+        self._power = float(np.abs(tau * qd).sum())
+        ep = self._episode
+        ep["energy"] += self._power * self._control_dt
+        ratio = float((np.abs(tau) * self._inv_limit).max())
+        if ratio > ep["peak_torque_ratio"]:
+            ep["peak_torque_ratio"] = ratio
+        ep["steps"] += 1
 
     def _apply_disturbance(self) -> None:
         """Hook for pushes; clears the external wrench by default."""
         self.data.xfrc_applied[self.robot.torso_id] = 0.0
 
     def power(self) -> float:
-        """Absolute mechanical power of the driven joints now [W]."""
-        tau = self.robot.actuator_torque(self.data)
-        return float(np.abs(tau * self.robot.qvel(self.data)[:N_DRIVEN]).sum())
-
-
-def _quat_conj(q: np.ndarray) -> np.ndarray:
-    return np.array([q[0], -q[1], -q[2], -q[3]])
+        """Absolute mechanical power sum |tau qd| of the driven joints at the last step [W]."""
+        return self._power

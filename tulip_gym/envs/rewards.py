@@ -7,6 +7,8 @@ are constructor arguments and whose values are reported one by one in ``info``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["tolerance", "SIGMOIDS"]
@@ -37,6 +39,8 @@ def tolerance(
         raise ValueError(f"tolerance: value_at_margin must be in (0, 1), got {value_at_margin}")
     if sigmoid not in SIGMOIDS:
         raise ValueError(f"tolerance: unknown sigmoid {sigmoid!r}; choose from {SIGMOIDS}")
+    if isinstance(x, (float, int)) or np.ndim(x) == 0:  # scalar fast path (per-step rewards)
+        return _tolerance_scalar(float(x), lo, hi, margin, sigmoid, value_at_margin)
     x = np.asarray(x, dtype=float)
     d = np.where(x < lo, lo - x, np.where(x > hi, x - hi, 0.0))
     if margin == 0:
@@ -50,3 +54,16 @@ def tolerance(
         else:
             out = np.maximum(0.0, 1.0 - (1.0 - value_at_margin) * z)
     return float(out) if out.ndim == 0 else out
+
+
+def _tolerance_scalar(x: float, lo: float, hi: float, margin: float, sigmoid: str,
+                      value_at_margin: float) -> float:
+    d = lo - x if x < lo else (x - hi if x > hi else 0.0)
+    if margin == 0:
+        return float(d == 0)
+    z = d / margin
+    if sigmoid == "gaussian":
+        return math.exp(-(z * z) * math.log(1.0 / value_at_margin))
+    if sigmoid == "quadratic":
+        return max(0.0, 1.0 - (1.0 - value_at_margin) * z * z)
+    return max(0.0, 1.0 - (1.0 - value_at_margin) * z)

@@ -4,8 +4,8 @@ The baseline is the standing posture held by the PID servos (all joints at zero,
 passive ankles free on their springs); a zero action keeps it. Reward per step:
 
 * ``alive``    +w_alive while not fallen
-* ``height``   w_height * tolerance(torso height, [0.95 h0, inf), margin 0.1 m)
-* ``upright``  w_upright * tolerance(tilt, [0, 0], margin 20 deg)
+* ``height``   w_height * tolerance(torso height, [0.95 h0, inf), margin ``height_margin``)
+* ``upright``  w_upright * tolerance(tilt, [0, 0], margin ``upright_margin``)
 * ``posture``  -w_posture * mean squared setpoint offset from the stand pose [rad^2]
 * ``energy``   -w_energy * sum |tau qd| [W]
 * ``action``   -w_action * mean squared action
@@ -16,6 +16,7 @@ truncates. ``info["survived"]`` says whether the robot is still up.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -39,6 +40,8 @@ class TulipStandEnv(TulipEnv):
         w_posture: float = 0.5,
         w_energy: float = 0.002,
         w_action: float = 0.05,
+        upright_margin: float = math.radians(20),
+        height_margin: float = 0.1,
         push_force: float = 0.0,
         push_interval: tuple[float, float] = (2.0, 4.0),
         push_duration: float = 0.1,
@@ -51,6 +54,8 @@ class TulipStandEnv(TulipEnv):
             )
         self.weights = dict(alive=w_alive, height=w_height, upright=w_upright,
                             posture=w_posture, energy=w_energy, action=w_action)
+        self.upright_margin = float(upright_margin)
+        self.height_margin = float(height_margin)
         self.push_force = float(push_force)
         self.push_interval = (float(push_interval[0]), float(push_interval[1]))
         self.push_duration = float(push_duration)
@@ -58,6 +63,7 @@ class TulipStandEnv(TulipEnv):
         self._push_vec = np.zeros(3)
         super().__init__(**kwargs)
         self.stand_height = self._standing_height()
+        self._stand_q = self._initial_qpos()[:N_DRIVEN]
 
     def _standing_height(self) -> float:
         """Torso height at the stand pose on the floor (no noise) [m]."""
@@ -89,17 +95,15 @@ class TulipStandEnv(TulipEnv):
 
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
         w = self.weights
-        up = self.robot.torso_up(self.data)
-        tilt = float(np.arccos(np.clip(up[2], -1, 1)))
         h = self.robot.torso_height(self.data)
-        offset = self._q_set - self._initial_qpos()[:N_DRIVEN]
+        offset = self._q_set - self._stand_q
         return {
             "alive": w["alive"] * float(not self.fallen()),
-            "height": w["height"] * tolerance(h, (0.95 * self.stand_height, np.inf), margin=0.1),
-            "upright": w["upright"] * tolerance(tilt, (0.0, 0.0), margin=np.radians(20)),
-            "posture": -w["posture"] * float(np.mean(offset**2)),
+            "height": w["height"] * tolerance(h, (0.95 * self.stand_height, math.inf), margin=self.height_margin),
+            "upright": w["upright"] * tolerance(self.tilt(), (0.0, 0.0), margin=self.upright_margin),
+            "posture": -w["posture"] * float(offset @ offset) / N_DRIVEN,
             "energy": -w["energy"] * self.power(),
-            "action": -w["action"] * float(np.mean(action**2)),
+            "action": -w["action"] * float(action @ action) / N_DRIVEN,
         }
 
     def _step_info(self) -> dict[str, Any]:
