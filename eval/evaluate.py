@@ -1,0 +1,257 @@
+"""Evaluate the scripted baseline and learned policies on the same seeds; table, CSV, plots.
+
+    python eval/evaluate.py --env TulipStand --episodes 20 --out out/eval_stand
+    python eval/evaluate.py --policy runs/TulipWalk-v0__0__... --scratch-policy out/export_scratch \
+        --episodes 20 --out out/eval_walk --rerun out/walk.rrd
+    python eval/evaluate.py --env TulipStand --env-kwargs '{"push_force": 30}' --out out/push30
+
+``--policy`` / ``--scratch-policy`` take a run folder, a model ``.zip`` or an exported ``.onnx``
+(or its folder). Each controller runs in the environment it was trained in (its env kwargs,
+residual or absolute); the baseline runs the same env in residual mode with the zero action.
+``--env-kwargs`` (JSON) overrides env kwargs for all of them, e.g. the push force.
+
+Episode ``k`` of every controller starts from ``reset(seed=seed + k)``, so the start states and
+the push sequences (drawn from the env's RNG) match across controllers up to where their
+actions make the trajectories differ. Metrics are whatever ``env.unwrapped.episode_metrics()``
+returns, plus ``return`` and ``length``; the outputs in ``--out``:
+
+    metrics.md       mean ± std (and min..max) per metric and controller
+    summary.csv      controller, metric, mean, std, min, median, max, n
+    episodes.csv     one row per episode and controller
+    metrics_box.png  box plots per metric;  metrics_bar.png  means with std error bars
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):  # run as ``python eval/evaluate.py``: make the repo root importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import gymnasium as gym
+import numpy as np
+
+from train.ppo import ConfigError, load_run, resolve_env_id
+from tulip_gym.policy import SPEC_FILE, EpisodeResult, OnnxPolicy, Policy, run_episode
+
+__all__ = ["main", "Controller", "load_controller", "evaluate", "summarize", "write_outputs"]
+
+
+@dataclasses.dataclass
+class Controller:
+    """A named way to act in an env: ``policy=None`` is the scripted baseline alone."""
+
+    name: str
+    env_id: str
+    env_kwargs: dict[str, Any]
+    policy: Policy | None
+
+
+def load_controller(name: str, source: str | Path) -> Controller:
+    """A learned controller from a run folder, a model .zip, an .onnx file or an export folder."""
+    path = Path(source)
+    if path.suffix == ".onnx" or (path.is_dir() and (path / SPEC_FILE).is_file()):
+        onnx = OnnxPolicy.load(path)
+        return Controller(name, onnx.spec.env_id, dict(onnx.spec.env_kwargs), onnx)
+    run = load_run(path)
+    return Controller(name, run.env_id, dict(run.env_kwargs), run)
+
+
+def baseline_for(env_id: str, env_kwargs: dict[str, Any]) -> Controller:
+    """The scripted baseline in the same env (residual mode, zero action)."""
+    return Controller("baseline", env_id, {**env_kwargs, "residual": True}, None)
+
+
+def evaluate(controllers: list[Controller], episodes: int, seed: int, env_kwargs: dict[str, Any] | None = None,
+             progress: bool = True) -> dict[str, list[EpisodeResult]]:
+    """Run every controller for ``episodes`` episodes on seeds ``seed, seed + 1, ...``."""
+    from tqdm.auto import tqdm
+
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    results: dict[str, list[EpisodeResult]] = {}
+    bar = tqdm(total=episodes * len(controllers), desc="episodes", unit="ep", disable=not progress)
+    for c in controllers:
+        env = gym.make(c.env_id, **{**c.env_kwargs, **(env_kwargs or {})})
+        if isinstance(c.policy, OnnxPolicy):
+            c.policy.check_env(env)
+        try:
+            results[c.name] = []
+            for k in range(episodes):
+                bar.set_postfix_str(c.name)
+                results[c.name].append(run_episode(env, c.policy, seed + k))
+                bar.update()
+        finally:
+            env.close()
+    bar.close()
+    return results
+
+
+def _rows(results: dict[str, list[EpisodeResult]]) -> list[dict[str, Any]]:
+    rows = []
+    for name, eps in results.items():
+        for k, r in enumerate(eps):
+            rows.append({"controller": name, "episode": k, "seed": r.seed, "return": r.episode_return,
+                         "length": r.length, **r.metrics})
+    return rows
+
+
+def metric_names(results: dict[str, list[EpisodeResult]]) -> list[str]:
+    """``return``, ``length`` and the env's metrics, in first-seen order."""
+    names = ["return", "length"]
+    for eps in results.values():
+        for r in eps:
+            names += [k for k in r.metrics if k not in names]
+    return names
+
+
+def summarize(results: dict[str, list[EpisodeResult]]) -> dict[str, dict[str, dict[str, float]]]:
+    """``{controller: {metric: {mean, std, min, median, max, n}}}`` (metrics a controller lacks: NaN)."""
+    rows = _rows(results)
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for name in results:
+        values = [r for r in rows if r["controller"] == name]
+        out[name] = {}
+        for m in metric_names(results):
+            v = np.array([float(r.get(m, np.nan)) for r in values])
+            out[name][m] = {"mean": float(np.mean(v)), "std": float(np.std(v)), "min": float(np.min(v)),
+                            "median": float(np.median(v)), "max": float(np.max(v)), "n": int(v.size)}
+    return out
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.4g}"
+
+
+def markdown_table(summary: dict[str, dict[str, dict[str, float]]], title: str) -> str:
+    names = list(summary)
+    metrics = list(next(iter(summary.values())))
+    lines = [f"### {title}", "", "| metric | " + " | ".join(names) + " |",
+             "|---|" + "---|" * len(names)]
+    for m in metrics:
+        cells = [f"{_fmt(s['mean'])} ± {_fmt(s['std'])} ({_fmt(s['min'])}..{_fmt(s['max'])})"
+                 for s in (summary[n][m] for n in names)]
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    n = next(iter(summary.values()))[metrics[0]]["n"]
+    lines += ["", f"mean ± std (min..max) over {n} episodes per controller, same seeds."]
+    return "\n".join(lines) + "\n"
+
+
+def _plots(results: dict[str, list[EpisodeResult]], out: Path, title: str) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    metrics = metric_names(results)
+    rows = _rows(results)
+    names = list(results)
+    cols = min(4, len(metrics))
+    nrows = int(np.ceil(len(metrics) / cols))
+    paths = []
+    for kind in ("box", "bar"):
+        fig, axes = plt.subplots(nrows, cols, figsize=(3.2 * cols, 2.8 * nrows), squeeze=False)
+        for ax, m in zip(axes.flat, metrics):
+            data = [np.array([float(r.get(m, np.nan)) for r in rows if r["controller"] == n]) for n in names]
+            if kind == "box":
+                ax.boxplot(data, tick_labels=names)
+            else:
+                ax.bar(names, [np.mean(d) for d in data], yerr=[np.std(d) for d in data], capsize=4,
+                       color=[f"C{i}" for i in range(len(names))])
+            ax.set_title(m)
+            ax.tick_params(axis="x", labelrotation=20)
+        for ax in axes.flat[len(metrics):]:
+            ax.axis("off")
+        fig.suptitle(title)
+        fig.tight_layout()
+        path = out / f"metrics_{kind}.png"
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def write_outputs(results: dict[str, list[EpisodeResult]], out: str | Path, title: str) -> dict[str, Path]:
+    """Write metrics.md, summary.csv, episodes.csv and the two PNGs into ``out``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(results)
+    (out / "metrics.md").write_text(markdown_table(summary, title))
+    with (out / "summary.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["controller", "metric", "mean", "std", "min", "median", "max", "n"])
+        for name, per in summary.items():
+            for m, s in per.items():
+                w.writerow([name, m, s["mean"], s["std"], s["min"], s["median"], s["max"], s["n"]])
+    rows = _rows(results)
+    fields = ["controller", "episode", "seed"] + metric_names(results)
+    with (out / "episodes.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields, restval="")
+        w.writeheader()
+        w.writerows(rows)
+    box, bar = _plots(results, out, title)
+    return {"markdown": out / "metrics.md", "summary": out / "summary.csv",
+            "episodes": out / "episodes.csv", "box": box, "bar": bar}
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="eval/evaluate.py", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", help="env id or bare name; optional when --policy names it")
+    p.add_argument("--policy", help="run folder, model .zip or exported .onnx")
+    p.add_argument("--scratch-policy", help="a from-scratch policy (same forms as --policy)")
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="out/eval", help="output folder")
+    p.add_argument("--rerun", metavar="FILE.rrd", help="record the first episode of the learned policy "
+                   "(the baseline without --policy) for the rerun viewer")
+    p.add_argument("--env-kwargs", default="{}", help='JSON env kwargs for all controllers, e.g. {"push_force": 30}')
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        env_kwargs = json.loads(args.env_kwargs)
+        if not isinstance(env_kwargs, dict):
+            raise ConfigError(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r}")
+        learned = [load_controller(n, s) for n, s in (("policy", args.policy), ("scratch", args.scratch_policy)) if s]
+        env_id = resolve_env_id(args.env) if args.env else None
+        ids = {c.env_id for c in learned} | ({env_id} if env_id else set())
+        if not ids:
+            raise ConfigError("give --env (baseline only) or --policy")
+        if len(ids) > 1:
+            raise ConfigError(f"the environment ids disagree: {sorted(ids)}")
+    except (ConfigError, json.JSONDecodeError) as exc:
+        parser.error(str(exc))
+    (env_id,) = ids
+    base_kwargs = {k: v for k, v in (learned[0].env_kwargs if learned else {}).items() if k != "residual"}
+    controllers = [baseline_for(env_id, base_kwargs), *learned]
+    results = evaluate(controllers, args.episodes, args.seed, env_kwargs, progress=not args.no_progress)
+    title = f"{env_id}" + (f" {env_kwargs}" if env_kwargs else "")
+    paths = write_outputs(results, args.out, title)
+    print(paths["markdown"].read_text())
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    if args.rerun:
+        from tulip_gym.viz.rerun_log import record_episode
+
+        main_c = controllers[-1] if not args.scratch_policy else controllers[1]
+        env = gym.make(env_id, **{**main_c.env_kwargs, **env_kwargs})
+        try:
+            record_episode(env, main_c.policy, args.rerun, seed=args.seed)
+        finally:
+            env.close()
+        print(f"recorded {main_c.name} (seed {args.seed}) to {args.rerun}: rerun {args.rerun}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,179 @@
+"""Run an exported policy: ONNX + JSON, onnxruntime and numpy only (no torch, no SB3).
+
+``eval/export.py`` writes a folder with
+
+* ``policy.onnx``: ``obs [batch, obs_dim] float32 -> action [batch, 12] float32``; inside the
+  graph the observation is normalized with the training statistics,
+  ``clip((obs - mean) / sqrt(var + eps), -clip_obs, clip_obs)``, the deterministic action (the
+  Gaussian's mean) is computed and clipped to [-1, 1];
+* ``policy.json``: env id and version, observation layout, action scale, joint order,
+  control rate, residual or absolute, env kwargs (see :class:`PolicySpec`).
+
+In residual mode the environment adds the action to its scripted baseline, so running the
+policy in the environment it was trained on includes the baseline::
+
+    policy = OnnxPolicy.load("out/export")
+    env = policy.make_env()
+    result = run_episode(env, policy, seed=0)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["PolicySpec", "OnnxPolicy", "EpisodeResult", "run_episode", "SPEC_FILE", "ONNX_FILE"]
+
+SPEC_FILE = "policy.json"
+ONNX_FILE = "policy.onnx"
+SPEC_FORMAT = 1
+
+#: Maps one observation to one action (float arrays); ``None`` stands for the env's baseline.
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclasses.dataclass(frozen=True)
+class PolicySpec:
+    """What a runtime needs besides the network (the contents of ``policy.json``)."""
+
+    env_id: str
+    env_version: int
+    observation_layout: list[tuple[str, int]]
+    action_scale: list[float]
+    joint_order: list[str]
+    control_rate_hz: float
+    residual: bool
+    env_kwargs: dict[str, Any]
+    onnx_file: str = ONNX_FILE
+    input_name: str = "obs"
+    output_name: str = "action"
+    format: int = SPEC_FORMAT
+    extra: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def obs_dim(self) -> int:
+        return sum(n for _, n in self.observation_layout)
+
+    @property
+    def action_dim(self) -> int:
+        return len(self.joint_order)
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), indent=2)
+
+    @classmethod
+    def from_json(cls, text: str) -> PolicySpec:
+        data = json.loads(text)
+        if data.get("format") != SPEC_FORMAT:
+            raise ValueError(f"policy.json format {data.get('format')!r} is not {SPEC_FORMAT}")
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"policy.json has unknown keys {unknown}")
+        data["observation_layout"] = [(str(k), int(n)) for k, n in data["observation_layout"]]
+        return cls(**data)
+
+
+class OnnxPolicy:
+    """An exported policy: ``policy(obs) -> action`` for one observation or a batch."""
+
+    def __init__(self, onnx_path: str | Path, spec: PolicySpec) -> None:
+        import onnxruntime as ort
+
+        self.spec = spec
+        self.path = Path(onnx_path)
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = 1  # a 64x256x256 MLP: threads cost more than they give
+        self._session = ort.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
+
+    @classmethod
+    def load(cls, directory: str | Path) -> OnnxPolicy:
+        """Load ``policy.onnx`` + ``policy.json`` from an export folder (or the .onnx path)."""
+        directory = Path(directory)
+        if directory.suffix == ".onnx":
+            directory = directory.parent
+        spec_path = directory / SPEC_FILE
+        if not spec_path.is_file():
+            raise FileNotFoundError(f"no {SPEC_FILE} in {directory} (write it with eval/export.py)")
+        spec = PolicySpec.from_json(spec_path.read_text())
+        return cls(directory / spec.onnx_file, spec)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic action(s) in [-1, 1]; ``obs`` is ``(obs_dim,)`` or ``(batch, obs_dim)``."""
+        x = np.asarray(obs, dtype=np.float32)
+        single = x.ndim == 1
+        batch = x[None] if single else x
+        if batch.ndim != 2 or batch.shape[1] != self.spec.obs_dim:
+            raise ValueError(
+                f"observation must have shape ({self.spec.obs_dim},) or (batch, {self.spec.obs_dim}) "
+                f"for {self.spec.env_id}, got {x.shape}"
+            )
+        (action,) = self._session.run([self.spec.output_name], {self.spec.input_name: batch})
+        return action[0] if single else action
+
+    def make_env(self, **overrides: Any):
+        """The environment the policy was trained on (its env kwargs, optionally overridden)."""
+        import gymnasium as gym
+
+        import tulip_gym  # noqa: F401  (registers the environments)
+
+        env = gym.make(self.spec.env_id, **{**self.spec.env_kwargs, **overrides})
+        self.check_env(env)
+        return env
+
+    def check_env(self, env: Any) -> None:
+        """Raise if ``env`` does not match the policy (observation layout, residual mode)."""
+        base = env.unwrapped
+        layout = [(k, int(n)) for k, n in base.observation_layout]
+        if layout != self.spec.observation_layout:
+            raise ValueError(
+                f"observation layout of the env {layout} differs from the policy's "
+                f"{self.spec.observation_layout}"
+            )
+        if bool(base.residual) != self.spec.residual:
+            raise ValueError(
+                f"policy was trained with residual={self.spec.residual}, env has residual={base.residual}"
+            )
+
+
+@dataclasses.dataclass
+class EpisodeResult:
+    """One episode: seed, return, length, the env's episode metrics and summed reward terms."""
+
+    seed: int
+    episode_return: float
+    length: int
+    terminated: bool
+    metrics: dict[str, float]
+    reward_terms: dict[str, float]
+
+
+def run_episode(env: Any, policy: Policy | None, seed: int, max_steps: int | None = None,
+                on_step: Callable[[Any, np.ndarray, float, dict[str, Any]], None] | None = None) -> EpisodeResult:
+    """Run one episode from ``env.reset(seed=seed)``; ``policy=None`` runs the baseline alone.
+
+    The baseline action is ``env.unwrapped.baseline_action()`` (zero in residual mode).
+    ``on_step(env, action, reward, info)`` is called after every step (recorders use it).
+    """
+    obs, _ = env.reset(seed=seed)
+    total, steps, terminated, truncated = 0.0, 0, False, False
+    terms: dict[str, float] = {}
+    while not (terminated or truncated):
+        action = env.unwrapped.baseline_action() if policy is None else np.asarray(policy(obs))
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += float(reward)
+        steps += 1
+        for key, value in info.items():
+            if key.startswith("reward_"):
+                terms[key[7:]] = terms.get(key[7:], 0.0) + float(value)
+        if on_step is not None:
+            on_step(env, action, float(reward), info)
+        if max_steps is not None and steps >= max_steps:
+            break
+    metrics = {k: float(v) for k, v in env.unwrapped.episode_metrics().items()}
+    return EpisodeResult(seed, total, steps, bool(terminated), metrics, terms)
