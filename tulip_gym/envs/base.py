@@ -125,8 +125,9 @@ class TulipEnv(MujocoEnv):
         return PidGains.stand()
 
     def _initial_qpos(self) -> np.ndarray:
-        """The 14 joint angles of the start pose (thesis order). Default: standing straight."""
-        return np.zeros(N_JOINTS)
+        """The 14 joint angles of the start pose (thesis order). Default: ``stand_pose``,
+        straight legs splayed so the passive ankles rest with flat soles."""
+        return np.array([P.STAND_POSE.value[n] for n in P.JOINT_NAMES])
 
     def _initial_root_quat(self) -> np.ndarray:
         return np.array([1.0, 0.0, 0.0, 0.0])

@@ -1,7 +1,8 @@
 """TulipStand-v0: hold the standing pose, optionally against random pushes.
 
-The baseline is the standing posture held by the PID servos (all joints at zero, the
-passive ankles free on their springs); a zero action keeps it. Reward per step:
+The baseline is the standing posture ``stand_pose`` held by the PID servos (straight legs
+abducted 7 deg so the passive ankles rest at their spring's rest angle with flat soles, arms
+down); a zero action keeps it. Reward per step:
 
 * ``alive``    +w_alive while not fallen
 * ``height``   w_height * tolerance(torso height, [0.95 h0, inf), margin ``height_margin``)
