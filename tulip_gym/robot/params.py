@@ -264,6 +264,17 @@ FALL_HEIGHT = _q("fall_height", 0.30, "m", "assumption: torso COM below half its
                  "height (0.62 m) counts as a fall for the upright tasks")
 FALL_TILT = _q("fall_tilt", 60 * DEG, "rad", "assumption: torso axis tilted more than this "
                "from vertical counts as a fall for the upright tasks")
+STAND_POSE = _q(
+    "stand_pose",
+    {**{j: 0.0 for j in JOINT_NAMES},
+     **{f"{s}_hip_x": -ANKLE_SPRING_REST.value for s in SIDES},
+     **{f"{s}_ankle_x": ANKLE_SPRING_REST.value for s in SIDES}},
+    "rad",
+    "derived: straight legs abducted by -phi_N0 = 7 deg, so the passive ankles rest at their "
+    "spring's rest angle with both soles flat (the compass walker's splayed stance, ch. 4); "
+    "with hip_x = 0 the springs roll the feet onto their outer edges",
+    "standing pose of TulipStand/TulipWalk; all other joints 0 (arms down)",
+)
 CONTROL_DT = _q("control_dt", 0.02, "s", "assumption: 50 Hz policy/setpoint rate; the PID "
                 "itself runs natively at every physics step")
 
