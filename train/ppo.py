@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import functools
 import inspect
 import json
 import pickle
@@ -294,8 +295,15 @@ def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any]
     if n_envs < 1:
         raise ConfigError(f"n_envs must be >= 1, got {n_envs}")
     kwargs = {"start_method": "forkserver"} if vec_env == "subproc" else None
-    return sb3_make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs,
-                            vec_env_cls=classes[vec_env], vec_env_kwargs=kwargs)
+    return sb3_make_vec_env(functools.partial(_make_registered, env_id), n_envs=n_envs, seed=seed,
+                            env_kwargs=env_kwargs, vec_env_cls=classes[vec_env], vec_env_kwargs=kwargs)
+
+
+def _make_registered(env_id: str, **kwargs: Any) -> gym.Env:
+    """``gymnasium.make`` after registering the Tulip envs (subprocess workers start bare)."""
+    import tulip_gym  # noqa: F401
+
+    return gym.make(env_id, **kwargs)
 
 
 def _check_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> None:
@@ -600,7 +608,7 @@ def _training_env(env_id: str, cfg: dict[str, Any], seed: int, vec_env: str, nor
         venv = VecNormalize.load(str(normalizer), venv)
         venv.training = True
     elif norm is not None:
-        venv = VecNormalize(venv, gamma=float(cfg.get("gamma", 0.99)), **norm)
+        venv = VecNormalize(venv, **{"gamma": float(cfg.get("gamma", 0.99)), **norm})
     return venv
 
 
