@@ -1,0 +1,93 @@
+"""eval/evaluate.py: baseline vs learned policies on the same seeds; table, CSV, plots."""
+
+from __future__ import annotations
+
+import csv
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from ppo_helpers import trained_run
+
+import tulip_gym
+from eval import evaluate, export
+from tulip_gym.policy import run_episode
+
+
+def _read_csv(path):
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("env_id", tulip_gym.ENV_IDS)
+def test_baseline_only_evaluation(env_id: str, tmp_path) -> None:
+    out = tmp_path / "ev"
+    assert evaluate.main(["--env", env_id.rsplit("-v", 1)[0], "--episodes", "2", "--out", str(out),
+                          "--no-progress"]) == 0
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    metric_keys = list(env.unwrapped.episode_metrics())
+    env.close()
+    episodes = _read_csv(out / "episodes.csv")
+    assert [r["controller"] for r in episodes] == ["baseline", "baseline"]
+    assert [int(r["seed"]) for r in episodes] == [0, 1]
+    assert set(metric_keys) <= set(episodes[0])  # every metric the env reports is tabulated
+    summary = {(r["controller"], r["metric"]): r for r in _read_csv(out / "summary.csv")}
+    for key in ["return", "length", *metric_keys]:
+        values = [float(r[key]) for r in episodes]
+        assert float(summary["baseline", key]["mean"]) == pytest.approx(np.mean(values))
+        assert float(summary["baseline", key]["std"]) == pytest.approx(np.std(values))
+    table = (out / "metrics.md").read_text()
+    assert all(f"| {k} |" in table for k in metric_keys) and "baseline" in table
+    for png in ("metrics_box.png", "metrics_bar.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_baseline_is_the_zero_residual_action() -> None:
+    env_id = tulip_gym.ENV_IDS[0]
+    env = gym.make(env_id, push_force=15.0) if env_id == "TulipStand-v0" else gym.make(env_id)
+    a = run_episode(env, None, seed=3)
+    b = run_episode(env, lambda obs: np.zeros(env.action_space.shape, dtype=np.float32), seed=3)
+    env.close()
+    assert a.episode_return == b.episode_return and a.metrics == b.metrics and a.length == b.length
+
+
+@pytest.mark.parametrize("env_id", tulip_gym.ENV_IDS)
+def test_policy_and_scratch_evaluated_on_the_same_seeds(env_id: str, tmp_path_factory, tmp_path) -> None:
+    run = trained_run(env_id, tmp_path_factory)
+    onnx_dir = tmp_path / "export"
+    export.main([str(run), "--out", str(onnx_dir)])
+    out = tmp_path / "ev"
+    assert evaluate.main(["--policy", str(run), "--scratch-policy", str(onnx_dir / "policy.onnx"),
+                          "--episodes", "2", "--seed", "7", "--out", str(out), "--no-progress"]) == 0
+    rows = _read_csv(out / "episodes.csv")
+    by = {c: [r for r in rows if r["controller"] == c] for c in ("baseline", "policy", "scratch")}
+    assert all([int(r["seed"]) for r in v] == [7, 8] for v in by.values())
+    # the same policy through SB3 and through ONNX: the same episodes
+    for p, s in zip(by["policy"], by["scratch"]):
+        assert int(p["length"]) == int(s["length"])
+        assert float(p["return"]) == pytest.approx(float(s["return"]), rel=1e-4)
+    table = (out / "metrics.md").read_text()
+    assert "| baseline | policy | scratch |" in table
+
+
+def test_env_kwargs_reach_every_controller(tmp_path) -> None:
+    if "TulipStand-v0" not in tulip_gym.ENV_IDS:
+        pytest.skip("needs TulipStand-v0")
+    out = tmp_path / "ev"
+    evaluate.main(["--env", "TulipStand", "--episodes", "1", "--out", str(out), "--no-progress",
+                   "--env-kwargs", '{"push_force": 25, "push_interval": [0.2, 0.3]}'])
+    (row,) = _read_csv(out / "episodes.csv")
+    assert float(row["pushes"]) >= 1
+
+
+@pytest.mark.parametrize("argv, culprit", [
+    (["--env", "TulipNope"], "TulipNope"),
+    (["--env", "TulipStand", "--env-kwargs", "[1, 2]"], "JSON object"),
+    ([], "--env"),
+])
+def test_bad_arguments_fail_clearly(argv, culprit, tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        evaluate.main([*argv, "--out", str(tmp_path / "ev")])
+    assert culprit in capsys.readouterr().err
+    assert not (tmp_path / "ev").exists()

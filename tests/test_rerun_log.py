@@ -1,0 +1,125 @@
+"""tulip_gym.viz.rerun_log: an episode recording holds every entity it promises (read back)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+import rerun as rr
+from ppo_helpers import trained_run
+
+import tulip_gym
+from eval import evaluate
+from tulip_gym.robot import params as P
+from tulip_gym.viz.rerun_log import convex_hull_2d, floor_contacts, record_episode
+
+STEPS = 25
+
+
+def _entities(path) -> dict[str, str]:
+    """entity path -> its summary line, read back from the .rrd file."""
+    store = rr.chunk.RrdReader(path).store()
+    out: dict[str, str] = {}
+    for line in store.summary().splitlines():
+        entity = line.split()[0]
+        out[entity] = out.get(entity, "") + line
+    return out
+
+
+def _expected_geoms(model: mujoco.MjModel) -> set[str]:
+    out = set()
+    for g in range(model.ngeom):
+        b = model.geom_bodyid[g]
+        if b == 0:
+            continue
+        kind = "collision" if model.geom_group[g] == 3 else "visual"
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+        out.add(f"/world/bodies/{model.body(b).name}/{kind}/{name}")
+    return out
+
+
+@pytest.mark.parametrize("env_id", tulip_gym.ENV_IDS)
+def test_recording_has_all_entities(env_id: str, tmp_path) -> None:
+    env = gym.make(env_id)
+    path = tmp_path / "ep.rrd"
+    result = record_episode(env, None, path, seed=0, max_steps=STEPS)
+    info_terms = set(result.reward_terms)
+    model = env.unwrapped.model
+    env.close()
+    ents = _entities(path)
+    assert _expected_geoms(model) <= set(ents)
+    for b in range(1, model.nbody):
+        if np.any(model.geom_bodyid == b):
+            line = ents[f"/world/bodies/{model.body(b).name}"]
+            assert "Transform3D" in line and f"rows={result.length}" in line
+    for name in ("com", "com_ground", "cop", "support_polygon", "contacts"):
+        assert f"/world/{name}" in ents, name
+    for joint in P.JOINT_NAMES:
+        assert f"rows={result.length}" in ents[f"/plots/joints/{joint}/angle"]
+    for joint in P.DRIVEN_JOINTS:
+        assert f"/plots/joints/{joint}/setpoint" in ents and f"/plots/torques/{joint}" in ents
+    assert {f"/plots/rewards/{t}" for t in info_terms | {"total"}} <= set(ents)
+    reader = rr.chunk.RrdReader(path)
+    assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
+
+
+class _WithZmp(gym.Wrapper):
+    """Gives an env the optional ``zmp_state()`` protocol (as the walking env will)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        env.unwrapped.zmp_state = self.zmp_state  # the recorder looks on env.unwrapped
+
+    def zmp_state(self) -> dict[str, np.ndarray]:
+        com = self.env.unwrapped.robot.com(self.env.unwrapped.data)
+        return {"zmp": com[:2], "zmp_reference": com[:2] + 0.01}
+
+
+def test_zmp_protocol_is_recorded(tmp_path) -> None:
+    env = _WithZmp(gym.make(tulip_gym.ENV_IDS[0]))
+    path = tmp_path / "zmp.rrd"
+    record_episode(env, None, path, seed=0, max_steps=5)
+    env.close()
+    ents = _entities(path)
+    assert "/world/zmp" in ents and "/world/zmp_reference" in ents
+
+
+def test_contact_forces_carry_the_weight() -> None:
+    """Standing still, the floor's contact forces on the robot add up to its weight."""
+    env = gym.make(tulip_gym.ENV_IDS[0])
+    env.reset(seed=0)
+    base = env.unwrapped
+    if env.spec.id != "TulipStand-v0":
+        pytest.skip("needs a standing start")
+    for _ in range(50):
+        env.step(base.baseline_action())
+    pos, force = floor_contacts(base.model, base.data, base.robot.floor_geom)
+    weight = float(base.model.body_subtreemass[base.robot.torso_id] * -base.model.opt.gravity[2])
+    env.close()
+    assert len(pos) >= 3
+    assert force[:, 2].sum() == pytest.approx(weight, rel=0.05)
+    assert abs(force[:, :2].sum(0)).max() < 0.05 * weight
+
+
+def test_convex_hull_contains_all_points_and_is_minimal() -> None:
+    rng = np.random.default_rng(1)
+    pts = rng.normal(size=(60, 2))
+    hull = convex_hull_2d(pts)
+    edges = np.roll(hull, -1, axis=0) - hull
+    for p in pts:  # every point left of (or on) every counter-clockwise edge
+        rel = p - hull
+        assert np.all(edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0] >= -1e-12)
+    assert all(any(np.allclose(h, p) for p in pts) for h in hull)
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5], [0.5, 0]])
+    assert len(convex_hull_2d(square)) == 4
+
+
+def test_evaluate_writes_a_recording_of_the_policy(tmp_path_factory, tmp_path) -> None:
+    env_id = tulip_gym.ENV_IDS[0]
+    run = trained_run(env_id, tmp_path_factory)
+    rrd = tmp_path / "policy.rrd"
+    assert evaluate.main(["--policy", str(run), "--episodes", "1", "--out", str(tmp_path / "ev"),
+                          "--rerun", str(rrd), "--no-progress"]) == 0
+    ents = _entities(rrd)
+    assert "/world/bodies/torso" in ents and "/plots/rewards/total" in ents
