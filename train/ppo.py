@@ -638,13 +638,21 @@ def _learn(model: Any, run: RunArtifacts, cfg: dict[str, Any], env_id: str, args
               f"continue with: python train/ppo.py --resume {run.root}")
         return INTERRUPTED_EXIT_CODE
     finally:
-        model.get_env().close()
+        _close_quietly(model.get_env())
     model.save(run.model)
     vn = model.get_vec_normalize_env()
     if vn is not None:
         vn.save(str(run.vecnormalize))
     print(f"done: {model.num_timesteps} steps; final model {run.model}")
     return 0
+
+
+def _close_quietly(venv: Any) -> None:
+    """Close the envs; subprocess workers may already be gone after Ctrl-C (SIGINT hits them too)."""
+    try:
+        venv.close()
+    except (EOFError, BrokenPipeError, ConnectionResetError) as exc:
+        print(f"(vec env workers already stopped: {type(exc).__name__})")
 
 
 _RESUME_FIXED = ("env", "from_scratch", "run_dir", "param", "seed")

@@ -153,6 +153,20 @@ def _log_geoms(rec: Any, model: mujoco.MjModel) -> list[tuple[int, str]]:
     return sorted(bodies.items())
 
 
+def _zmp_state(base: Any) -> dict[str, Any]:
+    """The env's :class:`ZmpProvider` state; failing that, TulipWalk's ``zmp_world()``
+    (``(zmp_xy, normal force, margin)``, NaN when unloaded) gives the ZMP; else nothing."""
+    if isinstance(base, ZmpProvider):
+        return dict(base.zmp_state() or {})
+    zmp_world = getattr(base, "zmp_world", None)
+    if callable(zmp_world):
+        out = zmp_world()
+        zmp = np.asarray(out[0] if isinstance(out, tuple) else out, dtype=float)
+        if zmp.size in (2, 3) and np.all(np.isfinite(zmp)):
+            return {"zmp": zmp}
+    return {}
+
+
 def _as_points(x: Any) -> np.ndarray:
     """(N, 2) or (N, 3) -> (N, 3) on the floor when 2D."""
     a = np.asarray(x, dtype=float)
@@ -181,7 +195,6 @@ def record_episode(env: Any, policy: Policy | None, path: str | Path, seed: int 
     rec.save(path, default_blueprint=blueprint())
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     bodies = _log_geoms(rec, model)
-    zmp_state = getattr(base, "zmp_state", None)
     series: dict[str, list[float]] = {}
     steps: list[int] = []
     times: list[float] = []
@@ -202,8 +215,7 @@ def record_episode(env: Any, policy: Policy | None, path: str | Path, seed: int 
         rec.log("world/com_ground", rr.Points3D([[com[0], com[1], 0.0]], radii=0.008, colors=[[255, 200, 0]]))
         pos, force = floor_contacts(model, data, robot.floor_geom)
         rec.log("world/contacts", rr.Arrows3D(origins=pos, vectors=force * force_scale, colors=[[220, 40, 40]]))
-        state = zmp_state() if callable(zmp_state) else None
-        state = state or {}
+        state = _zmp_state(base)
         fz = force[:, 2]
         cop = state.get("cop")
         if cop is None and fz.sum() > 0:
