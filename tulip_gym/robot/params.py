@@ -278,6 +278,100 @@ STAND_POSE = _q(
 CONTROL_DT = _q("control_dt", 0.02, "s", "assumption: 50 Hz policy/setpoint rate; the PID "
                 "itself runs natively at every physics step")
 
+# ---- Getting up (ch. 3, app. D, E.6, F) ----
+GETUP_PRONE_POSE = _q(
+    "getup_prone_pose",
+    {"ankle_y": 30 * DEG, "knee": 20 * DEG, "hip_y": 0.0, "hip_x": 0.0, "hip_z": 0.0,
+     "shoulder": 5 * DEG},
+    "rad",
+    "assumption: ch. 3 starts 'prone, face-down' without angles; toes pointed and knees "
+    "slightly bent so the robot rests on torso, knee caps and arm tips with the soles clear",
+    "root pitched +90 deg about y (torso front down, head forward); passive ankles at 0",
+)
+GETUP_POSTURES = _q(
+    "getup_postures",
+    (
+        {"ankle_y": -60 * DEG, "knee": 45 * DEG, "hip_y": 0.0, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 10 * DEG},
+        {"ankle_y": -60 * DEG, "knee": 45 * DEG, "hip_y": 0.0, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 180 * DEG},
+        {"ankle_y": -68 * DEG, "knee": 87 * DEG, "hip_y": -139 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 244 * DEG},
+        {"ankle_y": -55 * DEG, "knee": 39 * DEG, "hip_y": -148 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 302 * DEG},
+        {"ankle_y": -68 * DEG, "knee": 153 * DEG, "hip_y": -158 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 379 * DEG},
+        {"ankle_y": -68 * DEG, "knee": 153 * DEG, "hip_y": -154 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 268 * DEG},
+        {"ankle_y": 0.0, "knee": 0.0, "hip_y": 0.0, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 360 * DEG},
+    ),
+    "rad",
+    "states 0-1 (i, ii) and 6 (vii) as app. E.6 / table 3.2; states 2-5 ADAPTED (see "
+    "docs/getup.md): the thesis' iii (-60, 70, -20, 200) and iv (-60, 150, -150, 260) stall "
+    "or somersault the robot over its head in this model (the 1.15 Nm shoulders cannot hold "
+    "the chest); found with a cross-entropy search over angles and durations, rounded and "
+    "kept 2 deg inside the joint ranges",
+    "thesis states 5-6 (lean, lift a leg) start a gait and are left out: the task ends standing",
+)
+GETUP_EPSILON = _q("getup_epsilon", 0.03, "rad", "app. E.6 (epsilon = 0.03, compared in deg)",
+                   "transition when sum |posture - q| over the 12 driven joints < epsilon")
+GETUP_DURATION = _q("getup_duration", 2.0, "s", "app. F (deltaT = 2)",
+                    "duration of every move between postures")
+GETUP_FIRST_DURATION = _q("getup_first_duration", 2.0, "s", "assumption: app. F starts with a "
+                          "4 s move after 1 s; 2 s like the other moves keeps the 20 s budget")
+GETUP_ZETA = _q("getup_zeta", 0.7, "-", "§3.2 (damping ratio 0.7 for all joints)")
+GETUP_JOINT_INERTIA = _q(
+    "getup_joint_inertia",
+    {"ankle_y": 0.5, "knee": 0.3, "hip_y": 0.3, "hip_x": 0.3, "hip_z": 0.05, "shoulder": 0.02},
+    "kg m^2",
+    "assumption: inertia each joint moves while the robot's weight rests on the limbs (ankle: "
+    "the whole robot about the ankle, knee/hip: the upper body), rounded; the bare distal-link "
+    "inertias of the model (0.017, 0.055, 0.27, 0.27, 0.010, 0.0076) gave gains so soft that "
+    "the squat sagged onto the knee end-stop",
+)
+GETUP_INTEGRAL_RATIO = _q("getup_integral_ratio", 0.1, "-", "assumption: ki = r w kp; the "
+                          "thesis' PID has an I part (E.4) but no values; a slow integral "
+                          "removes the gravity offset so the epsilon criterion can be met")
+GETUP_BANDWIDTH = _q(
+    "getup_bandwidth",
+    tuple({"ankle_y": 15.0, "knee": 15.0, "hip_y": 15.0, "hip_x": 15.0, "hip_z": 15.0,
+           "shoulder": 15.0} for _ in range(7)),
+    "rad/s",
+    "assumption: §3.2 asks for 'a low bandwidth', value not printed; closed-loop natural "
+    "frequency (2.4 Hz) per state and joint kind",
+)
+GETUP_STATE_DURATION = _q("getup_state_duration", (2.0, 2.0, 1.4, 1.45, 2.3, 2.5, 3.5), "s",
+                          "adaptation: app. F moves every joint in deltaT = 2 s; here the "
+                          "move into each state has its own duration (found with the postures)",
+                          "the tuck-and-rock (states 2-5) is dynamic: 1.5x slower moves fail "
+                          "in 6 of 10 seeds; 2 s for the squat-to-stand made the knees saturate")
+GETUP_IMPULSE_STATE = _q("getup_impulse_state", 4, "-", "§3.1-3.2: the shoulders give an "
+                         "impulse between postures iv and vi; here on leaving the tuck (state 4) "
+                         "for the rock back onto the feet (state 5)")
+GETUP_IMPULSE_DURATION = _q("getup_impulse_duration", 0.3, "s", "assumption: the shoulders' "
+                            "move on that transition is this short, so their servos saturate")
+GETUP_TIMEOUT = _q("getup_timeout", 0.0, "s", "adaptation: app. F has no time-out; here a "
+                   "state also ends this long after its profile ended",
+                   "with arms on the floor and knees against end-stops the summed error never "
+                   "falls below epsilon = 0.03 rad, so the routine would stall in posture iii")
+GETUP_STAND_HEIGHT = _q("getup_stand_height", 0.62, "m", "derived: torso COM height standing "
+                        "straight on the floor in the generated model; a test checks it")
+GETUP_HEIGHT_FRACTION = _q("getup_height_fraction", 0.9, "-", "assumption (task): standing "
+                           "needs the torso at >= 90 % of its standing height")
+GETUP_MAX_TILT = _q("getup_max_tilt", 15 * DEG, "rad", "assumption (task): torso axis within "
+                    "15 deg of vertical counts as upright")
+GETUP_MAX_SOLE_TILT = _q("getup_max_sole_tilt", 10 * DEG, "rad", "assumption (task): a sole "
+                         "is flat when its normal is within 10 deg of vertical")
+GETUP_MIN_SOLE_FORCE = _q("getup_min_sole_force", 5.0, "N", "assumption (task): a sole is on "
+                          "the ground when its touch sensor reads >= 5 N (4 % of the weight)")
+GETUP_HOLD_TIME = _q("getup_hold_time", 2.0, "s", "assumption (task): standing must hold 2 s")
+GETUP_EPISODE_TIME = _q("getup_episode_time", 20.0, "s", "assumption (task): get up within "
+                        "20 s simulated (thesis table 3.1: 12 s)")
+
+
+# ---- Walking (ch. 4) ----
+GAIT_TABLE_SPEED = _q("gait_table_speed", 0.694, "m/s", "ch. 4 table I (2.5 km/h; §IV-B "
+                      "prints 0.68 m/s)")
+GAIT_TABLE_STEP_TIME = _q("gait_table_step_time", 0.5, "s", "ch. 4 table I (t_step)")
+GAIT_SPLAY = _q("gait_splay", 10 * DEG, "rad", "ch. 4 table I (phi_s)",
+                "leg splay of the compass-walker design, eq. 11")
+GAIT_TABLE_MOMENT = _q("gait_table_moment", (1.115, -13.95), "N m", "ch. 4 §IV-B (eq. 14: a, b)")
+GAIT_TABLE_DY = _q("gait_table_dy", 0.06, "m", "ch. 4 table I (dy: swing foot at com_y + dy)")
+
 
 def render_markdown() -> str:
     """Render the table as markdown (``docs/parameters.md``)."""

@@ -1,0 +1,192 @@
+"""TulipGetUp-v0: get up from lying face down, on top of the scripted routine of ch. 3.
+
+The episode starts prone (``params.GETUP_PRONE_POSE``, root pitched +90 deg about y) and lasts
+``GETUP_EPISODE_TIME`` = 20 s (1000 control steps at 50 Hz). The scripted routine
+(:class:`~tulip_gym.control.getup.GetUpRoutine`) runs every control step and sets the PID
+gains of its state.
+
+Action (12, [-1, 1]):
+
+* ``residual=True`` (default): ``q_set = q_routine + action_scale * a``, ``qd_set`` = the
+  routine's; a zero action reproduces the plain scripted run
+  (:class:`~tulip_gym.control.getup_sim.GetUpSim`) exactly;
+* ``residual=False`` (learning from scratch): the action spans the joint ranges (see
+  :class:`TulipEnv`); the routine still runs, for the observation and the shaping
+  potential, but does not drive the joints.
+
+Observation: the base parts (torso height, gravity in the torso frame, velocities, joints,
+the routine's setpoints as ``reference``, foot forces, last action) plus ``routine_state``
+(one-hot of the posture index), ``routine_progress`` (fraction of the current profile done),
+``routine_error`` (sum |posture - q| [rad]) and ``time_left`` (fraction of the episode).
+
+Reward per step (each term reported as ``info["reward_<name>"]``):
+
+* ``progress``  w_progress * (gamma * Phi(s') - Phi(s)), potential-based shaping (Ng et al.
+  1999) with Phi = (k + exp(-e / e_scale)) / (n_states - 1), k the routine's state and e its
+  summed joint error: rewards advancing through the posture sequence, but its discounted sum
+  telescopes, so it cannot be farmed by going back and forth;
+* ``height``    w_height * tolerance(torso height, [0.9 h_stand, inf), margin 0.3 m);
+* ``upright``   w_upright * tolerance(tilt, [0, max_tilt], margin 60 deg);
+* ``energy``    -w_energy * sum |tau qd| [W];
+* ``residual``  -w_residual * mean(a^2);
+* ``success``   +w_success on the step the standing criterion has held ``hold_time``.
+
+Termination: success only (standing = tilt < 15 deg, torso height >= 90 % of 0.62 m, both soles
+flat and loaded, held 2 s). The base environment's "fallen" test is not used: the robot starts
+on the floor. Time limit: 1000 steps (truncation by Gymnasium's TimeLimit). At the end of an
+episode (success or the last step) ``info`` carries the episode metrics ``success``,
+``time_to_stand`` (NaN if it never stood), ``energy`` and ``peak_torque_ratio``;
+``info["is_success"]`` is in every step's info.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from tulip_gym.control.getup import GetUpCommand, GetUpRoutine, StandCriterion, StandTimer
+from tulip_gym.control.getup_sim import PRONE_ROOT_QUAT, measure, prone_qpos
+from tulip_gym.control.pid import PidGains
+from tulip_gym.envs.base import N_DRIVEN, TulipEnv
+from tulip_gym.envs.rewards import tolerance
+from tulip_gym.robot import params as P
+
+__all__ = ["TulipGetUpEnv"]
+
+
+class TulipGetUpEnv(TulipEnv):
+    """Get up from prone with the scripted routine as baseline and shaping (see module doc)."""
+
+    def __init__(
+        self,
+        *,
+        routine: GetUpRoutine | None = None,
+        criterion: StandCriterion | None = None,
+        gamma: float = 0.99,
+        w_progress: float = 10.0,
+        w_height: float = 0.5,
+        w_upright: float = 0.5,
+        w_energy: float = 0.002,
+        w_residual: float = 0.05,
+        w_success: float = 50.0,
+        error_scale: float = 0.5,
+        episode_time: float = P.GETUP_EPISODE_TIME.value,
+        **kwargs: Any,
+    ) -> None:
+        if not 0 < gamma <= 1:
+            raise ValueError(f"gamma must be in (0, 1], got {gamma}")
+        weights = dict(progress=w_progress, height=w_height, upright=w_upright,
+                       energy=w_energy, residual=w_residual, success=w_success)
+        bad = {k: v for k, v in weights.items() if not (np.isfinite(v) and v >= 0)}
+        if bad:
+            raise ValueError(f"reward weights must be finite and >= 0, got {bad}")
+        if not error_scale > 0 or not episode_time > 0:
+            raise ValueError(f"error_scale and episode_time must be positive, got "
+                             f"{error_scale}, {episode_time}")
+        self.weights = weights
+        self.gamma = float(gamma)
+        self.error_scale = float(error_scale)
+        self.episode_time = float(episode_time)
+        self.routine = routine or GetUpRoutine()
+        self.criterion = criterion or StandCriterion()
+        self.timer = StandTimer(self.criterion)
+        self._cmd: GetUpCommand | None = None
+        self._fresh = False
+        self._phi = 0.0
+        self._success = False
+        super().__init__(**kwargs)
+        self.max_steps = int(round(self.episode_time / self.dt))
+
+    # ------------------------------------------------------------------ task hooks
+    def _default_gains(self) -> PidGains:
+        return self.routine.gains[0]
+
+    def _initial_qpos(self) -> np.ndarray:
+        return prone_qpos()
+
+    def _initial_root_quat(self) -> np.ndarray:
+        return PRONE_ROOT_QUAT.copy()
+
+    def _on_reset(self) -> None:
+        q = self.robot.qpos(self.data)[:N_DRIVEN]
+        self._cmd = self.routine.reset(self.time, q)
+        self._fresh = True
+        self.timer.reset()
+        self._success = False
+        self._phi = self._potential()
+
+    def _reference(self) -> tuple[np.ndarray, np.ndarray]:
+        """The routine's setpoints; at reset the reset command, afterwards one routine step
+        with the measured angles (exactly what :class:`GetUpSim` does)."""
+        if self._fresh:
+            self._fresh = False
+        else:
+            self._cmd = self.routine.step(self.time, self.robot.qpos(self.data)[:N_DRIVEN])
+        assert self._cmd is not None
+        self.servos.set_gains(self._cmd.gains)
+        return self._cmd.q_set.copy(), self._cmd.qd_set.copy()
+
+    def _task_obs(self) -> dict[str, np.ndarray]:
+        onehot = np.zeros(self.routine.n_states)
+        progress, error = 0.0, 0.0
+        if self._cmd is not None:
+            onehot[self._cmd.state] = 1.0
+            progress = self._cmd.progress
+            error = self.routine.error(self.robot.qpos(self.data)[:N_DRIVEN])
+        return {
+            "routine_state": onehot,
+            "routine_progress": np.array([progress]),
+            "routine_error": np.array([error]),
+            "time_left": np.array([max(0.0, 1.0 - self.time / self.episode_time)]),
+        }
+
+    def _potential(self) -> float:
+        """Phi = (k + exp(-e / e_scale)) / (n_states - 1): progress through the postures."""
+        e = self.routine.error(self.robot.qpos(self.data)[:N_DRIVEN])
+        return (self.routine.state + float(np.exp(-e / self.error_scale))) / max(
+            1, self.routine.n_states - 1)
+
+    def _measure_standing(self) -> bool:
+        m = measure(self.robot, self.data)
+        return self.criterion.standing(m.tilt, m.height, m.sole_tilts, m.sole_forces)
+
+    def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
+        # Called once per step, after the physics: update the standing timer here.
+        done_now = self.timer.update(self.time, self._measure_standing()) and not self._success
+        self._success = self._success or done_now
+        w = self.weights
+        phi = self._potential()
+        shaping = self.gamma * phi - self._phi
+        self._phi = phi
+        m = measure(self.robot, self.data)
+        c = self.criterion
+        return {
+            "progress": w["progress"] * shaping,
+            "height": w["height"] * tolerance(m.height, (c.height_fraction * c.stand_height, np.inf),
+                                              margin=0.3),
+            "upright": w["upright"] * tolerance(m.tilt, (0.0, c.max_tilt), margin=np.radians(60)),
+            "energy": -w["energy"] * self.power(),
+            "residual": -w["residual"] * float(np.mean(action**2)),
+            "success": w["success"] * float(done_now),
+        }
+
+    def _terminated(self) -> bool:
+        return self._success
+
+    def _step_info(self) -> dict[str, Any]:
+        info = super()._step_info()
+        assert self._cmd is not None
+        info["is_success"] = self._success
+        info["routine_state"] = self._cmd.state
+        if self._success or self._episode["steps"] >= self.max_steps:
+            info.update(self.episode_metrics())
+        return info
+
+    def _episode_metrics(self) -> dict[str, float]:
+        first = self.timer.first_success
+        return {
+            "success": float(self._success),
+            "time_to_stand": float("nan") if first is None else first - self.criterion.hold_time,
+            "final_state": float(self.routine.state),
+        }
