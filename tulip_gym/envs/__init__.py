@@ -17,3 +17,7 @@ def _register(env_id: str, entry_point: str, max_episode_steps: int, **kwargs) -
 
 # 10 s at the default 50 Hz control rate.
 _register("TulipStand-v0", "tulip_gym.envs.stand:TulipStandEnv", max_episode_steps=500)
+# 20 s (params.GETUP_EPISODE_TIME) at 50 Hz.
+_register("TulipGetUp-v0", "tulip_gym.envs.getup:TulipGetUpEnv", max_episode_steps=1000)
+# 20 s (params.WALK_EPISODE_TIME) at 50 Hz.
+_register("TulipWalk-v0", "tulip_gym.envs.walk:TulipWalkEnv", max_episode_steps=1000)
