@@ -1,0 +1,172 @@
+"""Run the ZMP gait controller alone (TulipWalk-v0, zero residual) over N seeds.
+
+    python eval/walk_baseline.py --episodes 10 --seed 0 --speed 0.4 --out out/walk_baseline
+    python eval/walk_baseline.py --episodes 10 --speed 0.694 --out out/walk_0694
+
+Prints the metrics table (mean ± std over episodes; episode k starts from
+``reset(seed=seed + k)``, reset noise on) and writes into ``--out``:
+
+    metrics.md          the table
+    zmp.png             ZMP reference vs measured ZMP (stance foot, x) over a few steps
+                        (cf. thesis fig. 6)
+    footprints.png      footprints and the COM path seen from above
+    joints.png          joint setpoints vs angles of the left leg
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import gymnasium as gym
+import numpy as np
+
+import tulip_gym.envs  # noqa: F401  (registers the environments)
+from tulip_gym.robot import params as P
+
+__all__ = ["main", "run_episode", "summarize"]
+
+METRICS = ("mean_speed", "distance", "fall", "cost_of_transport", "zmp_margin", "energy",
+           "footsteps", "duration")
+
+
+def run_episode(seed: int, speed: float, duration: float | None = None,
+                record: bool = False) -> tuple[dict[str, float], dict[str, Any]]:
+    """One zero-residual episode; returns its metrics and (if ``record``) a trace."""
+    kwargs: dict[str, Any] = {"command_speed": speed}
+    if duration is not None:
+        kwargs["episode_time"] = duration
+    env = gym.make("TulipWalk-v0", **kwargs)
+    base = env.unwrapped
+    env.reset(seed=seed)
+    trace: dict[str, list] = {k: [] for k in ("t", "zmp_ref", "zmp_meas", "stance", "com",
+                                              "q", "q_set", "feet")}
+    n_max = int(round((duration or P.WALK_EPISODE_TIME.value) / base.dt))
+    zero = np.zeros(env.action_space.shape, dtype=np.float32)
+    for _ in range(n_max):
+        _, _, term, trunc, info = env.step(zero)
+        if record:
+            r, d = base.robot, base.data
+            trace["t"].append(base.time)
+            trace["zmp_ref"].append(info["zmp_ref"])
+            trace["zmp_meas"].append(info["zmp_meas"])
+            trace["stance"].append(info["stance"])
+            trace["com"].append(r.com(d)[:2])
+            trace["q"].append(r.qpos(d)[: len(P.DRIVEN_JOINTS)])
+            trace["q_set"].append(r.setpoints(d)[0])
+            trace["feet"].append({s: (d.xpos[r.foot_body[s]][:2].copy(),
+                                      float(r.sensor(d, f"{s}_foot_touch")[0]))
+                                  for s in P.SIDES})
+        if term or trunc:
+            break
+    metrics = base.episode_metrics()
+    env.close()
+    return metrics, trace
+
+
+def summarize(rows: list[dict[str, float]]) -> str:
+    """Markdown table: metric, mean ± std, min..max over the episodes."""
+    lines = ["| metric | mean ± std | min .. max |", "|---|---|---|"]
+    for k in METRICS:
+        v = np.array([r[k] for r in rows], dtype=float)
+        lines.append(f"| {k} | {np.mean(v):.3f} ± {np.std(v):.3f} | {np.min(v):.3f} .. {np.max(v):.3f} |")
+    return "\n".join(lines)
+
+
+def _plots(trace: dict[str, Any], out: Path, speed: float) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.array(trace["t"])
+    files = []
+    # ZMP reference vs measured, a few steps after the start
+    sel = (t > 2.0) & (t < 2.0 + 6 * P.WALK_STEP_TIME.value)
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    zr = np.array([np.nan if v is None else v for v in trace["zmp_ref"]], dtype=float)
+    zm = np.array([np.nan if v is None else v for v in trace["zmp_meas"]], dtype=float)
+    ax.plot(t[sel], zr[sel], label="ZMP reference (eq. 14, scaled)")
+    ax.plot(t[sel], zm[sel], label="measured ZMP (eq. 8)")
+    for b in (P.HEEL_TO_ANKLE.value * -1, P.FOOT_SIZE.value[0] - P.HEEL_TO_ANKLE.value):
+        ax.axhline(b, color="k", ls=":", lw=0.8)
+    ax.set_xlabel("t [s]"), ax.set_ylabel("zmp_x in the stance foot [m]")
+    ax.set_title(f"Stance-foot ZMP, command {speed} m/s"), ax.legend(loc="upper right")
+    fig.tight_layout(), fig.savefig(out / "zmp.png", dpi=120), plt.close(fig)
+    files.append(out / "zmp.png")
+    # footprints and COM path from above
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    com = np.array(trace["com"])
+    ax.plot(com[:, 0], com[:, 1], "k-", lw=1, label="COM")
+    fl, fw = P.FOOT_SIZE.value
+    back = P.HEEL_TO_ANKLE.value
+    colors = {"left": "tab:blue", "right": "tab:red"}
+    for side in P.SIDES:
+        was = False
+        for feet in trace["feet"]:
+            (x, y), f = feet[side]
+            on = f > P.WALK_TOUCH_FORCE.value
+            if on and not was:
+                ax.add_patch(plt.Rectangle((x - back, y - fw / 2), fl, fw, fill=False,
+                                           ec=colors[side], lw=0.8))
+            was = on
+        ax.plot([], [], color=colors[side], label=f"{side} footprints")
+    ax.set_aspect("equal"), ax.set_xlabel("x [m]"), ax.set_ylabel("y [m]"), ax.legend(loc="best")
+    ax.set_title("Footprints at touchdown and the COM path, seen from above")
+    fig.tight_layout(), fig.savefig(out / "footprints.png", dpi=120), plt.close(fig)
+    files.append(out / "footprints.png")
+    # joint setpoints vs angles (left leg)
+    q, qs = np.degrees(np.array(trace["q"])), np.degrees(np.array(trace["q_set"]))
+    sel = (t > 2.0) & (t < 4.0)
+    fig, axes = plt.subplots(5, 1, figsize=(8, 9), sharex=True)
+    for ax, j in zip(axes, ("hip_z", "hip_x", "hip_y", "knee", "ankle_y")):
+        i = P.DRIVEN_JOINTS.index(f"left_{j}")
+        ax.plot(t[sel], qs[sel, i], "--", label="setpoint")
+        ax.plot(t[sel], q[sel, i], label="angle")
+        ax.set_ylabel(f"left_{j} [deg]")
+    axes[0].legend(loc="upper right"), axes[-1].set_xlabel("t [s]")
+    fig.tight_layout(), fig.savefig(out / "joints.png", dpi=120), plt.close(fig)
+    files.append(out / "joints.png")
+    return files
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--speed", type=float, default=P.WALK_SPEED.value, help="command [m/s]")
+    ap.add_argument("--duration", type=float, default=None, help="episode length [s] (20)")
+    ap.add_argument("--out", type=Path, default=Path("out/walk_baseline"))
+    ap.add_argument("--no-plots", action="store_true")
+    args = ap.parse_args(argv)
+    if args.episodes < 1:
+        ap.error("--episodes must be >= 1")
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows, first_trace = [], None
+    for k in range(args.episodes):
+        m, trace = run_episode(args.seed + k, args.speed, args.duration, record=(k == 0))
+        rows.append(m)
+        first_trace = first_trace or trace
+        print(f"episode {k} (seed {args.seed + k}): speed {m['mean_speed']:.3f} m/s, "
+              f"distance {m['distance']:.2f} m, fall {int(m['fall'])}, "
+              f"CoT {m['cost_of_transport']:.3f}, steps {int(m['footsteps'])}", flush=True)
+    table = summarize(rows)
+    header = (f"TulipWalk-v0 gait controller alone, command {args.speed} m/s, "
+              f"{args.episodes} episodes from seed {args.seed}, falls "
+              f"{int(sum(r['fall'] for r in rows))}/{args.episodes}")
+    print(header)
+    print(table)
+    (args.out / "metrics.md").write_text(header + "\n\n" + table + "\n")
+    files = [] if args.no_plots else _plots(first_trace, args.out, args.speed)
+    for f in files:
+        print(f"wrote {f}")
+    return {"rows": rows, "table": table, "files": files}
+
+
+if __name__ == "__main__":
+    main()

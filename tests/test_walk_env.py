@@ -1,0 +1,117 @@
+"""TulipWalk-v0: API checks, zero residual = the gait controller, rewards, metrics, options."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import tulip_gym.envs  # noqa: F401
+from tulip_gym.control.walk import WalkController, WalkParams
+from tulip_gym.envs.walk import TulipWalkEnv, walk_state
+
+TERMS = ("velocity", "zmp", "margin", "upright", "alive", "energy", "residual")
+
+
+def test_gymnasium_check_env() -> None:
+    env = gym.make("TulipWalk-v0")
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.spec.max_episode_steps == 1000
+    assert env.unwrapped.dt == pytest.approx(0.02)
+
+
+def test_sb3_check_env() -> None:
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    sb3_check_env(TulipWalkEnv(), warn=True)
+
+
+def test_zero_action_reproduces_the_controller() -> None:
+    """A twin controller fed the same sensor state gives exactly the setpoints the env applies
+    with a zero action, step after step; and two zero-action runs are identical."""
+    env = TulipWalkEnv()
+    env.reset(seed=3)
+    twin = WalkController(env.walk_params)
+    twin.set_speed(env.command_speed)
+    twin(walk_state(env.robot, env.data))  # the call the env makes in reset()
+    zero = np.zeros(12, dtype=np.float32)
+    for _ in range(150):
+        expected = twin(walk_state(env.robot, env.data))
+        env.step(zero)
+        q_set, qd_set = env.robot.setpoints(env.data)
+        np.testing.assert_array_equal(q_set, expected.q_set)
+        np.testing.assert_array_equal(qd_set, expected.qd_set)
+    assert twin.steps > 3  # it was walking, not standing
+    other = TulipWalkEnv()
+    other.reset(seed=3)
+    for _ in range(150):
+        other.step(zero)
+    np.testing.assert_array_equal(env.data.qpos, other.data.qpos)
+
+
+def test_rewards_observations_and_metrics() -> None:
+    env = gym.make("TulipWalk-v0")
+    obs, _ = env.reset(seed=0)
+    layout = dict(env.unwrapped.observation_layout)
+    for name, size in (("gait_phase", 2), ("command", 1), ("zmp_ref", 1), ("zmp", 2),
+                       ("stance", 1), ("zmp_margin", 1)):
+        assert layout[name] == size
+    total = 0.0
+    for i in range(200):
+        obs, r, term, trunc, info = env.step(np.zeros(12, dtype=np.float32))
+        assert set(f"reward_{k}" for k in TERMS) <= set(info)
+        assert r == pytest.approx(sum(info[f"reward_{k}"] for k in TERMS))
+        assert not term
+        total += info["reward_velocity"]
+    assert total > 0
+    m = env.unwrapped.episode_metrics()
+    for key in ("distance", "mean_speed", "fall", "cost_of_transport", "zmp_margin", "energy"):
+        assert key in m
+    assert m["distance"] > 0.3  # 4 s of walking
+    assert m["fall"] == 0.0
+    assert m["cost_of_transport"] == pytest.approx(
+        m["energy"] / (env.unwrapped.model.body_subtreemass[env.unwrapped.robot.torso_id] * 9.81
+                       * m["distance"]))
+
+
+def test_episode_end_reports_metrics() -> None:
+    env = TulipWalkEnv(episode_time=1.0)
+    env.reset(seed=0)
+    info = {}
+    for _ in range(50):
+        _, _, term, _, info = env.step(np.zeros(12, dtype=np.float32))
+    assert "episode_metrics" in info and info["episode_metrics"]["duration"] == pytest.approx(1.0)
+
+
+def test_options_and_validation() -> None:
+    env = TulipWalkEnv(command_speed=(0.2, 0.5), push_force=20.0, push_interval=(0.2, 0.3),
+                       residual=False, action_scale=0.1)
+    speeds = set()
+    for seed in range(3):
+        env.reset(seed=seed)
+        speeds.add(round(env.command_speed, 6))
+        assert 0.2 <= env.command_speed <= 0.5
+        for _ in range(30):
+            env.step(env.baseline_action())
+    assert len(speeds) == 3
+    assert env.episode_metrics()  # pushes happened without errors
+    assert env._pushes > 0
+    with pytest.raises(ValueError):
+        TulipWalkEnv(command_speed=-0.1)
+    with pytest.raises(ValueError):
+        TulipWalkEnv(command_speed=(0.5, 0.2))
+    with pytest.raises(ValueError):
+        TulipWalkEnv(push_force=-1.0)
+    with pytest.raises(ValueError):
+        WalkParams(step_time=5.0)
+
+
+def test_residual_changes_setpoints() -> None:
+    env = TulipWalkEnv(action_scale=0.2)
+    env.reset(seed=1)
+    a = np.zeros(12, dtype=np.float32)
+    a[1] = 0.5
+    env.step(a)
+    q_set, _ = env.robot.setpoints(env.data)
+    assert q_set[1] - env._q_ref[1] == pytest.approx(0.1)

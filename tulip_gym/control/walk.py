@@ -1,0 +1,280 @@
+"""The gait controller: a ZMP-tracking, foot-placing walking controller for Tulip.
+
+It reads a small robot state (:class:`WalkState`: time, joint angles, IMU, ankle wrenches,
+foot contact) and returns servo setpoints (:class:`WalkOutput`). It never touches a
+simulator: environments and scripts build the state from their sensors.
+
+Structure (per control step, ``control_dt``):
+
+1. **Estimate** the torso attitude (roll, pitch, yaw from the IMU quaternion), its velocity
+   in the *heading frame* H (torso yaw only, z up; velocimeter, low-pass filtered) and the
+   measured ZMP of the stance foot (eq. 8 from the ankle wrench, :mod:`.zmp`).
+2. **Gait phase**: a step lasts ``step_time``; the swing foot becomes the stance foot at
+   touchdown (foot force above ``touch_force`` after ``min_swing`` of the step) or at the
+   latest at ``max_swing`` of the step.
+3. **Footstep plan** (where the swing foot lands, in H relative to the pelvis):
+
+   * sagittal, Raibert's rule (Raibert 1986, "Legged robots that balance"):
+     ``x = v_cmd T / 2 + k_x (v_x - v_cmd)``, so the designed step length ``v_cmd T``
+     results at the commanded speed and a speed error moves the foot to catch it;
+   * lateral, the thesis' rule "swing foot at com_y + dy" (ch. 4 §IV-A) plus the
+     capture point of a linear inverted pendulum (Pratt et al. 2006, "Capture point"):
+     ``y = s dy + v_y / omega``, ``omega = sqrt(g / z_com)``.
+
+4. **Swing foot trajectory**: cosine blend from lift-off to the target, a sine lift of
+   ``clearance`` (positions in H, so they are level whatever the torso's attitude).
+5. **Stance leg**: the stance ankle moves backwards relative to the pelvis at the command
+   speed (kinematic propulsion), at the walking height; the torso is kept upright by
+   expressing the stance target in the torso frame with the measured attitude (the stance
+   hip then acts on the torso, as in SIMBICON's torso control, Yin et al. 2007).
+6. **Ankle pitch**: the stance ankle is set to keep the foot flat plus a ZMP-tracking
+   correction: the ZMP error ``zmp_ref - zmp_meas`` (ref from eq. 14, scaled to the step and
+   bounded by the foot, :mod:`.gait`) is integrated into an ankle pitch offset.
+7. **Hip roll over the passive ankle**: the lateral foot target of the stance leg is moved
+   towards the pelvis during stance by ``sway`` (the hip roll servo steers the body over the
+   passive spring ankle).
+8. **Leg IK** (:mod:`.ik`) turns the foot targets into joint setpoints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from tulip_gym.control.ik import LegAngles, LegGeometry, leg_fk, leg_ik, side_sign
+from tulip_gym.control.pid import PidGains
+from tulip_gym.control import zmp as Z
+from tulip_gym.control import gait as GD
+from tulip_gym.robot import params as P
+
+__all__ = ["WalkState", "WalkOutput", "WalkParams", "WalkController"]
+
+_LEG = ("hip_z", "hip_x", "hip_y", "knee", "ankle_y")
+
+
+def _other(side: str) -> str:
+    return "right" if side == "left" else "left"
+
+
+@dataclass(frozen=True)
+class WalkState:
+    """What the controller reads. Angles in thesis order (14), IMU in the torso frame."""
+
+    time: float
+    q: np.ndarray
+    qd: np.ndarray
+    torso_quat: np.ndarray
+    gyro: np.ndarray
+    torso_vel: np.ndarray
+    ankle_force: dict[str, np.ndarray]
+    ankle_torque: dict[str, np.ndarray]
+    foot_force: dict[str, float]
+
+    def __post_init__(self) -> None:
+        n = len(P.JOINT_NAMES)
+        for name, size in (("q", n), ("qd", n), ("torso_quat", 4), ("gyro", 3), ("torso_vel", 3)):
+            arr = np.asarray(getattr(self, name), dtype=float)
+            if arr.shape != (size,) or not np.all(np.isfinite(arr)):
+                raise ValueError(f"WalkState.{name} must be a finite vector of {size}, got {arr}")
+            object.__setattr__(self, name, arr)
+        for name in ("ankle_force", "ankle_torque", "foot_force"):
+            if set(getattr(self, name)) != set(P.SIDES):
+                raise ValueError(f"WalkState.{name} must be keyed by {P.SIDES}")
+
+
+@dataclass
+class WalkOutput:
+    """Setpoints of the 12 driven joints (thesis order) and what the controller thinks."""
+
+    q_set: np.ndarray
+    qd_set: np.ndarray
+    gains: PidGains | None
+    stance: str
+    phase: float
+    zmp_ref: float
+    zmp_meas: float
+    foot_targets: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class WalkParams:
+    """Tunable numbers of the controller; defaults come from ``params.py`` (walking section)."""
+
+    speed: float = P.WALK_SPEED.value
+    step_time: float = P.WALK_STEP_TIME.value
+    height: float = P.WALK_HEIGHT.value
+    clearance: float = P.WALK_CLEARANCE.value
+    dy: float = P.WALK_DY.value
+    k_x: float = P.WALK_K_X.value
+    k_y: float = P.WALK_K_Y.value
+    level_roll: float = P.WALK_ATTITUDE_GAIN.value[0]
+    level_pitch: float = P.WALK_ATTITUDE_GAIN.value[1]
+    sway: float = P.WALK_SWAY.value
+    pitch_ref: float = P.WALK_PITCH_REF.value
+    k_zmp: float = P.WALK_K_ZMP.value
+    start_time: float = P.WALK_START_TIME.value
+    min_swing: float = P.WALK_SWING_WINDOW.value[0]
+    max_swing: float = P.WALK_SWING_WINDOW.value[1]
+    touch_force: float = P.WALK_TOUCH_FORCE.value
+    vel_filter: float = P.WALK_VEL_FILTER.value
+    swing_blend: float = P.WALK_SWING_BLEND.value
+    kp: float = P.WALK_GAINS.value[0]
+    kv: float = P.WALK_GAINS.value[1]
+    start_width: float = P.WALK_START_WIDTH.value
+
+    @classmethod
+    def from_table(cls, **overrides: float) -> "WalkParams":
+        """The parameter table's values (``params.py``, walking section) with overrides."""
+        return cls(**overrides)
+
+    def gains(self) -> PidGains:
+        """Servo gains while walking: (kp, kv) on the legs, ``stand_gains`` on the shoulders."""
+        stand = PidGains.stand()
+        legs = np.array([not n.endswith("shoulder") for n in P.DRIVEN_JOINTS])
+        return PidGains(kp=np.where(legs, self.kp, stand.kp), ki=np.where(legs, 0.0, stand.ki),
+                        kv=np.where(legs, self.kv, stand.kv))
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.speed < 1.5:
+            raise ValueError(f"speed command must be in [0, 1.5) m/s, got {self.speed}")
+        if not 0.1 <= self.step_time <= 1.0:
+            raise ValueError(f"step_time must be in [0.1, 1] s, got {self.step_time}")
+        if not 0.2 < self.height < LegGeometry().reach:
+            raise ValueError(f"walking height {self.height} m must be below the leg reach")
+        if not 0 < self.min_swing < 1 <= self.max_swing:
+            raise ValueError("need 0 < min_swing < 1 <= max_swing")
+        if not 0 < self.vel_filter <= 1 or not 0 < self.swing_blend <= 1:
+            raise ValueError("vel_filter and swing_blend must be in (0, 1]")
+
+
+def _quat_to_mat(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _rot_rp(roll: float, pitch: float) -> np.ndarray:
+    """R = Ry(pitch) Rx(roll): torso frame -> heading frame (yaw removed)."""
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    return ry @ rx
+
+
+class WalkController:
+    """Footstep-planning, ZMP-tracking gait controller (see the module docstring)."""
+
+    def __init__(self, params: WalkParams = WalkParams(), geometry: LegGeometry = LegGeometry()) -> None:
+        self.p = params
+        self.geom = geometry
+        self.omega = float(np.sqrt(P.GRAVITY.value / params.height))
+        self._idx = {n: i for i, n in enumerate(P.DRIVEN_JOINTS)}
+        self.reset()
+
+    def set_speed(self, speed: float) -> None:
+        """Change the velocity command (validated like the constructor's)."""
+        self.p = replace(self.p, speed=float(speed))
+
+    def reset(self) -> None:
+        self.stance = "left"
+        self.t_switch = self.p.start_time
+        self.started = False
+        self.v_filt = np.zeros(3)
+        self.lift: dict[str, np.ndarray] = {}
+        self.stance_td = np.zeros(3)
+        self.zmp_int = 0.0
+        self.steps = 0
+
+    # ------------------------------------------------------------------ helpers
+    def _foot_in_heading(self, side: str, q: np.ndarray, r_rp: np.ndarray) -> np.ndarray:
+        ang = LegAngles(*(q[self._idx[f"{side}_{k}"]] for k in _LEG))
+        return r_rp @ (leg_fk(side, ang, self.geom) + self.geom.hip(side))
+
+    def _ik_into(self, out: np.ndarray, side: str, target_h: np.ndarray, r_rp: np.ndarray,
+                 foot_pitch: float) -> None:
+        p = r_rp.T @ target_h - self.geom.hip(side)
+        reach = 0.99 * self.geom.reach
+        n = float(np.linalg.norm(p))
+        if n > reach:  # reported through foot_targets; the leg is straight at most
+            p = p * (reach / n)
+        ang = leg_ik(side, p, foot_pitch=foot_pitch, geom=self.geom)
+        for k, v in ang.as_dict(side).items():
+            out[self._idx[k]] = v
+
+    def standing_pose(self) -> np.ndarray:
+        """The 12 driven setpoints of the start pose (double support at the start width)."""
+        q = np.zeros(len(P.DRIVEN_JOINTS))
+        for side in P.SIDES:
+            self._ik_into(q, side, np.array([0.0, side_sign(side) * self.p.start_width, -self.p.height]),
+                          np.eye(3), 0.0)
+        return q
+
+    # ------------------------------------------------------------------ main
+    def __call__(self, s: WalkState) -> WalkOutput:
+        p = self.p
+        R = _quat_to_mat(s.torso_quat)
+        yaw = np.arctan2(R[1, 0], R[0, 0])
+        cy, sy = np.cos(yaw), np.sin(yaw)
+        r_yaw = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+        r_rp = r_yaw.T @ R
+        pitch = float(np.arctan2(-r_rp[2, 0], np.hypot(r_rp[2, 1], r_rp[2, 2])))
+        roll = float(np.arctan2(r_rp[2, 1], r_rp[2, 2]))
+        v_h = r_yaw.T @ (R @ s.torso_vel)
+        self.v_filt = (1 - p.vel_filter) * self.v_filt + p.vel_filter * v_h
+        # swing leg: measured attitude (targets level in the world); stance leg: the desired
+        # attitude (upright, pitch_ref), so the stance servos drive the torso to it
+        r_meas = _rot_rp(roll, pitch)
+        r_des = _rot_rp(-p.level_roll * roll, p.pitch_ref - p.level_pitch * (pitch - p.pitch_ref))
+        q_set = np.zeros(len(P.DRIVEN_JOINTS))
+        zmp_meas = {side: Z.ankle_zmp(s.ankle_force[side], s.ankle_torque[side])
+                    for side in P.SIDES}
+
+        if s.time < p.start_time:
+            for side in P.SIDES:
+                tgt = np.array([0.0, side_sign(side) * p.start_width, -p.height])
+                self._ik_into(q_set, side, tgt, r_des, -p.pitch_ref)
+            return WalkOutput(q_set, np.zeros_like(q_set), None, "double", 0.0, 0.0,
+                              float(zmp_meas["left"][0]), {})
+
+        swing = _other(self.stance)
+        phase = (s.time - self.t_switch) / p.step_time
+        touched = s.foot_force[swing] > p.touch_force
+        if not self.started or (phase >= p.min_swing and touched) or phase >= p.max_swing:
+            if self.started:
+                self.stance, swing = swing, self.stance
+                self.steps += 1
+            self.started = True
+            self.t_switch = s.time
+            phase = 0.0
+            self.lift = {sd: self._foot_in_heading(sd, s.q, r_meas) for sd in P.SIDES}
+            self.stance_td = self.lift[self.stance].copy()
+            self.zmp_int = 0.0
+        st, sw = self.stance, swing
+        ph = min(phase, 1.0)
+
+        # footstep plan (Raibert sagittal, capture point + dy lateral)
+        v = self.v_filt
+        x_t = p.speed * p.step_time / 2 + p.k_x * (v[0] - p.speed)
+        y_t = side_sign(sw) * p.dy + p.k_y * v[1] / self.omega
+        blend = 0.5 - 0.5 * np.cos(np.pi * min(ph / p.swing_blend, 1.0))
+        l0 = self.lift[sw]
+        swing_t = np.array([l0[0] + (x_t - l0[0]) * blend, l0[1] + (y_t - l0[1]) * blend,
+                            -p.height + p.clearance * np.sin(np.pi * ph)])
+        # stance: ankle moves back at the command speed, sways towards the pelvis
+        elapsed = s.time - self.t_switch
+        stance_t = np.array([self.stance_td[0] - p.speed * elapsed,
+                             self.stance_td[1] * (1 - p.sway * ph), -p.height])
+        # ZMP reference (sagittal, eq. 14 profile scaled to this gait) and its tracking
+        zref = GD.zmp_reference_walk(ph, p.speed, p.step_time)
+        zm = float(zmp_meas[st][0])
+        if s.foot_force[st] > p.touch_force and np.isfinite(zm):
+            self.zmp_int += p.k_zmp * (zref - zm) * P.CONTROL_DT.value
+        self._ik_into(q_set, sw, swing_t, r_meas, -pitch)
+        self._ik_into(q_set, st, stance_t, r_des, -p.pitch_ref)
+        q_set[self._idx[f"{st}_ankle_y"]] += self.zmp_int
+        return WalkOutput(q_set, np.zeros_like(q_set), None, st, float(ph), float(zref), zm,
+                          {st: stance_t, sw: swing_t})

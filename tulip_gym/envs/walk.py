@@ -1,0 +1,255 @@
+"""TulipWalk-v0: walk at a commanded speed on top of the ZMP gait controller.
+
+The baseline is :class:`~tulip_gym.control.walk.WalkController` (ch. 4 gait, footstep plan,
+ZMP tracking); the action is a residual on its setpoints (``q_set = q_ref + action_scale a``,
+zero action = the controller exactly) or, with ``residual=False``, absolute setpoints from
+scratch. The controller reads only what the robot senses (joint angles, IMU, ankle
+force/torque sensors, foot contact), built here from the MuJoCo sensors.
+
+Observation = the base observation + ``gait_phase`` (sin, cos), ``stance`` (+1 left, -1
+right, 0 double), ``command`` (speed [m/s]), ``zmp_ref`` (x, stance foot frame), ``zmp``
+(measured x, y of the stance foot, eq. 8; zeros when unloaded) and ``zmp_margin`` [m].
+
+Reward (each reported as ``info["reward_<name>"]``):
+
+* ``velocity``  w_velocity * tolerance(v_x - command, margin ``velocity_margin``)
+* ``zmp``       w_zmp * tolerance(zmp_x - zmp_ref, margin ``zmp_margin_scale``)
+* ``margin``    w_margin * tolerance(signed distance of the ZMP inside the support polygon,
+  [``zmp_margin_target``, inf), margin ``zmp_margin_scale``)
+* ``upright``   w_upright * tolerance(torso tilt, margin 20 deg)
+* ``alive``     w_alive while not fallen
+* ``energy``    -w_energy * sum |tau qd| [W]
+* ``residual``  -w_residual * mean squared action
+
+A fall terminates. Episode metrics (``info`` at the end and :meth:`episode_metrics`):
+distance, mean_speed, fall, cost_of_transport = energy / (m g distance), zmp_margin (mean
+over loaded control steps), steps (footsteps taken).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from tulip_gym.control import zmp as Z
+from tulip_gym.control.pid import PidGains
+from tulip_gym.control.walk import WalkController, WalkParams, WalkState
+from tulip_gym.envs.base import N_DRIVEN, TulipEnv
+from tulip_gym.envs.rewards import tolerance
+from tulip_gym.robot import params as P
+
+__all__ = ["TulipWalkEnv", "walk_state"]
+
+
+def walk_state(robot: Any, data: mujoco.MjData) -> WalkState:
+    """The controller's input from a :class:`~tulip_gym.robot.model.TulipModel`'s sensors."""
+    return WalkState(
+        time=float(data.time), q=robot.qpos(data), qd=robot.qvel(data),
+        torso_quat=robot.sensor(data, "torso_quat"), gyro=robot.sensor(data, "torso_gyro"),
+        torso_vel=robot.sensor(data, "torso_vel"),
+        ankle_force={s: robot.sensor(data, f"{s}_ankle_force") for s in P.SIDES},
+        ankle_torque={s: robot.sensor(data, f"{s}_ankle_torque") for s in P.SIDES},
+        foot_force={s: float(robot.sensor(data, f"{s}_foot_touch")[0]) for s in P.SIDES},
+    )
+
+
+class TulipWalkEnv(TulipEnv):
+    """Walk forward at ``command_speed`` (a number, or a (lo, hi) range drawn per episode)."""
+
+    def __init__(
+        self,
+        *,
+        command_speed: float | tuple[float, float] = P.WALK_SPEED.value,
+        walk_params: WalkParams | None = None,
+        w_velocity: float = 1.0,
+        w_zmp: float = 0.3,
+        w_margin: float = 0.3,
+        w_upright: float = 0.5,
+        w_alive: float = 0.5,
+        w_energy: float = 0.002,
+        w_residual: float = 0.05,
+        velocity_margin: float = 0.2,
+        zmp_margin_scale: float = 0.03,
+        zmp_margin_target: float = 0.01,
+        push_force: float = 0.0,
+        push_interval: tuple[float, float] = (2.0, 4.0),
+        push_duration: float = 0.1,
+        episode_time: float = P.WALK_EPISODE_TIME.value,
+        **kwargs: Any,
+    ) -> None:
+        if episode_time <= 0:
+            raise ValueError(f"episode_time must be positive, got {episode_time}")
+        self.episode_time = float(episode_time)
+        lo, hi = (command_speed, command_speed) if np.isscalar(command_speed) else command_speed
+        lo, hi = float(lo), float(hi)
+        if not 0 <= lo <= hi:
+            raise ValueError(f"command_speed must be >= 0 or a range lo <= hi, got {command_speed}")
+        WalkParams(speed=hi)  # validates the range's top
+        if push_force < 0 or push_duration < 0 or not 0 < push_interval[0] <= push_interval[1]:
+            raise ValueError(f"pushes need force >= 0, duration >= 0, 0 < min <= max interval; got "
+                             f"{push_force}, {push_duration}, {push_interval}")
+        for name, v in (("velocity_margin", velocity_margin), ("zmp_margin_scale", zmp_margin_scale)):
+            if v <= 0:
+                raise ValueError(f"{name} must be positive, got {v}")
+        self.speed_range = (lo, hi)
+        self.walk_params = walk_params or WalkParams.from_table(speed=lo)
+        self.controller = WalkController(self.walk_params)
+        self.weights = dict(velocity=w_velocity, zmp=w_zmp, margin=w_margin, upright=w_upright,
+                            alive=w_alive, energy=w_energy, residual=w_residual)
+        self.velocity_margin = float(velocity_margin)
+        self.zmp_margin_scale = float(zmp_margin_scale)
+        self.zmp_margin_target = float(zmp_margin_target)
+        self.push_force = float(push_force)
+        self.push_interval = (float(push_interval[0]), float(push_interval[1]))
+        self.push_duration = float(push_duration)
+        self._next_push = np.inf
+        self._push_vec = np.zeros(3)
+        self._pushes = 0
+        self._out = None
+        self._zmp_world = np.full(2, np.nan)
+        self._margin = np.nan
+        self._x0 = 0.0
+        self._margin_sum = 0.0
+        self._margin_n = 0
+        super().__init__(**kwargs)
+
+    # ------------------------------------------------------------------ hooks
+    def _default_gains(self) -> PidGains:
+        return self.walk_params.gains()
+
+    def _initial_qpos(self) -> np.ndarray:
+        q = np.zeros(len(P.JOINT_NAMES))
+        q[:N_DRIVEN] = self.controller.standing_pose()
+        return q
+
+    @property
+    def command_speed(self) -> float:
+        return self.controller.p.speed
+
+    def _on_reset(self) -> None:
+        lo, hi = self.speed_range
+        speed = lo if hi == lo else float(self.np_random.uniform(lo, hi))
+        self.controller.reset()
+        self.controller.set_speed(speed)
+        mujoco.mj_forward(self.model, self.data)
+        self._x0 = float(self.robot.com(self.data)[0])
+        self._margin_sum, self._margin_n = 0.0, 0
+        self._pushes = 0
+        self._next_push = self._draw_push_time() if self.push_force > 0 else np.inf
+
+    def _reference(self) -> tuple[np.ndarray, np.ndarray]:
+        self._out = self.controller(walk_state(self.robot, self.data))
+        return self._out.q_set.copy(), self._out.qd_set.copy()
+
+    def _draw_push_time(self) -> float:
+        return self.time + float(self.np_random.uniform(*self.push_interval))
+
+    def _apply_disturbance(self) -> None:
+        super()._apply_disturbance()
+        if self.time >= self._next_push:
+            angle = self.np_random.uniform(0, 2 * np.pi)
+            self._push_vec = self.push_force * np.array([np.cos(angle), np.sin(angle), 0.0])
+            self._push_until = self.time + self.push_duration
+            self._next_push = self._draw_push_time()
+            self._pushes += 1
+        if self.time < self._push_until:
+            self.data.xfrc_applied[self.robot.torso_id, :3] = self._push_vec
+
+    # ------------------------------------------------------------------ ZMP bookkeeping
+    def zmp_world(self) -> tuple[np.ndarray, float, float]:
+        """Measured ZMP in the world (x, y), total normal force, and its signed margin inside
+        the support polygon of the loaded feet (eq. 8 per foot, force-weighted)."""
+        r, d = self.robot, self.data
+        pts, fns, corners = [], [], []
+        for side in P.SIDES:
+            force = r.sensor(d, f"{side}_ankle_force")
+            fn = Z.normal_force(force)
+            if r.sensor(d, f"{side}_foot_touch")[0] < self.walk_params.touch_force or fn <= 0:
+                continue
+            zx, zy = Z.ankle_zmp(force, r.sensor(d, f"{side}_ankle_torque"))
+            site = r.ankle_site[side]
+            rot = d.site_xmat[site].reshape(3, 3)
+            p = d.site_xpos[site] + rot @ np.array([zx, zy, -P.ANKLE_HEIGHT.value])
+            pts.append(p[:2])
+            fns.append(fn)
+            corners.append(Z.sole_corners_world(self.model, d, r.sole_geom[side]))
+        if not fns:
+            return np.full(2, np.nan), 0.0, np.nan
+        zmp = Z.cop(np.array(pts), np.array(fns))
+        hull = Z.convex_hull(np.vstack(corners))
+        return zmp, float(sum(fns)), Z.polygon_margin(zmp, hull)
+
+    def _task_obs(self) -> dict[str, np.ndarray]:
+        out = self._out
+        phase = 0.0 if out is None else out.phase
+        stance = 0.0 if out is None or out.stance == "double" else (1.0 if out.stance == "left" else -1.0)
+        zref = 0.0 if out is None else out.zmp_ref
+        side = "left" if out is None or out.stance in ("double", "left") else "right"
+        force = self.robot.sensor(self.data, f"{side}_ankle_force")
+        zmp = Z.ankle_zmp(force, self.robot.sensor(self.data, f"{side}_ankle_torque"))
+        if Z.normal_force(force) < self.walk_params.touch_force or not np.all(np.isfinite(zmp)):
+            zmp = np.zeros(2)
+        _, _, margin = self.zmp_world()
+        return {
+            "gait_phase": np.array([np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)]),
+            "stance": np.array([stance]),
+            "command": np.array([self.controller.p.speed]),
+            "zmp_ref": np.array([zref]),
+            "zmp": zmp,
+            "zmp_margin": np.array([0.0 if not np.isfinite(margin) else margin]),
+        }
+
+    def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
+        w = self.weights
+        r, d = self.robot, self.data
+        up = r.torso_up(d)
+        tilt = float(np.arccos(np.clip(up[2], -1, 1)))
+        v = float(r.com_vel(d)[0])
+        out = self._out
+        zmp_w, _, margin = self.zmp_world()
+        self._zmp_world, self._margin = zmp_w, margin
+        if np.isfinite(margin):
+            self._margin_sum += margin
+            self._margin_n += 1
+        z_meas = out.zmp_meas if out is not None else np.nan
+        z_err = (z_meas - out.zmp_ref) if out is not None and np.isfinite(z_meas) else np.inf
+        return {
+            "velocity": w["velocity"] * tolerance(v - self.controller.p.speed, (0.0, 0.0),
+                                                  margin=self.velocity_margin),
+            "zmp": w["zmp"] * (tolerance(z_err, (0.0, 0.0), margin=self.zmp_margin_scale)
+                               if np.isfinite(z_err) else 0.0),
+            "margin": w["margin"] * (tolerance(margin, (self.zmp_margin_target, np.inf),
+                                               margin=self.zmp_margin_scale)
+                                     if np.isfinite(margin) else 0.0),
+            "upright": w["upright"] * tolerance(tilt, (0.0, 0.0), margin=np.radians(20)),
+            "alive": w["alive"] * float(not self.fallen()),
+            "energy": -w["energy"] * self.power(),
+            "residual": -w["residual"] * float(np.mean(action**2)),
+        }
+
+    def _step_info(self) -> dict[str, Any]:
+        info = super()._step_info()
+        out = self._out
+        info.update(command=self.controller.p.speed, stance=None if out is None else out.stance,
+                    phase=None if out is None else out.phase,
+                    zmp_ref=None if out is None else out.zmp_ref,
+                    zmp_meas=None if out is None else out.zmp_meas,
+                    zmp_margin=self._margin, pushes=self._pushes)
+        if self.fallen() or self.time >= self.episode_time - 1e-9:
+            info["episode_metrics"] = self.episode_metrics()
+        return info
+
+    def _episode_metrics(self) -> dict[str, float]:
+        dist = float(self.robot.com(self.data)[0]) - self._x0
+        energy = self._episode["energy"]
+        weight = float(self.model.body_subtreemass[self.robot.torso_id]) * P.GRAVITY.value
+        return {
+            "distance": dist,
+            "mean_speed": dist / self.time if self.time > 0 else 0.0,
+            "fall": float(self.fallen()),
+            "cost_of_transport": energy / (weight * dist) if dist > 0 else float("inf"),
+            "zmp_margin": self._margin_sum / self._margin_n if self._margin_n else float("nan"),
+            "footsteps": float(self.controller.steps),
+        }
