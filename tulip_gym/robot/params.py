@@ -337,8 +337,9 @@ GETUP_BANDWIDTH = _q(
 GETUP_STATE_DURATION = _q("getup_state_duration", (2.0, 2.0, 1.4, 1.45, 2.3, 2.5, 3.5), "s",
                           "adaptation: app. F moves every joint in deltaT = 2 s; here the "
                           "move into each state has its own duration (found with the postures)",
-                          "the tuck-and-rock (states 2-5) is dynamic: 1.5x slower moves fail "
-                          "in 6 of 10 seeds; 2 s for the squat-to-stand made the knees saturate")
+                          "the tuck-and-rock (states 2-5) is dynamic: with (2, 2, 2, 2, 3, 3, 4) s "
+                          "it stands in 4 of 10 seeds; 2 s for the squat-to-stand made the knees "
+                          "saturate")
 GETUP_IMPULSE_STATE = _q("getup_impulse_state", 4, "-", "§3.1-3.2: the shoulders give an "
                          "impulse between postures iv and vi; here on leaving the tuck (state 4) "
                          "for the rock back onto the feet (state 5)")

@@ -1,0 +1,124 @@
+"""TulipGetUp-v0: prone start, zero residual == plain scripted run, success, shaping, modes."""
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+from tulip_gym.control.getup_sim import GetUpSim, GetUpTrace
+from tulip_gym.envs.getup import TulipGetUpEnv
+from tulip_gym.robot import params as P
+from tulip_gym.robot.model import TulipModel, load_model
+
+
+def test_stand_height_param_matches_model():
+    m = load_model()
+    d = mujoco.MjData(m)
+    r = TulipModel(m)
+    r.set_qpos(d, np.zeros(len(P.JOINT_NAMES)))
+    r.place_on_floor(d)
+    assert r.torso_height(d) == pytest.approx(P.GETUP_STAND_HEIGHT.value, abs=1e-3)
+
+
+def test_prone_start_rests_on_torso_knees_and_arm_tips():
+    env = TulipGetUpEnv()
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.zeros(12))
+    m, d = env.model, env.data
+    touching = {m.geom(g).name for c in d.contact[: d.ncon] for g in (c.geom1, c.geom2)}
+    assert touching == {"floor", "torso_shell", "left_knee_cap", "right_knee_cap",
+                        "left_arm_tip", "right_arm_tip"}
+    up = env.robot.torso_up(d)
+    assert abs(up[2]) < 0.1 and up[0] > 0.9  # torso lying, head forward (+x)
+    env.close()
+
+
+def test_zero_residual_reproduces_plain_run_and_stands_up():
+    """The env with a zero action follows the plain controller run step for step, and that
+    run gets up (seed 7; the 10-seed check is eval/getup_baseline.py)."""
+    seed = 7
+    env = TulipGetUpEnv(action_scale=0.5)
+    env.reset(seed=seed)
+    sim = GetUpSim()
+    trace = GetUpTrace()
+    sim.reset(seed)
+    np.testing.assert_array_equal(env.data.qpos, sim.data.qpos)
+    info, k = {}, 0
+    for k in range(env.max_steps):
+        _, _, term, _, info = env.step(np.zeros(12))
+        sim.step()
+        sim._record(trace)
+        np.testing.assert_array_equal(env.data.qpos, sim.data.qpos)
+        np.testing.assert_array_equal(env._q_set, trace.q_set[-1])
+        if term:
+            break
+    assert info["is_success"] and term
+    assert sim.timer.first_success == pytest.approx(env.timer.first_success)
+    for key in ("success", "time_to_stand", "energy", "peak_torque_ratio"):
+        assert key in info
+    assert info["success"] == 1.0
+    assert 0 < info["time_to_stand"] < P.GETUP_EPISODE_TIME.value - P.GETUP_HOLD_TIME.value
+    assert info["energy"] == pytest.approx(sim.energy)
+    assert 0 < info["peak_torque_ratio"] <= 1.0 + 1e-9  # torques clipped at the limits
+    assert info["reward_success"] > 0
+    env.close()
+
+
+def test_residual_scale_and_absolute_mode():
+    a = np.full(12, 0.5)
+    runs = {}
+    for scale in (0.0, 0.2):
+        env = TulipGetUpEnv(action_scale=scale)
+        env.reset(seed=1)
+        for _ in range(50):
+            env.step(a)
+        runs[scale] = env.data.qpos.copy()
+        env.close()
+    env = TulipGetUpEnv()
+    env.reset(seed=1)
+    for _ in range(50):
+        env.step(np.zeros(12))
+    np.testing.assert_array_equal(runs[0.0], env.data.qpos)  # scale 0 == baseline
+    assert not np.allclose(runs[0.2], env.data.qpos)
+    env.close()
+
+    env = TulipGetUpEnv(residual=False)
+    obs, _ = env.reset(seed=1)
+    states = []
+    for _ in range(200):
+        obs, r, term, trunc, info = env.step(env.baseline_action())
+        states.append(info["routine_state"])
+    assert states[-1] > states[0]  # the routine runs on (for shaping) in absolute mode
+    env.close()
+
+
+def test_observation_parts_and_progress_potential_telescopes():
+    env = TulipGetUpEnv(gamma=1.0)
+    obs, _ = env.reset(seed=2)
+    layout = dict(env.observation_layout)
+    assert layout["routine_state"] == len(P.GETUP_POSTURES.value)
+    assert layout["routine_progress"] == 1
+    phi0 = env._potential()
+    total, rng = 0.0, np.random.default_rng(0)
+    for _ in range(150):
+        _, r, _, _, info = env.step(rng.uniform(-1, 1, 12))
+        total += info["reward_progress"]
+        terms = sum(v for k, v in info.items() if k.startswith("reward_"))
+        assert r == pytest.approx(terms)
+    # with gamma = 1 the shaping sums to w (Phi_T - Phi_0): no net gain from going back and forth
+    assert total == pytest.approx(env.weights["progress"] * (env._potential() - phi0))
+    obs_parts = np.split(obs, np.cumsum([n for _, n in env.observation_layout])[:-1])
+    onehot = obs_parts[[n for n, _ in env.observation_layout].index("routine_state")]
+    assert onehot.sum() == 1.0
+    env.close()
+
+
+def test_registered_and_bad_args():
+    env = gym.make("TulipGetUp-v0")
+    assert env.spec.max_episode_steps == 1000
+    env.close()
+    with pytest.raises(ValueError):
+        TulipGetUpEnv(gamma=0.0)
+    with pytest.raises(ValueError):
+        TulipGetUpEnv(w_energy=-1.0)

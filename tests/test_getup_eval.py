@@ -1,0 +1,26 @@
+"""eval/getup_baseline.py and eval/getup_figures.py run in-process and produce their outputs."""
+
+import numpy as np
+
+from eval import getup_baseline, getup_figures
+from tulip_gym.robot import params as P
+
+
+def test_baseline_table(capsys):
+    res = getup_baseline.main(["--episodes", "1", "--seed", "3"])
+    out = capsys.readouterr().out
+    assert "success rate | 100% (1/1)" in out
+    assert "thesis table 3.1" in out
+    assert all(name in out for name in P.DRIVEN_JOINTS)
+    assert res["rows"][0]["success"] == 1.0
+    assert np.all(res["peak"] <= res["limit"] + 1e-9)
+    assert np.all(res["rms"] <= res["peak"])
+
+
+def test_figures_written(tmp_path):
+    paths = getup_figures.main(["--out", str(tmp_path), "--frames", "2", "--t-max", "2"])
+    names = {p.name for p in paths}
+    assert names == {"getup_joints.png", "getup_torques.png", "getup_power.png", "getup_strip.png"}
+    for p in paths:
+        assert p.stat().st_size > 1000
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
