@@ -29,7 +29,9 @@ Reward per step (each term reported as ``info["reward_<name>"]``):
 * ``upright``   w_upright * tolerance(tilt, [0, max_tilt], margin 60 deg);
 * ``energy``    -w_energy * sum |tau qd| [W];
 * ``residual``  -w_residual * mean(a^2);
-* ``success``   +w_success on the step the standing criterion has held ``hold_time``.
+* ``success``   on the step the standing criterion has held ``hold_time``: w_success plus
+  what the height and upright terms could still pay until the time limit, so ending the
+  episode by standing up is never worth less than lingering half-up to farm them.
 
 Termination: success only (standing = tilt < 15 deg, torso height >= 90 % of 0.62 m, both soles
 flat and loaded, held 2 s). The base environment's "fallen" test is not used: the robot starts
@@ -168,8 +170,16 @@ class TulipGetUpEnv(TulipEnv):
             "upright": w["upright"] * tolerance(m.tilt, (0.0, c.max_tilt), margin=np.radians(60)),
             "energy": -w["energy"] * self.power(),
             "residual": -w["residual"] * float(np.mean(action**2)),
-            "success": w["success"] * float(done_now),
+            "success": (w["success"] + self._forgone_reward()) * float(done_now),
         }
+
+    def _forgone_reward(self) -> float:
+        """The most the height and upright terms could still pay until the time limit.
+
+        Paid with the success bonus, so that standing up (which ends the episode) is never
+        worth less than staying near-standing without meeting the criterion to farm them."""
+        steps_left = max(0, self.max_steps - self._episode["steps"])
+        return (self.weights["height"] + self.weights["upright"]) * steps_left
 
     def _terminated(self) -> bool:
         return self._success
