@@ -24,9 +24,12 @@ Structure (per control step, ``control_dt``):
 4. **Swing foot trajectory**: cosine blend from lift-off to the target, a sine lift of
    ``clearance`` (positions in H, so they are level whatever the torso's attitude).
 5. **Stance leg**: the stance ankle moves backwards relative to the pelvis at the command
-   speed (kinematic propulsion), at the walking height; the torso is kept upright by
-   expressing the stance target in the torso frame with the measured attitude (the stance
-   hip then acts on the torso, as in SIMBICON's torso control, Yin et al. 2007).
+   speed (kinematic propulsion), at the walking height. Its IK is solved for the torso at
+   the *desired* attitude (upright, leaning ``pitch_ref`` forward) minus
+   ``attitude_gain x`` the measured attitude error, so with the foot on the ground the
+   stance servos drive the torso back upright (the stance hip acts on the torso, as in
+   SIMBICON's torso control, Yin et al. 2007); the swing leg's IK uses the measured
+   attitude, so its targets are level in the world.
 6. **Ankle pitch**: the stance ankle is set to keep the foot flat plus a ZMP-tracking
    correction: the ZMP error ``zmp_ref - zmp_meas`` (ref from eq. 14, scaled to the step and
    bounded by the foot, :mod:`.gait`) is integrated into an ankle pitch offset.

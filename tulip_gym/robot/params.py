@@ -375,33 +375,33 @@ GAIT_TABLE_DY = _q("gait_table_dy", 0.06, "m", "ch. 4 table I (dy: swing foot at
 _WALK_TUNED = ("assumption: tuned in simulation (docs/walking.md: random search over the "
                "gait controller's parameters, 20 s flat-ground episodes); the thesis never ran "
                "its gait (ch. 5)")
-WALK_SPEED = _q("walk_speed", 0.4, "m/s", "assumption: TulipWalk-v0's default command; the "
+WALK_SPEED = _q("walk_speed", 0.42, "m/s", "assumption: TulipWalk-v0's default command; the "
                 "controller walks it on all seeds (docs/walking.md), the thesis' 0.694 m/s not")
-WALK_STEP_TIME = _q("walk_step_time", 0.357, "s", _WALK_TUNED, "table I has 0.5 s")
-WALK_HEIGHT = _q("walk_height", 0.428, "m", _WALK_TUNED, "hip above ankle while walking "
+WALK_STEP_TIME = _q("walk_step_time", 0.292, "s", _WALK_TUNED, "table I has 0.5 s")
+WALK_HEIGHT = _q("walk_height", 0.4237, "m", _WALK_TUNED, "hip above ankle while walking "
                  "(0.44 m straight): knees slightly bent")
-WALK_CLEARANCE = _q("walk_clearance", 0.031, "m", _WALK_TUNED, "swing foot lift")
-WALK_DY = _q("walk_dy", 0.135, "m", _WALK_TUNED, "lateral placement of the swing ankle from "
+WALK_CLEARANCE = _q("walk_clearance", 0.0275, "m", _WALK_TUNED, "swing foot lift")
+WALK_DY = _q("walk_dy", 0.14, "m", _WALK_TUNED, "lateral placement of the swing ankle from "
              "the pelvis (thesis' com_y + dy rule; table I has dy = 0.06 m from the COM)")
-WALK_K_X = _q("walk_k_x", 0.152, "s", _WALK_TUNED, "Raibert gain: foot ahead by k_x (v - v_cmd)")
-WALK_K_Y = _q("walk_k_y", 0.130, "-", _WALK_TUNED, "fraction of the lateral capture-point "
+WALK_K_X = _q("walk_k_x", 0.140, "s", _WALK_TUNED, "Raibert gain: foot ahead by k_x (v - v_cmd)")
+WALK_K_Y = _q("walk_k_y", 0.1442, "-", _WALK_TUNED, "fraction of the lateral capture-point "
               "offset v_y / omega added to the placement")
-WALK_ATTITUDE_GAIN = _q("walk_attitude_gain", (-0.369, -0.540), "-", _WALK_TUNED,
+WALK_ATTITUDE_GAIN = _q("walk_attitude_gain", (-0.3715, -0.5429), "-", _WALK_TUNED,
                         "(roll, pitch): the stance leg is solved for the torso at "
                         "-gain x measured attitude; 0 = drive it back to upright exactly, "
                         "< 0 = over-correct (more torso feedback)")
-WALK_SWAY = _q("walk_sway", -0.290, "-", _WALK_TUNED, "stance ankle's lateral offset scales by "
+WALK_SWAY = _q("walk_sway", -0.2235, "-", _WALK_TUNED, "stance ankle's lateral offset scales by "
                "(1 - sway x phase): hip roll steering the body over the passive ankle")
-WALK_PITCH_REF = _q("walk_pitch_ref", 0.118, "rad", _WALK_TUNED, "forward torso lean")
+WALK_PITCH_REF = _q("walk_pitch_ref", 0.0905, "rad", _WALK_TUNED, "forward torso lean")
 WALK_SWING_BLEND = _q("walk_swing_blend", 0.5, "-", _WALK_TUNED, "fraction of the step in "
                       "which the swing foot reaches its horizontal target")
-WALK_GAINS = _q("walk_gains", (60.8, 4.59), "(Nm/rad, Nm s/rad)", _WALK_TUNED,
+WALK_GAINS = _q("walk_gains", (69.68, 5.0), "(Nm/rad, Nm s/rad)", _WALK_TUNED,
                 "(kp, kv) of the leg servos while walking; ki = 0; shoulders keep stand_gains")
-WALK_START_WIDTH = _q("walk_start_width", 0.086, "m", _WALK_TUNED, "ankle offset from the "
+WALK_START_WIDTH = _q("walk_start_width", 0.0984, "m", _WALK_TUNED, "ankle offset from the "
                       "pelvis centre in the start pose (double support)")
 WALK_START_TIME = _q("walk_start_time", 0.3, "s", "assumption: settle in double support "
                      "before the first step")
-WALK_SWING_WINDOW = _q("walk_swing_window", (0.55, 1.2), "-", _WALK_TUNED + " (min); "
+WALK_SWING_WINDOW = _q("walk_swing_window", (0.7879, 1.2), "-", _WALK_TUNED + " (min); "
                        "assumption (max)", "a touchdown ends the step after min x step_time; "
                        "the step ends at max x step_time at the latest")
 WALK_TOUCH_FORCE = _q("walk_touch_force", 5.0, "N", "assumption: foot on the ground when its "
@@ -410,8 +410,8 @@ WALK_VEL_FILTER = _q("walk_vel_filter", 0.3, "-", "assumption: first-order low-p
                      "per control step on the velocimeter (time constant ~ 50 ms)")
 WALK_EPISODE_TIME = _q("walk_episode_time", 20.0, "s", "assumption (task): TulipWalk-v0 "
                        "episodes last 20 s (1000 control steps)")
-WALK_K_ZMP = _q("walk_k_zmp", 0.0, "rad/(m s)", "assumption: integral gain of the stance "
-                "ankle pitch on the ZMP error")
+WALK_K_ZMP = _q("walk_k_zmp", 0.1711, "rad/(m s)", _WALK_TUNED, "integral gain of the "
+                "stance ankle pitch on the ZMP error zmp_ref - zmp_meas")
 
 
 def render_markdown() -> str:
