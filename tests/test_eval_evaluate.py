@@ -11,7 +11,12 @@ from ppo_helpers import trained_run
 
 import tulip_gym
 from eval import evaluate, export
+from train.ppo import load_run
 from tulip_gym.policy import run_episode
+
+
+def ppo_env_kwargs(run) -> dict:
+    return {**load_run(run).env_kwargs, "residual": True}
 
 
 def _read_csv(path):
@@ -63,10 +68,13 @@ def test_policy_and_scratch_evaluated_on_the_same_seeds(env_id: str, tmp_path_fa
     rows = _read_csv(out / "episodes.csv")
     by = {c: [r for r in rows if r["controller"] == c] for c in ("baseline", "policy", "scratch")}
     assert all([int(r["seed"]) for r in v] == [7, 8] for v in by.values())
-    # the same policy through SB3 and through ONNX: the same episodes
-    for p, s in zip(by["policy"], by["scratch"]):
-        assert int(p["length"]) == int(s["length"])
-        assert float(p["return"]) == pytest.approx(float(s["return"]), rel=1e-4)
+    # the baseline rows are the baseline's episodes from those seeds (in the policy's env settings)
+    env = gym.make(env_id, **ppo_env_kwargs(run))
+    for row in by["baseline"]:
+        direct = run_episode(env, None, seed=int(row["seed"]))
+        assert float(row["return"]) == pytest.approx(direct.episode_return, rel=1e-12)
+        assert int(row["length"]) == direct.length
+    env.close()
     table = (out / "metrics.md").read_text()
     assert "| baseline | policy | scratch |" in table
 

@@ -61,18 +61,28 @@ def test_onnx_matches_sb3_predict(env_id: str, tmp_path_factory) -> None:
     assert np.allclose(onnx(obs[3]), onnx(obs[:5])[3], atol=1e-7)  # unbatched == batched row
 
 
+#: Control steps over which the two paths must give the same return. ONNX Runtime and torch
+#: round float32 matrix products differently (~1e-7 in the action); contact events and the
+#: get-up state machine's thresholds can amplify that into a different trajectory late in a
+#: long episode (seen after 174 steps on one TulipGetUp seed), so the comparison covers the
+#: first 2 s (50 Hz), where both paths must agree to 1e-4 (measured: up to ~1e-5).
+RETURN_HORIZON = 100
+
+
 @pytest.mark.parametrize("env_id", tulip_gym.ENV_IDS)
 def test_runtime_episode_return_equals_sb3(env_id: str, tmp_path_factory) -> None:
     run, out = _exported(env_id, tmp_path_factory)
     loaded = load_run(run)
     onnx = OnnxPolicy.load(out)
     env = onnx.make_env()
-    via_onnx = run_episode(env, onnx, seed=5)
-    via_sb3 = run_episode(env, loaded, seed=5)
+    for seed in (5, 6):
+        via_onnx = run_episode(env, onnx, seed=seed, max_steps=RETURN_HORIZON)
+        via_sb3 = run_episode(env, loaded, seed=seed, max_steps=RETURN_HORIZON)
+        assert via_onnx.length == via_sb3.length
+        assert via_onnx.episode_return == pytest.approx(via_sb3.episode_return, rel=1e-4, abs=1e-6)
+        assert via_onnx.reward_terms == pytest.approx(via_sb3.reward_terms, rel=1e-4, abs=1e-5)
+        assert via_onnx.metrics.keys() == via_sb3.metrics.keys()
     env.close()
-    assert via_onnx.length == via_sb3.length
-    assert via_onnx.episode_return == pytest.approx(via_sb3.episode_return, rel=1e-4)
-    assert via_onnx.metrics.keys() == via_sb3.metrics.keys()
 
 
 @pytest.mark.parametrize("env_id", tulip_gym.ENV_IDS)
