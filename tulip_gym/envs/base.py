@@ -51,6 +51,9 @@ class TulipEnv(MujocoEnv):
         timestep: float = P.TIMESTEP.value,
         control_dt: float = P.CONTROL_DT.value,
         reset_noise_scale: float = 0.01,
+        push_force: float = 0.0,
+        push_interval: tuple[float, float] = (2.0, 4.0),
+        push_duration: float = 0.1,
         model_path: str = str(SCENE_XML),
         render_mode: str | None = None,
         width: int = 640,
@@ -70,6 +73,17 @@ class TulipEnv(MujocoEnv):
         if np.any(self.action_scale < 0) or not np.all(np.isfinite(self.action_scale)):
             raise ValueError(f"action_scale must be finite and >= 0, got {action_scale}")
         self.reset_noise_scale = float(reset_noise_scale)
+        if push_force < 0 or push_duration < 0 or not 0 < push_interval[0] <= push_interval[1]:
+            raise ValueError(
+                f"pushes need force >= 0, duration >= 0 and 0 < interval min <= max; got "
+                f"{push_force}, {push_duration}, {push_interval}"
+            )
+        self.push_force = float(push_force)
+        self.push_interval = (float(push_interval[0]), float(push_interval[1]))
+        self.push_duration = float(push_duration)
+        self._next_push = math.inf
+        self._push_vec = np.zeros(3)
+        self._pushes = 0
         self._timestep = float(timestep)
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / control_dt))}
         self._obs_layout: ObsLayout | None = None
@@ -253,6 +267,8 @@ class TulipEnv(MujocoEnv):
         self.servos.reset(self.data)
         self._last_action = np.zeros(N_DRIVEN)
         self._push_until = -1.0
+        self._pushes = 0
+        self._next_push = self._draw_push_time() if self.push_force > 0 else math.inf
         self._episode = {"energy": 0.0, "peak_torque_ratio": 0.0, "steps": 0}
         self._power = 0.0
         self._on_reset()
@@ -308,9 +324,21 @@ class TulipEnv(MujocoEnv):
             ep["peak_torque_ratio"] = ratio
         ep["steps"] += 1
 
+    def _draw_push_time(self) -> float:
+        return self.time + float(self.np_random.uniform(*self.push_interval))
+
     def _apply_disturbance(self) -> None:
-        """Hook for pushes; clears the external wrench by default."""
+        """Random pushes: ``push_force`` N on the torso COM, horizontal in a uniformly random
+        direction, for ``push_duration`` s, every ``push_interval`` = (min, max) s (0 N = off)."""
         self.data.xfrc_applied[self.robot.torso_id] = 0.0
+        if self.time >= self._next_push:
+            angle = self.np_random.uniform(0, 2 * np.pi)
+            self._push_vec = self.push_force * np.array([np.cos(angle), np.sin(angle), 0.0])
+            self._push_until = self.time + self.push_duration
+            self._next_push = self._draw_push_time()
+            self._pushes += 1
+        if self.time < self._push_until:
+            self.data.xfrc_applied[self.robot.torso_id, :3] = self._push_vec
 
     def power(self) -> float:
         """Absolute mechanical power sum |tau qd| of the driven joints at the last step [W]."""

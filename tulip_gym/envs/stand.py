@@ -30,7 +30,7 @@ __all__ = ["TulipStandEnv"]
 
 
 class TulipStandEnv(TulipEnv):
-    """Stand still; pushes of ``push_force`` N for ``push_duration`` s every ``push_interval`` s."""
+    """Stand still, optionally against the base env's random pushes (``push_force`` > 0)."""
 
     def __init__(
         self,
@@ -43,25 +43,12 @@ class TulipStandEnv(TulipEnv):
         w_action: float = 0.05,
         upright_margin: float = math.radians(20),
         height_margin: float = 0.1,
-        push_force: float = 0.0,
-        push_interval: tuple[float, float] = (2.0, 4.0),
-        push_duration: float = 0.1,
         **kwargs: Any,
     ) -> None:
-        if push_force < 0 or push_duration < 0 or not 0 < push_interval[0] <= push_interval[1]:
-            raise ValueError(
-                f"pushes need force >= 0, duration >= 0 and 0 < interval min <= max; got "
-                f"{push_force}, {push_duration}, {push_interval}"
-            )
         self.weights = dict(alive=w_alive, height=w_height, upright=w_upright,
                             posture=w_posture, energy=w_energy, action=w_action)
         self.upright_margin = float(upright_margin)
         self.height_margin = float(height_margin)
-        self.push_force = float(push_force)
-        self.push_interval = (float(push_interval[0]), float(push_interval[1]))
-        self.push_duration = float(push_duration)
-        self._next_push = np.inf
-        self._push_vec = np.zeros(3)
         super().__init__(**kwargs)
         self.stand_height = self._standing_height()
         self._stand_q = self._initial_qpos()[:N_DRIVEN]
@@ -75,24 +62,6 @@ class TulipStandEnv(TulipEnv):
         h = self.robot.torso_height(data)
         data.qpos[:], data.qvel[:] = qpos, qvel
         return h
-
-    def _on_reset(self) -> None:
-        self._pushes = 0
-        self._next_push = self._draw_push_time() if self.push_force > 0 else np.inf
-
-    def _draw_push_time(self) -> float:
-        return self.time + float(self.np_random.uniform(*self.push_interval))
-
-    def _apply_disturbance(self) -> None:
-        super()._apply_disturbance()
-        if self.time >= self._next_push:
-            angle = self.np_random.uniform(0, 2 * np.pi)
-            self._push_vec = self.push_force * np.array([np.cos(angle), np.sin(angle), 0.0])
-            self._push_until = self.time + self.push_duration
-            self._next_push = self._draw_push_time()
-            self._pushes += 1
-        if self.time < self._push_until:
-            self.data.xfrc_applied[self.robot.torso_id, :3] = self._push_vec
 
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
         w = self.weights

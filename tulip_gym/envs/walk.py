@@ -73,9 +73,6 @@ class TulipWalkEnv(TulipEnv):
         velocity_margin: float = 0.2,
         zmp_margin_scale: float = 0.03,
         zmp_margin_target: float = 0.01,
-        push_force: float = 0.0,
-        push_interval: tuple[float, float] = (2.0, 4.0),
-        push_duration: float = 0.1,
         episode_time: float = P.WALK_EPISODE_TIME.value,
         **kwargs: Any,
     ) -> None:
@@ -87,9 +84,6 @@ class TulipWalkEnv(TulipEnv):
         if not 0 <= lo <= hi:
             raise ValueError(f"command_speed must be >= 0 or a range lo <= hi, got {command_speed}")
         WalkParams(speed=hi)  # validates the range's top
-        if push_force < 0 or push_duration < 0 or not 0 < push_interval[0] <= push_interval[1]:
-            raise ValueError(f"pushes need force >= 0, duration >= 0, 0 < min <= max interval; got "
-                             f"{push_force}, {push_duration}, {push_interval}")
         for name, v in (("velocity_margin", velocity_margin), ("zmp_margin_scale", zmp_margin_scale)):
             if v <= 0:
                 raise ValueError(f"{name} must be positive, got {v}")
@@ -101,12 +95,6 @@ class TulipWalkEnv(TulipEnv):
         self.velocity_margin = float(velocity_margin)
         self.zmp_margin_scale = float(zmp_margin_scale)
         self.zmp_margin_target = float(zmp_margin_target)
-        self.push_force = float(push_force)
-        self.push_interval = (float(push_interval[0]), float(push_interval[1]))
-        self.push_duration = float(push_duration)
-        self._next_push = np.inf
-        self._push_vec = np.zeros(3)
-        self._pushes = 0
         self._out = None
         self._zmp_world = np.full(2, np.nan)
         self._margin = np.nan
@@ -136,26 +124,10 @@ class TulipWalkEnv(TulipEnv):
         mujoco.mj_forward(self.model, self.data)
         self._x0 = float(self.robot.com(self.data)[0])
         self._margin_sum, self._margin_n = 0.0, 0
-        self._pushes = 0
-        self._next_push = self._draw_push_time() if self.push_force > 0 else np.inf
 
     def _reference(self) -> tuple[np.ndarray, np.ndarray]:
         self._out = self.controller(walk_state(self.robot, self.data))
         return self._out.q_set.copy(), self._out.qd_set.copy()
-
-    def _draw_push_time(self) -> float:
-        return self.time + float(self.np_random.uniform(*self.push_interval))
-
-    def _apply_disturbance(self) -> None:
-        super()._apply_disturbance()
-        if self.time >= self._next_push:
-            angle = self.np_random.uniform(0, 2 * np.pi)
-            self._push_vec = self.push_force * np.array([np.cos(angle), np.sin(angle), 0.0])
-            self._push_until = self.time + self.push_duration
-            self._next_push = self._draw_push_time()
-            self._pushes += 1
-        if self.time < self._push_until:
-            self.data.xfrc_applied[self.robot.torso_id, :3] = self._push_vec
 
     # ------------------------------------------------------------------ ZMP bookkeeping
     def zmp_world(self) -> tuple[np.ndarray, float, float]:
