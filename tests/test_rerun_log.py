@@ -12,7 +12,7 @@ from ppo_helpers import trained_run
 import tulip_gym
 from eval import evaluate
 from tulip_gym.robot import params as P
-from tulip_gym.viz.rerun_log import convex_hull_2d, floor_contacts, record_episode
+from tulip_gym.viz.rerun_log import floor_contacts, record_episode
 
 STEPS = 25
 
@@ -100,19 +100,6 @@ def test_contact_forces_carry_the_weight() -> None:
     assert len(pos) >= 3
     assert force[:, 2].sum() == pytest.approx(weight, rel=0.05)
     assert abs(force[:, :2].sum(0)).max() < 0.05 * weight
-
-
-def test_convex_hull_contains_all_points_and_is_minimal() -> None:
-    rng = np.random.default_rng(1)
-    pts = rng.normal(size=(60, 2))
-    hull = convex_hull_2d(pts)
-    edges = np.roll(hull, -1, axis=0) - hull
-    for p in pts:  # every point left of (or on) every counter-clockwise edge
-        rel = p - hull
-        assert np.all(edges[:, 0] * rel[:, 1] - edges[:, 1] * rel[:, 0] >= -1e-12)
-    assert all(any(np.allclose(h, p) for p in pts) for h in hull)
-    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5], [0.5, 0]])
-    assert len(convex_hull_2d(square)) == 4
 
 
 def test_evaluate_writes_a_recording_of_the_policy(tmp_path_factory, tmp_path) -> None:

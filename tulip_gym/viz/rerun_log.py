@@ -30,10 +30,11 @@ from typing import Any, Protocol, runtime_checkable
 import mujoco
 import numpy as np
 
+from tulip_gym.control import zmp as Z
 from tulip_gym.policy import EpisodeResult, Policy, run_episode
 from tulip_gym.robot import params as P
 
-__all__ = ["record_episode", "ZmpProvider", "blueprint", "convex_hull_2d", "floor_contacts"]
+__all__ = ["record_episode", "ZmpProvider", "blueprint", "floor_contacts"]
 
 VISUAL_GROUP = 2
 COLLISION_GROUP = 3
@@ -62,27 +63,6 @@ def blueprint():
         ),
         collapse_panels=False,
     )
-
-
-def convex_hull_2d(points: np.ndarray) -> np.ndarray:
-    """Convex hull (Andrew's monotone chain), counter-clockwise, of (N, 2) points; N < 3 returned as is."""
-    pts = np.unique(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)
-    if len(pts) < 3:
-        return pts
-
-    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
-
-    def chain(seq: np.ndarray) -> list[np.ndarray]:
-        out: list[np.ndarray] = []
-        for p in seq:
-            while len(out) >= 2 and cross(out[-2], out[-1], p) <= 0:
-                out.pop()
-            out.append(p)
-        return out
-
-    lower, upper = chain(pts), chain(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])
 
 
 def floor_contacts(model: mujoco.MjModel, data: mujoco.MjData, floor_geom: int) -> tuple[np.ndarray, np.ndarray]:
@@ -216,17 +196,17 @@ def record_episode(env: Any, policy: Policy | None, path: str | Path, seed: int 
         pos, force = floor_contacts(model, data, robot.floor_geom)
         rec.log("world/contacts", rr.Arrows3D(origins=pos, vectors=force * force_scale, colors=[[220, 40, 40]]))
         state = _zmp_state(base)
-        fz = force[:, 2]
+        fz = np.maximum(force[:, 2], 0.0)  # floor normal forces are >= 0 up to rounding
         cop = state.get("cop")
         if cop is None and fz.sum() > 0:
-            cop = (fz[:, None] * pos).sum(0) / fz.sum()
+            cop = Z.cop(pos, fz)
         if cop is not None:
             rec.log("world/cop", rr.Points3D(_as_points(cop), radii=0.01, colors=[[0, 120, 255]], labels=["COP"]))
         else:
             rec.log("world/cop", rr.Clear(recursive=False))
         polygon = state.get("support_polygon")
-        if polygon is None and len(pos):
-            polygon = convex_hull_2d(pos[:, :2])
+        if polygon is None and len(np.unique(pos[:, :2].round(9), axis=0)) >= 3:
+            polygon = Z.convex_hull(pos[:, :2])
         if polygon is not None and len(polygon) >= 2:
             ring = _as_points(polygon)
             rec.log("world/support_polygon", rr.LineStrips3D([np.vstack([ring, ring[:1]])], colors=[[0, 180, 0]]))
