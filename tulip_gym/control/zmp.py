@@ -31,6 +31,8 @@ Everything here takes arrays, so it is testable without a simulator; :func:`cont
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import mujoco
@@ -152,21 +154,24 @@ def sole_corners_world(model: mujoco.MjModel, data: mujoco.MjData, geom: int) ->
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
-    """Convex hull (counter-clockwise, no repeated point) of 2D points; Andrew's monotone chain."""
-    pts = np.unique(np.asarray(points, dtype=float).reshape(-1, 2), axis=0)
+    """Convex hull (counter-clockwise, no repeated point) of 2D points; Andrew's monotone chain.
+
+    Plain Python on tuples: a support polygon has at most 8 corners, where numpy's per-call
+    overhead would dominate (this runs every control step)."""
+    pts = sorted(set(map(tuple, np.asarray(points, dtype=float).reshape(-1, 2).tolist())))
     if len(pts) < 3:
         raise ValueError(f"a support polygon needs at least 3 distinct points, got {len(pts)}")
 
-    def cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-        return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+    def cross(o: tuple, a: tuple, b: tuple) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
-    lower: list[np.ndarray] = []
+    lower: list[tuple] = []
     for p in pts:
         while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
             lower.pop()
         lower.append(p)
-    upper: list[np.ndarray] = []
-    for p in pts[::-1]:
+    upper: list[tuple] = []
+    for p in reversed(pts):
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
             upper.pop()
         upper.append(p)
@@ -176,22 +181,22 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
 def polygon_margin(point: np.ndarray, hull: np.ndarray) -> float:
     """Signed distance from ``point`` to the boundary of the convex polygon ``hull``
     (counter-clockwise vertices): positive inside, negative outside [m]."""
-    p = np.asarray(point, dtype=float)[:2]
     h = np.asarray(hull, dtype=float)
     if h.ndim != 2 or h.shape[1] != 2 or len(h) < 3:
         raise ValueError("hull must be n >= 3 counter-clockwise 2D vertices")
-    if not np.all(np.isfinite(p)):
+    px, py = (float(v) for v in np.asarray(point, dtype=float)[:2])
+    if not (math.isfinite(px) and math.isfinite(py)):
         return float("nan")
-    a, b = h, np.roll(h, -1, axis=0)
-    edge = b - a
-    length = np.linalg.norm(edge, axis=1)
-    # inward normal of a counter-clockwise edge is (-ey, ex)
-    inside = (edge[:, 0] * (p[1] - a[:, 1]) - edge[:, 1] * (p[0] - a[:, 0])) / length
-    if np.all(inside >= 0):
-        return float(inside.min())
-    t = np.clip(((p - a) * edge).sum(axis=1) / length**2, 0.0, 1.0)
-    closest = a + t[:, None] * edge
-    return -float(np.linalg.norm(closest - p, axis=1).min())
+    verts = h.tolist()
+    inside_min, outside_min = math.inf, math.inf
+    for (ax, ay), (bx, by) in zip(verts, verts[1:] + verts[:1]):
+        ex, ey = bx - ax, by - ay
+        length2 = ex * ex + ey * ey
+        # inward normal of a counter-clockwise edge is (-ey, ex)
+        inside_min = min(inside_min, (ex * (py - ay) - ey * (px - ax)) / math.sqrt(length2))
+        t = min(1.0, max(0.0, ((px - ax) * ex + (py - ay) * ey) / length2))
+        outside_min = min(outside_min, math.hypot(ax + t * ex - px, ay + t * ey - py))
+    return inside_min if inside_min >= 0 else -outside_min
 
 
 def unbalanced_moment(zmp: np.ndarray, cop_point: np.ndarray, fn: float) -> np.ndarray:

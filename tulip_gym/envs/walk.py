@@ -96,6 +96,7 @@ class TulipWalkEnv(TulipEnv):
         self.zmp_margin_scale = float(zmp_margin_scale)
         self.zmp_margin_target = float(zmp_margin_target)
         self._out = None
+        self._zmp_cache: tuple[np.ndarray, float, float] | None = None
         self._zmp_world = np.full(2, np.nan)
         self._margin = np.nan
         self._x0 = 0.0
@@ -126,13 +127,22 @@ class TulipWalkEnv(TulipEnv):
         self._margin_sum, self._margin_n = 0.0, 0
 
     def _reference(self) -> tuple[np.ndarray, np.ndarray]:
+        self._zmp_cache = None  # the physics state changes after this call
         self._out = self.controller(walk_state(self.robot, self.data))
         return self._out.q_set.copy(), self._out.qd_set.copy()
 
     # ------------------------------------------------------------------ ZMP bookkeeping
     def zmp_world(self) -> tuple[np.ndarray, float, float]:
         """Measured ZMP in the world (x, y), total normal force, and its signed margin inside
-        the support polygon of the loaded feet (eq. 8 per foot, force-weighted)."""
+        the support polygon of the loaded feet (eq. 8 per foot, force-weighted).
+
+        Computed once per physics state (the observation and the reward both ask)."""
+        if self._zmp_cache is None:
+            self._zmp_cache = self._compute_zmp_world()
+        zmp, fn, margin = self._zmp_cache
+        return zmp.copy(), fn, margin
+
+    def _compute_zmp_world(self) -> tuple[np.ndarray, float, float]:
         r, d = self.robot, self.data
         pts, fns, corners = [], [], []
         for side in P.SIDES:
