@@ -213,3 +213,9 @@ def test_vec_env_choice(vec_env: str) -> None:
         venv.close()
     with pytest.raises(ppo.ConfigError, match="threads"):
         ppo.make_vec_env(tulip_gym.ENV_IDS[0], 2, 0, {}, "threads")
+
+
+def test_override_reads_exponent_floats():
+    cfg = ppo.apply_overrides(ppo.load_config(ppo.DEFAULT_CONFIG, "TulipStand-v0"),
+                              ["learning_rate=1e-4", "ent_coef=5e-3"])
+    assert cfg["learning_rate"] == 1e-4 and cfg["ent_coef"] == 5e-3

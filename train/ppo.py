@@ -230,6 +230,17 @@ def load_config(path: str | Path, env_id: str) -> dict[str, Any]:
     return dict(data[env_id])
 
 
+def _number_or_yaml(raw: str) -> Any:
+    """YAML value of an override, reading ``1e-4`` as a float (YAML 1.1 wants ``1.0e-4``)."""
+    value = yaml.safe_load(raw)
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
 def apply_overrides(cfg: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
     """Apply ``key=value`` overrides (YAML values); ``policy_kwargs.k=v`` etc. set nested keys."""
     out = dict(cfg)
@@ -239,7 +250,7 @@ def apply_overrides(cfg: dict[str, Any], overrides: list[str]) -> dict[str, Any]
         key, raw = item.split("=", 1)
         key = key.strip()
         try:
-            value = yaml.safe_load(raw)
+            value = _number_or_yaml(raw)
         except yaml.YAMLError as exc:
             raise ConfigError(f"override {item!r}: value is not valid YAML ({exc})") from None
         top, _, sub = key.partition(".")
