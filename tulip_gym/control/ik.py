@@ -23,6 +23,7 @@ requested foot pitch. The passive ankle roll is not commanded (it is a spring).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,26 +122,31 @@ def leg_ik(
     if p.shape != (3,) or not np.all(np.isfinite(p)):
         raise ValueError(f"ankle target must be a finite 3-vector, got {ankle}")
     s = side_sign(side)
-    q = _rz(-s * hip_z) @ p
-    if q[2] >= 0:
+    # Scalar math from here on: this runs twice per control step in the gait controller.
+    if hip_z:
+        c, sn = math.cos(-s * hip_z), math.sin(-s * hip_z)
+        qx, qy, qz = c * p[0] - sn * p[1], sn * p[0] + c * p[1], float(p[2])
+    else:
+        qx, qy, qz = float(p[0]), float(p[1]), float(p[2])
+    if qz >= 0:
         raise ValueError(f"ankle target {p} is not below the hip")
-    roll = np.arctan2(q[1], -q[2])
-    q_plane = _rx(-roll) @ q  # in the leg plane: y' = 0
-    x, z = q_plane[0], q_plane[2]
+    roll = math.atan2(qy, -qz)
+    # rotated by -roll about x into the leg plane: y' = 0, z' = -sqrt(qy^2 + qz^2)
+    x, z = qx, -math.hypot(qy, qz)
     l1, l2 = geom.upper, geom.lower
     dist2 = x * x + z * z
     c_knee = (dist2 - l1 * l1 - l2 * l2) / (2 * l1 * l2)
     if c_knee > 1.0 + 1e-12 or c_knee < -1.0:
         raise ValueError(
-            f"ankle target {p} at {np.sqrt(dist2):.4f} m from the {side} hip is out of reach "
+            f"ankle target {p} at {math.sqrt(dist2):.4f} m from the {side} hip is out of reach "
             f"({abs(l1 - l2):.3f}..{l1 + l2:.3f} m)"
         )
-    knee = float(np.arccos(min(c_knee, 1.0)))
-    alpha = np.arctan2(-x, -z)
-    beta = np.arctan2(l2 * np.sin(knee), l1 + l2 * np.cos(knee))
-    hip_y = float(alpha - beta)
-    return LegAngles(hip_z=float(hip_z), hip_x=float(s * roll), hip_y=hip_y, knee=knee,
-                     ankle_y=float(foot_pitch - hip_y - knee))
+    knee = math.acos(min(c_knee, 1.0))
+    alpha = math.atan2(-x, -z)
+    beta = math.atan2(l2 * math.sin(knee), l1 + l2 * math.cos(knee))
+    hip_y = alpha - beta
+    return LegAngles(hip_z=float(hip_z), hip_x=s * roll, hip_y=hip_y, knee=knee,
+                     ankle_y=float(foot_pitch) - hip_y - knee)
 
 
 def leg_jacobian(side: str, angles: LegAngles, geom: LegGeometry = LegGeometry()) -> np.ndarray:
