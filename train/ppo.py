@@ -546,6 +546,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="hyperparameter override (YAML value), repeatable")
     p.add_argument("--vec-env", choices=("dummy", "subproc"), default=DEFAULT_VEC_ENV)
     p.add_argument("--device", default="cpu", help="torch device (MLP PPO is fastest on cpu)")
+    p.add_argument("--torch-threads", type=int, default=1,
+                   help="torch CPU threads (default 1: with the small MLPs one thread is as fast, "
+                        "and two runs side by side on two cores were 10x slower with torch's default)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=0)
     return p
@@ -582,6 +585,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     argv = sys.argv[1:] if argv is None else list(argv)
+    if args.torch_threads < 1:
+        parser.error(f"--torch-threads must be >= 1, got {args.torch_threads}")
+    import torch
+
+    torch.set_num_threads(args.torch_threads)
     try:
         if args.resume:
             return _resume(args, argv)
