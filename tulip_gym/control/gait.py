@@ -122,8 +122,9 @@ def ankle_moment(t: np.ndarray | float, a: float, b: float, step_time: float) ->
 
 
 def zmp_reference(t: np.ndarray | float, a: float, b: float, step_time: float,
-                  mass: float = 11.5, gravity: float = P.GRAVITY.value) -> np.ndarray | float:
-    """``zmp_x = M(t) / (m_w g)`` (§IV-B; m_w = 11.5 kg as in table I), unbounded [m]."""
+                  mass: float = P.WALK_TABLE_MASS.value,
+                  gravity: float = P.GRAVITY.value) -> np.ndarray | float:
+    """``zmp_x = M(t) / (m_w g)`` (§IV-B; m_w of table I), unbounded [m]."""
     return ankle_moment(t, a, b, step_time) / (mass * gravity)
 
 

@@ -365,6 +365,8 @@ GETUP_EPISODE_TIME = _q("getup_episode_time", 20.0, "s", "assumption (task): get
 
 
 # ---- Walking (ch. 4) ----
+WALK_TABLE_MASS = _q("walk_table_mass", 11.5, "kg", "ch. 4 table I (m_w)",
+                     "the compass walker's mass in table I; the robot's is total_mass (11.6 kg)")
 GAIT_TABLE_SPEED = _q("gait_table_speed", 0.694, "m/s", "ch. 4 table I (2.5 km/h; §IV-B "
                       "prints 0.68 m/s)")
 GAIT_TABLE_STEP_TIME = _q("gait_table_step_time", 0.5, "s", "ch. 4 table I (t_step)")
