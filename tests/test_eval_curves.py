@@ -1,0 +1,26 @@
+"""eval/learning_curves.py on real (tiny) run folders."""
+
+import numpy as np
+import pytest
+from ppo_helpers import trained_run
+
+from eval import learning_curves
+
+
+def test_curves_from_run_folders(tmp_path_factory, tmp_path, capsys):
+    res = trained_run("TulipStand-v0", tmp_path_factory)
+    scr = trained_run("TulipStand-v0", tmp_path_factory, from_scratch=True)
+    steps, returns = learning_curves.load_curve(res)
+    data = np.load(res / "eval" / "evaluations.npz")
+    np.testing.assert_array_equal(steps, data["timesteps"])
+    np.testing.assert_allclose(returns, data["results"].mean(axis=1))
+    out = tmp_path / "curves.png"
+    assert learning_curves.main(["--residual", str(res), "--scratch", str(scr), "--out", str(out),
+                                 "--title", "TulipStand-v0"]) == 0
+    assert out.stat().st_size > 1000
+    assert "from scratch" in capsys.readouterr().out
+
+
+def test_missing_evaluations_are_named(tmp_path):
+    with pytest.raises(SystemExit):
+        learning_curves.main(["--residual", str(tmp_path / "nope")])
