@@ -219,6 +219,11 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    import torch
+
+    # One policy forward per step on a tiny MLP: extra threads only contend with training runs
+    # (with torch's default, evaluating beside two training runs was 10x slower).
+    torch.set_num_threads(1)
     try:
         env_kwargs = json.loads(args.env_kwargs)
         if not isinstance(env_kwargs, dict):
