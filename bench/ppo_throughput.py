@@ -75,7 +75,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--vec-envs", nargs="+", default=["dummy", "subproc"], choices=["dummy", "subproc"])
     p.add_argument("-p", "--param", action="append", default=[], help="PPO override, as in train/ppo.py")
+    p.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (train/ppo.py's default)")
     args = p.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(args.torch_threads)
     try:
         env_id = ppo.resolve_env_id(args.env)
     except ppo.ConfigError:
