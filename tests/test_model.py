@@ -154,3 +154,25 @@ def test_missing_model_file_is_named(tmp_path):
 def test_parameter_names_are_unique():
     with pytest.raises(ValueError, match="defined twice"):
         P._q("total_mass", 1.0, "kg", "test")
+
+
+def test_com_velocity_is_the_derivative_of_the_com(robot):
+    """com_vel (mj_step leaves subtree_linvel unset) matches a finite difference of the COM."""
+    m = robot.model
+    d = mujoco.MjData(m)
+    robot.place_on_floor(d, clearance=0.2)
+    d.qvel[:3] = (0.3, -0.2, 0.1)
+    d.qvel[robot.dof_adr] = np.linspace(-1, 1, 14)
+    for _ in range(5):
+        mujoco.mj_step(m, d)
+    mujoco.mj_forward(m, d)
+    assert not d.subtree_linvel.any()  # what the walk reward used to read
+    c0, v = robot.com(d), robot.com_vel(d)
+    h = 1e-6
+    d2 = mujoco.MjData(m)
+    d2.qpos[:], d2.qvel[:] = d.qpos, d.qvel
+    mujoco.mj_integratePos(m, d2.qpos, d2.qvel, h)
+    mujoco.mj_kinematics(m, d2)
+    mujoco.mj_comPos(m, d2)
+    np.testing.assert_allclose((robot.com(d2) - c0) / h, v, atol=1e-4)
+    assert np.linalg.norm(v) > 0.1

@@ -147,7 +147,10 @@ class TulipModel:
         return data.subtree_com[self.torso_id].copy()
 
     def com_vel(self, data: mujoco.MjData) -> np.ndarray:
-        """Whole-robot COM linear velocity [m/s] (needs mj_subtreeVel or rnePostConstraint)."""
+        """Whole-robot COM linear velocity [m/s].
+
+        ``mj_step`` does not fill ``subtree_linvel``, so it is computed here (mj_subtreeVel)."""
+        mujoco.mj_subtreeVel(self.model, data)
         return data.subtree_linvel[self.torso_id].copy()
 
     def lowest_point(self, data: mujoco.MjData) -> float:
