@@ -33,6 +33,9 @@ TulipStand-v0:
   save_freq: 50000
 
 TulipGetUp-v0:
+  # The routine is timing-sensitive (docs/getup.md): a residual of 0.3 rad with the default
+  # exploration breaks it, so the scale is 0.1 rad with a small std and orthogonal init.
+  # With these settings 377k steps kept 100 % success but did not lower energy or time.
   n_timesteps: !!float 2e6
   policy: MlpPolicy
   n_envs: 2
@@ -41,20 +44,26 @@ TulipGetUp-v0:
   batch_size: 128
   gamma: 0.99
   gae_lambda: 0.95
-  n_epochs: 10
-  learning_rate: !!float 3e-4
+  n_epochs: 5
+  learning_rate: !!float 1e-4
+  target_kl: 0.03
   ent_coef: 0.0
   clip_range: 0.2
   max_grad_norm: 0.5
   vf_coef: 0.5
-  policy_kwargs: "dict(log_std_init=-1.5, ortho_init=False, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
-  env_kwargs: {}
+  policy_kwargs: "dict(log_std_init=-2.5, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  env_kwargs:
+    action_scale: 0.1
   eval_freq: 20000
   n_eval_episodes: 5
   save_freq: 50000
 
 TulipWalk-v0:
-  n_timesteps: !!float 5e6
+  # Trained with these settings (runs/walk_residual_s1, 1.1M+ steps, ~700 steps/s on one core):
+  # commands drawn from 0.4..0.7 m/s per episode, residual scale 0.15 rad, a small initial
+  # std and orthogonal init (tiny initial actions: the policy starts on the gait controller),
+  # a low learning rate with a KL stop, as the walker falls within a second if disturbed.
+  n_timesteps: !!float 2e6
   policy: MlpPolicy
   n_envs: 2
   normalize: true
@@ -63,13 +72,16 @@ TulipWalk-v0:
   gamma: 0.995
   gae_lambda: 0.95
   n_epochs: 10
-  learning_rate: lin_3e-4
+  learning_rate: !!float 1e-4
+  target_kl: 0.03
   ent_coef: 0.0
   clip_range: 0.2
   max_grad_norm: 0.5
   vf_coef: 0.5
-  policy_kwargs: "dict(log_std_init=-1.0, ortho_init=False, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
-  env_kwargs: {}
+  policy_kwargs: "dict(log_std_init=-2.0, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  env_kwargs:
+    command_speed: [0.4, 0.7]
+    action_scale: 0.15
   eval_freq: 50000
   n_eval_episodes: 5
   save_freq: 100000
