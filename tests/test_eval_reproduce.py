@@ -1,0 +1,24 @@
+"""eval/reproduce.py runs the shipped policy against its baseline (one short episode)."""
+
+import csv
+
+import pytest
+
+from eval import reproduce
+
+
+@pytest.mark.skipif(not (reproduce.POLICIES / "TulipWalk-v0").is_dir(), reason="no shipped walk policy")
+def test_reproduce_one_table(tmp_path):
+    assert reproduce.main(["--episodes", "1", "--only", "walk_0694", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader((tmp_path / "walk_0694" / "episodes.csv").open()))
+    by = {r["controller"]: r for r in rows}
+    assert set(by) == {"baseline", "policy"}
+    assert by["baseline"]["seed"] == by["policy"]["seed"] == str(reproduce.HELD_OUT_SEED)
+    # the shipped policy walks farther than the controller it sits on at 0.694 m/s
+    assert float(by["policy"]["distance"]) > float(by["baseline"]["distance"])
+
+
+def test_missing_policy_is_named(tmp_path, monkeypatch):
+    monkeypatch.setattr(reproduce, "POLICIES", tmp_path)
+    with pytest.raises(SystemExit):
+        reproduce.main(["--episodes", "1", "--only", "walk_0694"])
