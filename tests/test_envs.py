@@ -90,6 +90,12 @@ def test_observation_layout_matches_space(env_id):
     obs, _ = env.reset(seed=0)
     layout = env.unwrapped.observation_layout
     assert sum(n for _, n in layout) == obs.shape[0] == env.observation_space.shape[0]
+    # the hot-path builder and the by-part dict give the same vector, after steps too
+    env.step(env.action_space.sample())
+    u = env.unwrapped
+    by_part = u._get_obs_dict()
+    assert [(k, v.size) for k, v in by_part.items()] == layout
+    np.testing.assert_array_equal(u._get_obs(), np.concatenate([v.ravel() for v in by_part.values()]))
     env.close()
 
 

@@ -149,20 +149,17 @@ class TulipGetUpEnv(TulipEnv):
         return (self.routine.state + float(np.exp(-e / self.error_scale))) / max(
             1, self.routine.n_states - 1)
 
-    def _measure_standing(self) -> bool:
-        m = measure(self.robot, self.data)
-        return self.criterion.standing(m.tilt, m.height, m.sole_tilts, m.sole_forces)
-
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
         # Called once per step, after the physics: update the standing timer here.
-        done_now = self.timer.update(self.time, self._measure_standing()) and not self._success
+        m = measure(self.robot, self.data)
+        c = self.criterion
+        standing = c.standing(m.tilt, m.height, m.sole_tilts, m.sole_forces)
+        done_now = self.timer.update(self.time, standing) and not self._success
         self._success = self._success or done_now
         w = self.weights
         phi = self._potential()
         shaping = self.gamma * phi - self._phi
         self._phi = phi
-        m = measure(self.robot, self.data)
-        c = self.criterion
         return {
             "progress": w["progress"] * shaping,
             "height": w["height"] * tolerance(m.height, (c.height_fraction * c.stand_height, np.inf),

@@ -186,8 +186,7 @@ class TulipWalkEnv(TulipEnv):
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
         w = self.weights
         r, d = self.robot, self.data
-        up = r.torso_up(d)
-        tilt = float(np.arccos(np.clip(up[2], -1, 1)))
+        tilt = self.tilt()
         v = float(r.com_vel(d)[0])
         out = self._out
         zmp_w, _, margin = self.zmp_world()
