@@ -35,8 +35,9 @@ TulipStand-v0:
 TulipGetUp-v0:
   # The routine is timing-sensitive (docs/getup.md): a residual of 0.3 rad with the default
   # exploration breaks it, so the scale is 0.1 rad with a small std and orthogonal init.
-  # With these settings 377k steps kept 100 % success but did not lower energy or time.
-  n_timesteps: !!float 2e6
+  # Joint residuals alone (377k steps) kept 100 % success but did not lower energy or time;
+  # the policy also sets the routine's pace (tempo_range: 0.7x to 1.4x the scripted clock).
+  n_timesteps: !!float 3e5
   policy: MlpPolicy
   n_envs: 2
   normalize: true
@@ -54,16 +55,18 @@ TulipGetUp-v0:
   policy_kwargs: "dict(log_std_init=-2.5, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
   env_kwargs:
     action_scale: 0.1
+    tempo_range: [0.7, 1.4]
   eval_freq: 20000
   n_eval_episodes: 5
   save_freq: 50000
 
 TulipWalk-v0:
-  # Trained with these settings (runs/walk_residual_s1, 1.1M+ steps, ~700 steps/s on one core):
-  # commands drawn from 0.4..0.7 m/s per episode, residual scale 0.15 rad, a small initial
-  # std and orthogonal init (tiny initial actions: the policy starts on the gait controller),
-  # a low learning rate with a KL stop, as the walker falls within a second if disturbed.
-  n_timesteps: !!float 2e6
+  # Trained with these settings (policies/TulipWalk-v0: best of 1.12M steps at 850k, ~800
+  # steps/s on one core): commands drawn from 0.4..0.7 m/s per episode, 10 N pushes every
+  # 2-4 s, residual scale 0.15 rad, a small initial std and orthogonal init (tiny initial
+  # actions: the policy starts on the gait controller), a low learning rate with a KL stop,
+  # as the walker falls within a second if disturbed.
+  n_timesteps: !!float 1e6
   policy: MlpPolicy
   n_envs: 2
   normalize: true
@@ -82,6 +85,7 @@ TulipWalk-v0:
   env_kwargs:
     command_speed: [0.4, 0.7]
     action_scale: 0.15
+    push_force: 10.0
   eval_freq: 50000
   n_eval_episodes: 5
   save_freq: 100000

@@ -120,6 +120,7 @@ def _spec(run: LoadedRun, base: Any) -> PolicySpec:
         observation_layout=[(k, int(n)) for k, n in base.observation_layout],
         action_scale=[float(x) for x in base.action_scale],
         joint_order=list(P.DRIVEN_JOINTS),
+        task_actions=list(base.action_names[len(P.DRIVEN_JOINTS):]),
         control_rate_hz=float(1.0 / base.dt),
         residual=bool(base.residual),
         env_kwargs=dict(run.env_kwargs),

@@ -96,6 +96,7 @@ def test_policy_json_describes_the_env(env_id: str, tmp_path_factory) -> None:
     assert spec.observation_layout == [(k, n) for k, n in base.observation_layout]
     assert spec.obs_dim == env.observation_space.shape[0]
     assert spec.joint_order == list(P.DRIVEN_JOINTS) and spec.action_dim == env.action_space.shape[0]
+    assert spec.joint_order + spec.task_actions == env.unwrapped.action_names
     assert spec.action_scale == pytest.approx(list(base.action_scale))
     assert spec.control_rate_hz == pytest.approx(1.0 / base.dt)
     assert spec.residual is True and spec.env_kwargs == loaded.env_kwargs

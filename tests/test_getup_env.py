@@ -122,3 +122,62 @@ def test_registered_and_bad_args():
         TulipGetUpEnv(gamma=0.0)
     with pytest.raises(ValueError):
         TulipGetUpEnv(w_energy=-1.0)
+
+
+def test_routine_pace_action():
+    """tempo_range adds a 13th action entry that runs the routine's clock faster or slower:
+    p = 0 is the scripted run step for step; p = 1 advances the clock by hi * dt per step and
+    gets up sooner; p = -1 by lo * dt; the pace term pays w_pace (rate - 1)."""
+    lo, hi = 0.7, 1.4
+    plain = TulipGetUpEnv()
+    paced = TulipGetUpEnv(tempo_range=(lo, hi))
+    assert paced.action_space.shape == (13,) and paced.action_names[-1] == "routine_pace"
+    assert plain.action_space.shape == (12,)
+    plain.reset(seed=4)
+    paced.reset(seed=4)
+    for _ in range(60):
+        plain.step(np.zeros(12))
+        _, _, _, _, info = paced.step(np.zeros(13))
+        np.testing.assert_array_equal(plain.data.qpos, paced.data.qpos)
+    assert info["routine_clock"] == info["time"] and info["reward_pace"] == 0.0
+    plain.close()
+
+    for p, rate in ((1.0, hi), (-1.0, lo), (0.5, 1 + 0.5 * (hi - 1))):
+        paced.reset(seed=4)
+        a = np.zeros(13)
+        a[-1] = p
+        n = 40
+        for _ in range(n):
+            _, r, _, _, info = paced.step(a)
+        assert info["routine_clock"] == pytest.approx(n * rate * paced.dt)
+        assert info["reward_pace"] == pytest.approx(paced.weights["pace"] * (rate - 1))
+        assert r == pytest.approx(sum(v for k, v in info.items() if k.startswith("reward_")))
+
+    times = {}
+    for p in (0.0, 1.0):
+        paced.reset(seed=4)
+        a = np.zeros(13)
+        a[-1] = p
+        while True:
+            _, _, term, trunc, info = paced.step(a)
+            if term or trunc:
+                break
+        assert info["success"] == 1.0
+        times[p] = info["time_to_stand"]
+    assert times[1.0] < 0.85 * times[0.0]  # the scripted durations leave slack
+    paced.close()
+
+
+def test_pace_needs_residual_and_a_valid_range():
+    for bad in ((0.0, 1.5), (1.1, 1.5), (0.5, 0.9), (1.0, 1.0)):
+        with pytest.raises(ValueError, match="tempo_range"):
+            TulipGetUpEnv(tempo_range=bad)
+    with pytest.raises(ValueError, match="residual=True"):
+        TulipGetUpEnv(tempo_range=(0.7, 1.4), residual=False)
+    env = TulipGetUpEnv(tempo_range=(0.7, 1.4))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="routine_pace"):
+        env.step(np.r_[np.zeros(12), np.nan])
+    with pytest.raises(ValueError, match=r"shape \(13,\)"):
+        env.step(np.zeros(12))
+    env.close()

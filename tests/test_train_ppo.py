@@ -188,6 +188,32 @@ def test_resume_extends_total_and_keeps_earlier_evaluations(tmp_path_factory, tm
     assert yaml.safe_load(run.config.read_text())[tulip_gym.ENV_IDS[0]]["n_timesteps"] == 384
 
 
+def test_resume_redoes_evaluations_after_the_checkpoint(tmp_path_factory, tmp_path) -> None:
+    """Resuming from an older checkpoint drops the evaluations made after it (that stretch is
+    trained again), so the curve has one point per evaluation step."""
+    import shutil
+
+    src = trained_run(tulip_gym.ENV_IDS[0], tmp_path_factory)
+    run_dir = tmp_path / "older"
+    shutil.copytree(src, run_dir)
+    run = ppo.RunArtifacts(run_dir)
+    (_, last_zip, last_vn) = run.checkpoint_list()[-1]
+    last_zip.unlink()
+    last_vn.unlink()
+    assert ppo.main(["--resume", str(run_dir), "--no-progress"]) == 0
+    with np.load(run.eval / "evaluations.npz") as ev:
+        assert list(ev["timesteps"]) == [128, 256]
+
+
+def test_from_scratch_drops_residual_only_env_kwargs(capsys: pytest.CaptureFixture[str]) -> None:
+    env_id = "TulipGetUp-v0"
+    _, cfg = ppo._resolve(ppo._parser().parse_args(["--env", env_id]))
+    assert "tempo_range" in cfg["env_kwargs"]  # the config's residual run sets the pace range
+    _, cfg = ppo._resolve(ppo._parser().parse_args(["--env", env_id, "--from-scratch"]))
+    assert "tempo_range" not in cfg["env_kwargs"] and cfg["env_kwargs"]["residual"] is False
+    assert "dropped residual-only env_kwargs ['tempo_range']" in capsys.readouterr().out
+
+
 def test_resume_refuses_to_change_the_run(tmp_path_factory, capsys: pytest.CaptureFixture[str]) -> None:
     run = trained_run(tulip_gym.ENV_IDS[0], tmp_path_factory)
     with pytest.raises(SystemExit):

@@ -50,6 +50,7 @@ import numpy as np
 import yaml
 
 import tulip_gym
+from tulip_gym.envs import RESIDUAL_ONLY_KWARGS
 
 __all__ = [
     "main", "resolve_env_id", "load_config", "apply_overrides", "parse_kwargs_string",
@@ -446,7 +447,8 @@ def load_run(run_or_model: str | Path, which: str = "final") -> LoadedRun:
 
 
 # ---------------------------------------------------------------------------------- callbacks
-def _callbacks(run: RunArtifacts, cfg: dict[str, Any], env_id: str, n_envs: int, seed: int) -> list:
+def _callbacks(run: RunArtifacts, cfg: dict[str, Any], env_id: str, n_envs: int, seed: int,
+               done_steps: int = 0) -> list:
     """Checkpoints with VecNormalize stats, and periodic evaluation keeping the best model."""
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
     from stable_baselines3.common.vec_env import VecNormalize
@@ -476,20 +478,22 @@ def _callbacks(run: RunArtifacts, cfg: dict[str, Any], env_id: str, n_envs: int,
                           n_eval_episodes=int(cfg.get("n_eval_episodes", 5)),
                           eval_freq=max(eval_freq // n_envs, 1), log_path=str(run.eval),
                           best_model_save_path=str(run.best), deterministic=True, verbose=0)
-        _restore_eval_history(cb, run)
+        _restore_eval_history(cb, run, done_steps)
         out.append(cb)
     return out
 
 
-def _restore_eval_history(cb: Any, run: RunArtifacts) -> None:
-    """On resume, keep earlier evaluations (and the best score) instead of overwriting them."""
+def _restore_eval_history(cb: Any, run: RunArtifacts, done_steps: int) -> None:
+    """On resume, keep earlier evaluations (and the best score) instead of overwriting them;
+    those made after the checkpoint (``done_steps``) are dropped, as that stretch is redone."""
     path = run.eval / "evaluations.npz"
     if not path.is_file():
         return
     with np.load(path) as old:
-        cb.evaluations_timesteps = list(old["timesteps"])
-        cb.evaluations_results = [list(r) for r in old["results"]]
-        cb.evaluations_length = [list(r) for r in old["ep_lengths"]]
+        keep = np.asarray(old["timesteps"]) <= done_steps
+        cb.evaluations_timesteps = list(old["timesteps"][keep])
+        cb.evaluations_results = [list(r) for r in old["results"][keep]]
+        cb.evaluations_length = [list(r) for r in old["ep_lengths"][keep]]
     if cb.evaluations_results:
         cb.best_mean_reward = float(max(np.mean(r) for r in cb.evaluations_results))
 
@@ -564,6 +568,11 @@ def _resolve(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
     env_kwargs = dict(cfg.get("env_kwargs") or {})
     if args.from_scratch:
         env_kwargs["residual"] = False
+        dropped = sorted(k for k in env_kwargs if k in RESIDUAL_ONLY_KWARGS)
+        for k in dropped:
+            del env_kwargs[k]
+        if dropped:
+            print(f"--from-scratch: dropped residual-only env_kwargs {dropped}")
     cfg["env_kwargs"] = env_kwargs
     cfg["policy_kwargs"] = format_kwargs_string(parse_kwargs_string(cfg.get("policy_kwargs")))
     cfg["n_timesteps"] = int(float(cfg.get("n_timesteps", 0)))
@@ -646,7 +655,8 @@ def _new_model(cfg: dict[str, Any], venv: Any, run: RunArtifacts, args: argparse
 def _learn(model: Any, run: RunArtifacts, cfg: dict[str, Any], env_id: str, args: argparse.Namespace,
            steps: int, reset: bool) -> int:
     """Learn ``steps`` more timesteps; save a checkpoint on Ctrl-C/SIGTERM, the final model at the end."""
-    callbacks = _callbacks(run, cfg, env_id, model.n_envs, args.seed) + list(extra_callbacks())
+    callbacks = (_callbacks(run, cfg, env_id, model.n_envs, args.seed, int(model.num_timesteps))
+                 + list(extra_callbacks()))
     try:
         with _sigterm_as_keyboard_interrupt():
             model.learn(steps, callback=callbacks, progress_bar=not args.no_progress,

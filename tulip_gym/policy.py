@@ -49,6 +49,8 @@ class PolicySpec:
     control_rate_hz: float
     residual: bool
     env_kwargs: dict[str, Any]
+    #: task-level action entries after the joints (e.g. ``routine_pace``), see ``action_names``
+    task_actions: list[str] = dataclasses.field(default_factory=list)
     onnx_file: str = ONNX_FILE
     input_name: str = "obs"
     output_name: str = "action"
@@ -61,7 +63,7 @@ class PolicySpec:
 
     @property
     def action_dim(self) -> int:
-        return len(self.joint_order)
+        return len(self.joint_order) + len(self.task_actions)
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2)

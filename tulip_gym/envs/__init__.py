@@ -4,10 +4,15 @@ from gymnasium.envs.registration import register
 
 from tulip_gym.envs.base import TulipEnv
 
-__all__ = ["TulipEnv", "ENV_IDS"]
+__all__ = ["TulipEnv", "ENV_IDS", "RESIDUAL_ONLY_KWARGS"]
 
 #: Every registered Tulip environment id (tests and tools iterate over this).
 ENV_IDS: list[str] = []
+
+#: Constructor arguments that act on the baseline under a residual policy and so have no
+#: meaning from scratch (``residual=False``); ``train/ppo.py --from-scratch`` drops them
+#: from a config's env_kwargs (saying so) instead of failing.
+RESIDUAL_ONLY_KWARGS: frozenset[str] = frozenset({"tempo_range"})
 
 
 def _register(env_id: str, entry_point: str, max_episode_steps: int, **kwargs) -> None:

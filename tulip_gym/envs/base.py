@@ -4,7 +4,9 @@ A task subclasses :class:`TulipEnv` and supplies, through a few hooks, only what
 task: its start pose, its baseline setpoints (the scripted controller the policy acts on top
 of), extra observations, reward terms, termination and episode metrics.
 
-Action (all tasks): the 12 driven joints' setpoints in thesis order, float32 in [-1, 1].
+Action (all tasks): the 12 driven joints' setpoints in thesis order, float32 in [-1, 1],
+followed by the task's own entries where it has any (``action_names``; e.g. the get-up
+routine's pace), each neutral at 0.
 
 * residual mode (default): ``q_set = q_ref + action_scale * a``, where ``q_ref`` (and the
   velocity setpoint ``qd_ref``) come from the task's baseline, so a zero action reproduces
@@ -109,8 +111,10 @@ class TulipEnv(MujocoEnv):
             if name.endswith("shoulder"):
                 lo[i], hi[i] = P.ABSOLUTE_SHOULDER_RANGE.value
         self._abs_center, self._abs_half = (hi + lo) / 2, (hi - lo) / 2
-        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(N_DRIVEN,), dtype=np.float32)
-        self._last_action = np.zeros(N_DRIVEN)
+        self._action_names = list(P.DRIVEN_JOINTS) + list(self._task_action_names())
+        self._n_action = len(self._action_names)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self._n_action,), dtype=np.float32)
+        self._last_action = np.zeros(self._n_action)
         self._q_set = np.zeros(N_DRIVEN)
         self._qd_set = np.zeros(N_DRIVEN)
         self._q_ref = np.zeros(N_DRIVEN)
@@ -137,6 +141,13 @@ class TulipEnv(MujocoEnv):
     # ------------------------------------------------------------------ hooks for tasks
     def _default_gains(self) -> PidGains:
         return PidGains.stand()
+
+    def _task_action_names(self) -> tuple[str, ...]:
+        """Names of task-level action entries that follow the 12 joint entries (default none)."""
+        return ()
+
+    def _apply_task_action(self, task_action: np.ndarray) -> None:
+        """Use the task-level action entries; called before ``_reference`` each step."""
 
     def _initial_qpos(self) -> np.ndarray:
         """The 14 joint angles of the start pose (thesis order). Default: ``stand_pose``,
@@ -177,6 +188,11 @@ class TulipEnv(MujocoEnv):
         assert self._obs_layout is not None
         return list(self._obs_layout)
 
+    @property
+    def action_names(self) -> list[str]:
+        """What each action entry drives: the 12 joints (thesis order), then task entries."""
+        return list(self._action_names)
+
     def fallen(self) -> bool:
         """Torso below ``fall_height`` or its axis tilted past ``fall_tilt`` from vertical."""
         return bool(self.robot.torso_height(self.data) < P.FALL_HEIGHT.value
@@ -194,25 +210,27 @@ class TulipEnv(MujocoEnv):
         return self._abs_center + self._abs_half * action, np.zeros(N_DRIVEN)
 
     def baseline_action(self) -> np.ndarray:
-        """The action that makes the servos track the baseline (zero in residual mode)."""
-        if self.residual:
-            return np.zeros(N_DRIVEN, dtype=np.float32)
-        a = (self._q_ref - self._abs_center) / self._abs_half
-        return np.clip(a, -1.0, 1.0).astype(np.float32)
+        """The action that makes the servos track the baseline (zero in residual mode; task
+        entries zero, their neutral value)."""
+        a = np.zeros(self._n_action, dtype=np.float32)
+        if not self.residual:
+            a[:N_DRIVEN] = np.clip((self._q_ref - self._abs_center) / self._abs_half, -1.0, 1.0)
+        return a
 
     def _validate_action(self, action: Any) -> np.ndarray:
         a = np.asarray(action, dtype=float)
-        if a.shape != (N_DRIVEN,):
+        if a.shape != (self._n_action,):
             raise ValueError(
-                f"action must have shape ({N_DRIVEN},) (the driven joints {P.DRIVEN_JOINTS}), "
+                f"action must have shape ({self._n_action},) (entries {self._action_names}), "
                 f"got shape {a.shape}"
             )
         if not np.abs(a).max() <= 1.0 + 1e-6:  # one pass; NaN fails the comparison too
+            names = self._action_names
             if not np.all(np.isfinite(a)):
-                bad = [P.DRIVEN_JOINTS[i] for i in np.flatnonzero(~np.isfinite(a))]
-                raise ValueError(f"action has non-finite entries (NaN or inf) for joints {bad}")
-            bad = [P.DRIVEN_JOINTS[i] for i in np.flatnonzero(np.abs(a) > 1.0 + 1e-6)]
-            raise ValueError(f"action outside [-1, 1] for joints {bad}: {a}")
+                bad = [names[i] for i in np.flatnonzero(~np.isfinite(a))]
+                raise ValueError(f"action has non-finite entries (NaN or inf) for {bad}")
+            bad = [names[i] for i in np.flatnonzero(np.abs(a) > 1.0 + 1e-6)]
+            raise ValueError(f"action outside [-1, 1] for {bad}: {a}")
         return a
 
     # ------------------------------------------------------------------ observation
@@ -265,7 +283,7 @@ class TulipEnv(MujocoEnv):
         self.data.qvel[:] = qvel
         self.robot.place_on_floor(self.data)
         self.servos.reset(self.data)
-        self._last_action = np.zeros(N_DRIVEN)
+        self._last_action = np.zeros(self._n_action)
         self._push_until = -1.0
         self._pushes = 0
         self._next_push = self._draw_push_time() if self.push_force > 0 else math.inf
@@ -280,8 +298,10 @@ class TulipEnv(MujocoEnv):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = self._validate_action(action)
+        if self._n_action > N_DRIVEN:
+            self._apply_task_action(a[N_DRIVEN:])
         self._q_ref, self._qd_ref = self._reference()
-        self._q_set, self._qd_set = self.action_to_setpoints(a)
+        self._q_set, self._qd_set = self.action_to_setpoints(a[:N_DRIVEN])
         self.robot.set_setpoints(self.data, self._q_set, self._qd_set)
         self._apply_disturbance()
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)

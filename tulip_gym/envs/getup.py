@@ -5,11 +5,16 @@ The episode starts prone (``params.GETUP_PRONE_POSE``, root pitched +90 deg abou
 (:class:`~tulip_gym.control.getup.GetUpRoutine`) runs every control step and sets the PID
 gains of its state.
 
-Action (12, [-1, 1]):
+Action (12, [-1, 1]; 13 with ``tempo_range``):
 
 * ``residual=True`` (default): ``q_set = q_routine + action_scale * a``, ``qd_set`` = the
   routine's; a zero action reproduces the plain scripted run
   (:class:`~tulip_gym.control.getup_sim.GetUpSim`) exactly;
+* ``tempo_range=(lo, hi)`` (residual mode only) adds a 13th entry, ``routine_pace`` p, that
+  sets how fast the routine's clock runs: each control step it advances by ``rate * dt``
+  with ``rate = 1 + p (hi - 1)`` for p >= 0 and ``1 + p (1 - lo)`` for p < 0 (p = 0: the
+  scripted pace). The policy can so hurry the routine through postures where that is safe
+  and slow it where it is not, besides correcting its setpoints;
 * ``residual=False`` (learning from scratch): the action spans the joint ranges (see
   :class:`TulipEnv`); the routine still runs, for the observation and the shaping
   potential, but does not drive the joints.
@@ -28,7 +33,9 @@ Reward per step (each term reported as ``info["reward_<name>"]``):
 * ``height``    w_height * tolerance(torso height, [0.9 h_stand, inf), margin 0.3 m);
 * ``upright``   w_upright * tolerance(tilt, [0, max_tilt], margin 60 deg);
 * ``energy``    -w_energy * sum |tau qd| [W];
-* ``residual``  -w_residual * mean(a^2);
+* ``residual``  -w_residual * mean(a_joints^2);
+* ``pace``      w_pace * (rate - 1), only with ``tempo_range``: pays for running the routine
+  faster than scripted (bounded by the range), costs for running it slower;
 * ``success``   on the step the standing criterion has held ``hold_time``: w_success plus
   what the height and upright terms could still pay until the time limit, so ending the
   episode by standing up is never worth less than lingering half-up to farm them.
@@ -74,12 +81,23 @@ class TulipGetUpEnv(TulipEnv):
         w_success: float = 50.0,
         error_scale: float = 0.5,
         episode_time: float = P.GETUP_EPISODE_TIME.value,
+        tempo_range: tuple[float, float] | None = None,
+        w_pace: float = 1.0,
         **kwargs: Any,
     ) -> None:
         if not 0 < gamma <= 1:
             raise ValueError(f"gamma must be in (0, 1], got {gamma}")
+        if tempo_range is not None:
+            lo, hi = (float(x) for x in tempo_range)
+            if not (0 < lo <= 1 <= hi and np.isfinite(hi)) or lo == hi:
+                raise ValueError(f"tempo_range must be (lo, hi) with 0 < lo <= 1 <= hi, lo < hi; "
+                                 f"got {tempo_range}")
+            if not kwargs.get("residual", True):
+                raise ValueError("tempo_range (the routine's pace) needs residual=True: from scratch "
+                                 "the routine does not drive the joints")
+            tempo_range = (lo, hi)
         weights = dict(progress=w_progress, height=w_height, upright=w_upright,
-                       energy=w_energy, residual=w_residual, success=w_success)
+                       energy=w_energy, residual=w_residual, success=w_success, pace=w_pace)
         bad = {k: v for k, v in weights.items() if not (np.isfinite(v) and v >= 0)}
         if bad:
             raise ValueError(f"reward weights must be finite and >= 0, got {bad}")
@@ -93,6 +111,9 @@ class TulipGetUpEnv(TulipEnv):
         self.routine = routine or GetUpRoutine()
         self.criterion = criterion or StandCriterion()
         self.timer = StandTimer(self.criterion)
+        self.tempo_range = tempo_range
+        self._rate = 1.0
+        self._clock_offset = 0.0  # routine clock - sim time [s]; exactly 0 at the scripted pace
         self._cmd: GetUpCommand | None = None
         self._fresh = False
         self._phi = 0.0
@@ -101,6 +122,20 @@ class TulipGetUpEnv(TulipEnv):
         self.max_steps = int(round(self.episode_time / self.dt))
 
     # ------------------------------------------------------------------ task hooks
+    def _task_action_names(self) -> tuple[str, ...]:
+        return () if self.tempo_range is None else ("routine_pace",)
+
+    def _apply_task_action(self, task_action: np.ndarray) -> None:
+        assert self.tempo_range is not None
+        lo, hi = self.tempo_range
+        p = float(task_action[0])
+        self._rate = 1.0 + p * (hi - 1.0) if p >= 0 else 1.0 + p * (1.0 - lo)
+
+    @property
+    def routine_clock(self) -> float:
+        """The routine's time [s]: the sim time, shifted by the pace the policy chose."""
+        return self.time + self._clock_offset
+
     def _default_gains(self) -> PidGains:
         return self.routine.gains[0]
 
@@ -112,7 +147,8 @@ class TulipGetUpEnv(TulipEnv):
 
     def _on_reset(self) -> None:
         q = self.robot.qpos(self.data)[:N_DRIVEN]
-        self._cmd = self.routine.reset(self.time, q)
+        self._rate, self._clock_offset = 1.0, 0.0
+        self._cmd = self.routine.reset(self.routine_clock, q)
         self._fresh = True
         self.timer.reset()
         self._success = False
@@ -124,7 +160,9 @@ class TulipGetUpEnv(TulipEnv):
         if self._fresh:
             self._fresh = False
         else:
-            self._cmd = self.routine.step(self.time, self.robot.qpos(self.data)[:N_DRIVEN])
+            if self._rate != 1.0:
+                self._clock_offset += (self._rate - 1.0) * self.dt
+            self._cmd = self.routine.step(self.routine_clock, self.robot.qpos(self.data)[:N_DRIVEN])
         assert self._cmd is not None
         self.servos.set_gains(self._cmd.gains)
         return self._cmd.q_set.copy(), self._cmd.qd_set.copy()
@@ -160,15 +198,19 @@ class TulipGetUpEnv(TulipEnv):
         phi = self._potential()
         shaping = self.gamma * phi - self._phi
         self._phi = phi
-        return {
+        joints = action[:N_DRIVEN]
+        terms = {
             "progress": w["progress"] * shaping,
             "height": w["height"] * tolerance(m.height, (c.height_fraction * c.stand_height, np.inf),
                                               margin=0.3),
             "upright": w["upright"] * tolerance(m.tilt, (0.0, c.max_tilt), margin=np.radians(60)),
             "energy": -w["energy"] * self.power(),
-            "residual": -w["residual"] * float(np.mean(action**2)),
+            "residual": -w["residual"] * float(np.mean(joints**2)),
             "success": (w["success"] + self._forgone_reward()) * float(done_now),
         }
+        if self.tempo_range is not None:
+            terms["pace"] = w["pace"] * (self._rate - 1.0)
+        return terms
 
     def _forgone_reward(self) -> float:
         """The most the height and upright terms could still pay until the time limit.
@@ -186,6 +228,7 @@ class TulipGetUpEnv(TulipEnv):
         assert self._cmd is not None
         info["is_success"] = self._success
         info["routine_state"] = self._cmd.state
+        info["routine_clock"] = self.routine_clock
         if self._success or self._episode["steps"] >= self.max_steps:
             info.update(self.episode_metrics())
         return info
