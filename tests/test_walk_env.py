@@ -115,3 +115,70 @@ def test_residual_changes_setpoints() -> None:
     env.step(a)
     q_set, _ = env.robot.setpoints(env.data)
     assert q_set[1] - env._q_ref[1] == pytest.approx(0.1)
+
+
+def test_per_step_fast_paths_match_the_array_api() -> None:
+    """The env's per-step ZMP/support-polygon code (plain floats, one-sole shortcut) and its
+    sensor reader give what the documented array functions of tulip_gym.control.zmp and the
+    by-name sensor reads give, in double and single support."""
+    from tulip_gym.control import zmp as Z
+    from tulip_gym.envs.walk import WalkSensors
+    from tulip_gym.robot import params as P
+
+    env = TulipWalkEnv(push_force=10.0)
+    env.reset(seed=5)
+    r, d = env.robot, env.data
+    reader = WalkSensors(r)
+    seen = set()
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        _, _, term, _, _ = env.step(rng.uniform(-0.2, 0.2, 12).astype(np.float32))
+        if term:
+            break
+        pts, fns, corners = [], [], []
+        for side in P.SIDES:
+            force, torque = r.sensor(d, f"{side}_ankle_force"), r.sensor(d, f"{side}_ankle_torque")
+            fn = Z.normal_force(force)
+            if r.sensor(d, f"{side}_foot_touch")[0] < env.walk_params.touch_force or fn <= 0:
+                continue
+            zx, zy = Z.ankle_zmp(force, torque)
+            rot = d.site_xmat[r.ankle_site[side]].reshape(3, 3)
+            pts.append((d.site_xpos[r.ankle_site[side]] + rot @ [zx, zy, -P.ANKLE_HEIGHT.value])[:2])
+            fns.append(fn)
+            corners.append(Z.sole_corners_world(env.model, d, r.sole_geom[side]))
+        zmp, total, margin = env.zmp_world()
+        seen.add(len(fns))
+        if not fns:
+            assert total == 0.0 and np.isnan(margin)
+            continue
+        expected = Z.cop(np.array(pts), np.array(fns))
+        np.testing.assert_allclose(zmp, expected, atol=1e-12)
+        assert total == pytest.approx(sum(fns), abs=1e-9)
+        assert margin == pytest.approx(Z.polygon_margin(expected, Z.convex_hull(np.vstack(corners))),
+                                       abs=1e-12)
+        fast = reader(d)
+        np.testing.assert_array_equal(fast.q, r.qpos(d))
+        np.testing.assert_array_equal(fast.qd, r.qvel(d))
+        for name, sensor in (("torso_quat", "torso_quat"), ("gyro", "torso_gyro"), ("torso_vel", "torso_vel")):
+            np.testing.assert_array_equal(getattr(fast, name), r.sensor(d, sensor))
+        for side in P.SIDES:
+            np.testing.assert_array_equal(fast.ankle_force[side], r.sensor(d, f"{side}_ankle_force"))
+            np.testing.assert_array_equal(fast.ankle_torque[side], r.sensor(d, f"{side}_ankle_torque"))
+            assert fast.foot_force[side] == r.sensor(d, f"{side}_foot_touch")[0]
+    assert {1, 2} <= seen  # single and double support both checked
+    env.close()
+
+
+def test_fall_test_reads_the_current_state_outside_step() -> None:
+    """step() evaluates the fall test once for reward, termination and info; outside step()
+    it reads the state as it is now."""
+    import mujoco
+
+    env = TulipWalkEnv()
+    env.reset(seed=0)
+    _, _, term, _, info = env.step(np.zeros(12, dtype=np.float32))
+    assert not term and not info["fallen"] and not env.fallen()
+    env.data.qpos[env.robot.root_qpos_adr + 2] = 0.05  # drop the torso to the floor
+    mujoco.mj_forward(env.model, env.data)
+    assert env.fallen()
+    env.close()

@@ -118,16 +118,23 @@ def leg_ik(
     (farther than the straight leg or closer than the fully folded knee): the caller must
     plan reachable targets, nothing is clipped silently.
     """
-    p = np.asarray(ankle, dtype=float)
-    if p.shape != (3,) or not np.all(np.isfinite(p)):
+    if type(ankle) is tuple and len(ankle) == 3:  # the controller's per-step call
+        p0, p1, p2 = (float(v) for v in ankle)
+    else:
+        arr = np.asarray(ankle, dtype=float)
+        if arr.shape != (3,):
+            raise ValueError(f"ankle target must be a finite 3-vector, got {ankle}")
+        p0, p1, p2 = arr.tolist()
+    if not (math.isfinite(p0) and math.isfinite(p1) and math.isfinite(p2)):
         raise ValueError(f"ankle target must be a finite 3-vector, got {ankle}")
+    p = (p0, p1, p2)
     s = side_sign(side)
     # Scalar math from here on: this runs twice per control step in the gait controller.
     if hip_z:
         c, sn = math.cos(-s * hip_z), math.sin(-s * hip_z)
-        qx, qy, qz = c * p[0] - sn * p[1], sn * p[0] + c * p[1], float(p[2])
+        qx, qy, qz = c * p0 - sn * p1, sn * p0 + c * p1, p2
     else:
-        qx, qy, qz = float(p[0]), float(p[1]), float(p[2])
+        qx, qy, qz = p0, p1, p2
     if qz >= 0:
         raise ValueError(f"ankle target {p} is not below the hip")
     roll = math.atan2(qy, -qz)

@@ -41,6 +41,7 @@ Structure (per control step, ``control_dt``):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -75,15 +76,26 @@ class WalkState:
     foot_force: dict[str, float]
 
     def __post_init__(self) -> None:
-        n = len(P.JOINT_NAMES)
-        for name, size in (("q", n), ("qd", n), ("torso_quat", 4), ("gyro", 3), ("torso_vel", 3)):
-            arr = np.asarray(getattr(self, name), dtype=float)
-            if arr.shape != (size,) or not np.all(np.isfinite(arr)):
+        arrays = []
+        for name, size in _STATE_VECTORS:
+            arr = getattr(self, name)
+            if type(arr) is not np.ndarray or arr.dtype != np.float64:
+                arr = np.asarray(arr, dtype=float)
+                object.__setattr__(self, name, arr)
+            if arr.shape != (size,):
                 raise ValueError(f"WalkState.{name} must be a finite vector of {size}, got {arr}")
-            object.__setattr__(self, name, arr)
+            arrays.append(arr)
+        if not np.isfinite(np.concatenate(arrays)).all():
+            bad = [n for (n, _), a in zip(_STATE_VECTORS, arrays) if not np.all(np.isfinite(a))]
+            raise ValueError(f"WalkState.{bad[0]} must be a finite vector, got {getattr(self, bad[0])}")
         for name in ("ankle_force", "ankle_torque", "foot_force"):
-            if set(getattr(self, name)) != set(P.SIDES):
+            if getattr(self, name).keys() != _SIDE_SET:
                 raise ValueError(f"WalkState.{name} must be keyed by {P.SIDES}")
+
+
+_STATE_VECTORS = (("q", len(P.JOINT_NAMES)), ("qd", len(P.JOINT_NAMES)), ("torso_quat", 4),
+                  ("gyro", 3), ("torso_vel", 3))
+_SIDE_SET = frozenset(P.SIDES)
 
 
 @dataclass
@@ -151,21 +163,29 @@ class WalkParams:
             raise ValueError("vel_filter and swing_blend must be in (0, 1]")
 
 
-def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])
+# Rotations as 9 floats, row-major: the controller runs every control step on 3-vectors,
+# where plain float math is several times faster than numpy's small-array calls.
+Rows = tuple[float, float, float, float, float, float, float, float, float]
 
 
-def _rot_rp(roll: float, pitch: float) -> np.ndarray:
+def _quat_rows(q: np.ndarray) -> Rows:
+    """Rotation matrix (row-major) of the quaternion (w, x, y, z), normalised first."""
+    w, x, y, z = q.tolist()
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+
+
+def _rot_rp(roll: float, pitch: float) -> Rows:
     """R = Ry(pitch) Rx(roll): torso frame -> heading frame (yaw removed)."""
-    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
-    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-    return ry @ rx
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    return (cp, sp * sr, sp * cr, 0.0, cr, -sr, -sp, cp * sr, cp * cr)
+
+
+def _mat(r: Rows) -> np.ndarray:
+    return np.array(r).reshape(3, 3)
 
 
 class WalkController:
@@ -176,6 +196,9 @@ class WalkController:
         self.geom = geometry
         self.omega = float(np.sqrt(P.GRAVITY.value / params.height))
         self._idx = {n: i for i, n in enumerate(P.DRIVEN_JOINTS)}
+        self._leg_idx = {side: tuple(self._idx[f"{side}_{k}"]
+                                     for k in ("ankle_y", "knee", "hip_y", "hip_x", "hip_z"))
+                         for side in P.SIDES}
         self.reset()
 
     def set_speed(self, speed: float) -> None:
@@ -193,55 +216,66 @@ class WalkController:
         self.steps = 0
 
     # ------------------------------------------------------------------ helpers
-    def _foot_in_heading(self, side: str, q: np.ndarray, r_rp: np.ndarray) -> np.ndarray:
+    def _foot_in_heading(self, side: str, q: np.ndarray, r_rp: Rows) -> np.ndarray:
         ang = LegAngles(*(q[self._idx[f"{side}_{k}"]] for k in _LEG))
-        return r_rp @ (leg_fk(side, ang, self.geom) + self.geom.hip(side))
+        return _mat(r_rp) @ (leg_fk(side, ang, self.geom) + self.geom.hip(side))
 
-    def _ik_into(self, out: np.ndarray, side: str, target_h: np.ndarray, r_rp: np.ndarray,
+    def _ik_into(self, out: np.ndarray, side: str, target_h: tuple[float, float, float], r_rp: Rows,
                  foot_pitch: float) -> None:
-        p = r_rp.T @ target_h - self.geom.hip(side)
+        """Leg IK for the ankle at ``target_h`` (heading frame) with the torso at ``r_rp``:
+        the target in the torso frame is ``r_rp^T target_h - hip``."""
+        tx, ty, tz = target_h
+        r = r_rp
+        px = r[0] * tx + r[3] * ty + r[6] * tz
+        py = r[1] * tx + r[4] * ty + r[7] * tz - side_sign(side) * self.geom.hip_offset_y
+        pz = r[2] * tx + r[5] * ty + r[8] * tz
         reach = 0.99 * self.geom.reach
-        n = float(np.linalg.norm(p))
+        n = math.sqrt(px * px + py * py + pz * pz)
         if n > reach:  # reported through foot_targets; the leg is straight at most
-            p = p * (reach / n)
-        ang = leg_ik(side, p, foot_pitch=foot_pitch, geom=self.geom)
-        for k, v in ang.as_dict(side).items():
-            out[self._idx[k]] = v
+            px, py, pz = px * (reach / n), py * (reach / n), pz * (reach / n)
+        ang = leg_ik(side, (px, py, pz), foot_pitch=foot_pitch, geom=self.geom)
+        i_ankle, i_knee, i_hip_y, i_hip_x, i_hip_z = self._leg_idx[side]
+        out[i_ankle], out[i_knee], out[i_hip_y] = ang.ankle_y, ang.knee, ang.hip_y
+        out[i_hip_x], out[i_hip_z] = ang.hip_x, ang.hip_z
 
     def standing_pose(self) -> np.ndarray:
         """The 12 driven setpoints of the start pose (double support at the start width)."""
         q = np.zeros(len(P.DRIVEN_JOINTS))
         for side in P.SIDES:
-            self._ik_into(q, side, np.array([0.0, side_sign(side) * self.p.start_width, -self.p.height]),
-                          np.eye(3), 0.0)
+            self._ik_into(q, side, (0.0, side_sign(side) * self.p.start_width, -self.p.height),
+                          (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), 0.0)
         return q
 
     # ------------------------------------------------------------------ main
     def __call__(self, s: WalkState) -> WalkOutput:
         p = self.p
-        R = _quat_to_mat(s.torso_quat)
-        yaw = np.arctan2(R[1, 0], R[0, 0])
-        cy, sy = np.cos(yaw), np.sin(yaw)
-        r_yaw = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-        r_rp = r_yaw.T @ R
-        pitch = float(np.arctan2(-r_rp[2, 0], np.hypot(r_rp[2, 1], r_rp[2, 2])))
-        roll = float(np.arctan2(r_rp[2, 1], r_rp[2, 2]))
-        v_h = r_yaw.T @ (R @ s.torso_vel)
-        self.v_filt = (1 - p.vel_filter) * self.v_filt + p.vel_filter * v_h
+        R = _quat_rows(s.torso_quat)
+        yaw = math.atan2(R[3], R[0])
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        # r_rp = Rz(yaw)^T R (its last row is R's: a yaw leaves z alone)
+        r_rp = (cy * R[0] + sy * R[3], cy * R[1] + sy * R[4], cy * R[2] + sy * R[5],
+                -sy * R[0] + cy * R[3], -sy * R[1] + cy * R[4], -sy * R[2] + cy * R[5],
+                R[6], R[7], R[8])
+        pitch = math.atan2(-r_rp[6], math.hypot(r_rp[7], r_rp[8]))
+        roll = math.atan2(r_rp[7], r_rp[8])
+        vx, vy, vz = s.torso_vel.tolist()
+        a = p.vel_filter
+        vf = self.v_filt
+        self.v_filt = np.array([(1 - a) * vf[0] + a * (r_rp[0] * vx + r_rp[1] * vy + r_rp[2] * vz),
+                                (1 - a) * vf[1] + a * (r_rp[3] * vx + r_rp[4] * vy + r_rp[5] * vz),
+                                (1 - a) * vf[2] + a * (r_rp[6] * vx + r_rp[7] * vy + r_rp[8] * vz)])
         # swing leg: measured attitude (targets level in the world); stance leg: the desired
         # attitude (upright, pitch_ref), so the stance servos drive the torso to it
         r_meas = _rot_rp(roll, pitch)
         r_des = _rot_rp(-p.level_roll * roll, p.pitch_ref - p.level_pitch * (pitch - p.pitch_ref))
         q_set = np.zeros(len(P.DRIVEN_JOINTS))
-        zmp_meas = {side: Z.ankle_zmp(s.ankle_force[side], s.ankle_torque[side])
-                    for side in P.SIDES}
 
         if s.time < p.start_time:
             for side in P.SIDES:
-                tgt = np.array([0.0, side_sign(side) * p.start_width, -p.height])
-                self._ik_into(q_set, side, tgt, r_des, -p.pitch_ref)
-            return WalkOutput(q_set, np.zeros_like(q_set), None, "double", 0.0, 0.0,
-                              float(zmp_meas["left"][0]), {})
+                self._ik_into(q_set, side, (0.0, side_sign(side) * p.start_width, -p.height), r_des,
+                              -p.pitch_ref)
+            zx, _ = Z.ankle_zmp_xy(s.ankle_force["left"].tolist(), s.ankle_torque["left"].tolist())
+            return WalkOutput(q_set, np.zeros_like(q_set), None, "double", 0.0, 0.0, zx, {})
 
         swing = _other(self.stance)
         phase = (s.time - self.t_switch) / p.step_time
@@ -263,21 +297,21 @@ class WalkController:
         v = self.v_filt
         x_t = p.speed * p.step_time / 2 + p.k_x * (v[0] - p.speed)
         y_t = side_sign(sw) * p.dy + p.k_y * v[1] / self.omega
-        blend = 0.5 - 0.5 * np.cos(np.pi * min(ph / p.swing_blend, 1.0))
+        blend = 0.5 - 0.5 * math.cos(math.pi * min(ph / p.swing_blend, 1.0))
         l0 = self.lift[sw]
-        swing_t = np.array([l0[0] + (x_t - l0[0]) * blend, l0[1] + (y_t - l0[1]) * blend,
-                            -p.height + p.clearance * np.sin(np.pi * ph)])
+        swing_t = (float(l0[0] + (x_t - l0[0]) * blend), float(l0[1] + (y_t - l0[1]) * blend),
+                   -p.height + p.clearance * math.sin(math.pi * ph))
         # stance: ankle moves back at the command speed, sways towards the pelvis
         elapsed = s.time - self.t_switch
-        stance_t = np.array([self.stance_td[0] - p.speed * elapsed,
-                             self.stance_td[1] * (1 - p.sway * ph), -p.height])
+        stance_t = (float(self.stance_td[0] - p.speed * elapsed),
+                    float(self.stance_td[1] * (1 - p.sway * ph)), -p.height)
         # ZMP reference (sagittal, eq. 14 profile scaled to this gait) and its tracking
         zref = GD.zmp_reference_walk(ph, p.speed, p.step_time)
-        zm = float(zmp_meas[st][0])
-        if s.foot_force[st] > p.touch_force and np.isfinite(zm):
+        zm, _ = Z.ankle_zmp_xy(s.ankle_force[st].tolist(), s.ankle_torque[st].tolist())
+        if s.foot_force[st] > p.touch_force and math.isfinite(zm):
             self.zmp_int += p.k_zmp * (zref - zm) * P.CONTROL_DT.value
         self._ik_into(q_set, sw, swing_t, r_meas, -pitch)
         self._ik_into(q_set, st, stance_t, r_des, -p.pitch_ref)
         q_set[self._idx[f"{st}_ankle_y"]] += self.zmp_int
         return WalkOutput(q_set, np.zeros_like(q_set), None, st, float(ph), float(zref), zm,
-                          {st: stance_t, sw: swing_t})
+                          {st: np.array(stance_t), sw: np.array(swing_t)})

@@ -32,7 +32,7 @@ Everything here takes arrays, so it is testable without a simulator; :func:`cont
 from __future__ import annotations
 
 import math
-
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -43,13 +43,17 @@ from tulip_gym.robot import params as P
 __all__ = [
     "FootGeometry",
     "ankle_zmp",
+    "ankle_zmp_xy",
     "normal_force",
     "cop",
     "contact_cop",
     "sole_corners",
+    "sole_corners_xy",
     "sole_corners_world",
     "convex_hull",
+    "convex_hull_xy",
     "polygon_margin",
+    "polygon_margin_xy",
     "unbalanced_moment",
 ]
 
@@ -96,15 +100,22 @@ def ankle_zmp(force: np.ndarray, torque: np.ndarray, foot: FootGeometry = FOOT,
     m = np.asarray(torque, dtype=float)
     if f.shape != (3,) or m.shape != (3,):
         raise ValueError(f"force and torque must be 3-vectors, got {f.shape}, {m.shape}")
-    fn = normal_force(f, foot)
-    if fn < min_force:
-        return np.array([np.nan, np.nan])
-    pa = np.array([0.0, 0.0, foot.ankle_height])
-    pg = np.asarray(foot.com, dtype=float)
+    return np.array(ankle_zmp_xy(f.tolist(), m.tolist(), foot, min_force))
+
+
+def ankle_zmp_xy(force: Sequence[float], torque: Sequence[float], foot: FootGeometry = FOOT,
+                 min_force: float = 1e-6) -> tuple[float, float]:
+    """:func:`ankle_zmp` on plain floats (3 + 3, unchecked), as a tuple: the per-step form
+    for the controller and the environment, where numpy's per-call cost would dominate."""
+    fx, fy, fz = force[0], force[1], force[2]
+    fn = foot.mass * foot.gravity - fz
+    if not fn >= min_force:  # also NaN
+        return (math.nan, math.nan)
+    ha = foot.ankle_height
     wg = foot.mass * foot.gravity
-    x = (m[1] + f[0] * pa[2] - f[2] * pa[0] + wg * pg[0]) / fn
-    y = (-m[0] + f[1] * pa[2] - f[2] * pa[1] + wg * pg[1]) / fn
-    return np.array([x, y])
+    gx, gy, _ = foot.com
+    # eq. 8 with the ankle at p_a = (0, 0, h_a)
+    return ((torque[1] + fx * ha + wg * gx) / fn, (-torque[0] + fy * ha + wg * gy) / fn)
 
 
 def cop(points: np.ndarray, normal_forces: np.ndarray) -> np.ndarray:
@@ -142,10 +153,19 @@ def contact_cop(model: mujoco.MjModel, data: mujoco.MjData, geoms: list[int],
 
 def sole_corners(center: np.ndarray, rotation: np.ndarray, half_size: np.ndarray) -> np.ndarray:
     """The 4 bottom corners (x, y) of a box sole in the world: ``center + R (+-a, +-b, -c)``."""
-    r = np.asarray(rotation, dtype=float).reshape(3, 3)
-    a, b, c = np.asarray(half_size, dtype=float)
-    local = np.array([[a, b, -c], [-a, b, -c], [-a, -b, -c], [a, -b, -c]])
-    return (np.asarray(center, dtype=float) + local @ r.T)[:, :2]
+    r = np.asarray(rotation, dtype=float).reshape(9).tolist()
+    return np.array(sole_corners_xy(np.asarray(center, dtype=float).tolist(), r,
+                                    np.asarray(half_size, dtype=float).tolist()))
+
+
+def sole_corners_xy(center: Sequence[float], rotation: Sequence[float],
+                    half_size: Sequence[float]) -> list[tuple[float, float]]:
+    """:func:`sole_corners` on plain floats (``rotation`` row-major, 9), as (x, y) tuples."""
+    a, b, c = half_size[0], half_size[1], half_size[2]
+    r00, r01, r02, r10, r11, r12 = rotation[0], rotation[1], rotation[2], rotation[3], rotation[4], rotation[5]
+    x0, y0 = center[0] - r02 * c, center[1] - r12 * c
+    return [(x0 + r00 * sa * a + r01 * sb * b, y0 + r10 * sa * a + r11 * sb * b)
+            for sa, sb in ((1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0))]
 
 
 def sole_corners_world(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.ndarray:
@@ -154,11 +174,16 @@ def sole_corners_world(model: mujoco.MjModel, data: mujoco.MjData, geom: int) ->
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
-    """Convex hull (counter-clockwise, no repeated point) of 2D points; Andrew's monotone chain.
+    """Convex hull (counter-clockwise, no repeated point) of 2D points; Andrew's monotone chain."""
+    return np.array(convex_hull_xy(np.asarray(points, dtype=float).reshape(-1, 2).tolist()))
 
-    Plain Python on tuples: a support polygon has at most 8 corners, where numpy's per-call
-    overhead would dominate (this runs every control step)."""
-    pts = sorted(set(map(tuple, np.asarray(points, dtype=float).reshape(-1, 2).tolist())))
+
+def convex_hull_xy(points: Sequence[Sequence[float]]) -> list[tuple[float, float]]:
+    """:func:`convex_hull` on plain (x, y) pairs, as a list of tuples.
+
+    Plain Python: a support polygon has at most 8 corners, where numpy's per-call overhead
+    would dominate (this runs every control step)."""
+    pts = sorted(set(map(tuple, points)))
     if len(pts) < 3:
         raise ValueError(f"a support polygon needs at least 3 distinct points, got {len(pts)}")
 
@@ -175,7 +200,7 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
             upper.pop()
         upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+    return lower[:-1] + upper[:-1]
 
 
 def polygon_margin(point: np.ndarray, hull: np.ndarray) -> float:
@@ -185,18 +210,28 @@ def polygon_margin(point: np.ndarray, hull: np.ndarray) -> float:
     if h.ndim != 2 or h.shape[1] != 2 or len(h) < 3:
         raise ValueError("hull must be n >= 3 counter-clockwise 2D vertices")
     px, py = (float(v) for v in np.asarray(point, dtype=float)[:2])
+    return polygon_margin_xy(px, py, h.tolist())
+
+
+def polygon_margin_xy(px: float, py: float, verts: Sequence[Sequence[float]]) -> float:
+    """:func:`polygon_margin` on plain floats (``verts`` as from :func:`convex_hull_xy`)."""
     if not (math.isfinite(px) and math.isfinite(py)):
         return float("nan")
-    verts = h.tolist()
-    inside_min, outside_min = math.inf, math.inf
-    for (ax, ay), (bx, by) in zip(verts, verts[1:] + verts[:1]):
+    verts = list(verts)
+    edges = list(zip(verts, verts[1:] + verts[:1]))
+    inside_min = math.inf
+    for (ax, ay), (bx, by) in edges:
         ex, ey = bx - ax, by - ay
-        length2 = ex * ex + ey * ey
         # inward normal of a counter-clockwise edge is (-ey, ex)
-        inside_min = min(inside_min, (ex * (py - ay) - ey * (px - ax)) / math.sqrt(length2))
-        t = min(1.0, max(0.0, ((px - ax) * ex + (py - ay) * ey) / length2))
+        inside_min = min(inside_min, (ex * (py - ay) - ey * (px - ax)) / math.sqrt(ex * ex + ey * ey))
+    if inside_min >= 0:
+        return inside_min
+    outside_min = math.inf  # outside: the distance to the nearest edge segment
+    for (ax, ay), (bx, by) in edges:
+        ex, ey = bx - ax, by - ay
+        t = min(1.0, max(0.0, ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)))
         outside_min = min(outside_min, math.hypot(ax + t * ex - px, ay + t * ey - py))
-    return inside_min if inside_min >= 0 else -outside_min
+    return -outside_min
 
 
 def unbalanced_moment(zmp: np.ndarray, cop_point: np.ndarray, fn: float) -> np.ndarray:

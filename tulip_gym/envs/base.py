@@ -89,6 +89,7 @@ class TulipEnv(MujocoEnv):
         self._timestep = float(timestep)
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / control_dt))}
         self._obs_layout: ObsLayout | None = None
+        self._step_fallen: bool | None = None  # the fall test of the state step() reached
         # MujocoEnv loads the model, then asks for an observation space; ours is built after.
         super().__init__(
             model_path,
@@ -165,6 +166,11 @@ class TulipEnv(MujocoEnv):
     def _task_obs(self) -> dict[str, np.ndarray]:
         return {}
 
+    def _task_obs_vector(self) -> np.ndarray:
+        """``_task_obs()`` flattened in order (a task may build it directly: it runs per step)."""
+        parts = [np.ravel(v) for v in self._task_obs().values()]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
         raise NotImplementedError
 
@@ -195,6 +201,8 @@ class TulipEnv(MujocoEnv):
 
     def fallen(self) -> bool:
         """Torso below ``fall_height`` or its axis tilted past ``fall_tilt`` from vertical."""
+        if self._step_fallen is not None:  # inside step(): reward, termination, info all ask
+            return self._step_fallen
         return bool(self.robot.torso_height(self.data) < P.FALL_HEIGHT.value
                     or self.tilt() > P.FALL_TILT.value)
 
@@ -266,7 +274,7 @@ class TulipEnv(MujocoEnv):
             sens[6:],
             self._last_action,
         ]
-        parts.extend(np.ravel(v) for v in self._task_obs().values())
+        parts.append(self._task_obs_vector())
         return np.concatenate(parts)
 
     # ------------------------------------------------------------------ gym API
@@ -307,11 +315,15 @@ class TulipEnv(MujocoEnv):
         mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
         self._last_action = a
         self._account(a)
-        terms = self._reward_terms(a)
-        reward = float(sum(terms.values()))
-        terminated = bool(self._terminated())
-        info: dict[str, Any] = {f"reward_{k}": float(v) for k, v in terms.items()}
-        info.update(self._step_info())
+        self._step_fallen = self.fallen()
+        try:
+            terms = self._reward_terms(a)
+            reward = float(sum(terms.values()))
+            terminated = bool(self._terminated())
+            info: dict[str, Any] = {f"reward_{k}": float(v) for k, v in terms.items()}
+            info.update(self._step_info())
+        finally:
+            self._step_fallen = None
         if self.render_mode == "human":
             self.render()
         return self._get_obs(), reward, terminated, False, info

@@ -28,6 +28,7 @@ over loaded control steps), steps (footsteps taken).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import mujoco
@@ -40,19 +41,35 @@ from tulip_gym.envs.base import N_DRIVEN, TulipEnv
 from tulip_gym.envs.rewards import tolerance
 from tulip_gym.robot import params as P
 
-__all__ = ["TulipWalkEnv", "walk_state"]
+__all__ = ["TulipWalkEnv", "WalkSensors", "walk_state"]
+
+
+class WalkSensors:
+    """Builds the controller's input (:class:`WalkState`) from a
+    :class:`~tulip_gym.robot.model.TulipModel`'s sensors; addresses are looked up once."""
+
+    def __init__(self, robot: Any) -> None:
+        self.robot = robot
+        sl = robot.sensor_slice
+        self._quat, self._gyro, self._vel = sl("torso_quat"), sl("torso_gyro"), sl("torso_vel")
+        self._feet = [(s, sl(f"{s}_ankle_force"), sl(f"{s}_ankle_torque"), sl(f"{s}_foot_touch").start)
+                      for s in P.SIDES]
+
+    def __call__(self, data: mujoco.MjData) -> WalkState:
+        sd = data.sensordata.copy()  # the state's arrays are views of this copy
+        r = self.robot
+        return WalkState(
+            time=float(data.time), q=data.qpos[r.qpos_adr], qd=data.qvel[r.dof_adr],
+            torso_quat=sd[self._quat], gyro=sd[self._gyro], torso_vel=sd[self._vel],
+            ankle_force={s: sd[f] for s, f, _, _ in self._feet},
+            ankle_torque={s: sd[t] for s, _, t, _ in self._feet},
+            foot_force={s: float(sd[k]) for s, _, _, k in self._feet},
+        )
 
 
 def walk_state(robot: Any, data: mujoco.MjData) -> WalkState:
     """The controller's input from a :class:`~tulip_gym.robot.model.TulipModel`'s sensors."""
-    return WalkState(
-        time=float(data.time), q=robot.qpos(data), qd=robot.qvel(data),
-        torso_quat=robot.sensor(data, "torso_quat"), gyro=robot.sensor(data, "torso_gyro"),
-        torso_vel=robot.sensor(data, "torso_vel"),
-        ankle_force={s: robot.sensor(data, f"{s}_ankle_force") for s in P.SIDES},
-        ankle_torque={s: robot.sensor(data, f"{s}_ankle_torque") for s in P.SIDES},
-        foot_force={s: float(robot.sensor(data, f"{s}_foot_touch")[0]) for s in P.SIDES},
-    )
+    return WalkSensors(robot)(data)
 
 
 class TulipWalkEnv(TulipEnv):
@@ -102,6 +119,10 @@ class TulipWalkEnv(TulipEnv):
         self._x0 = 0.0
         self._margin_sum = 0.0
         self._margin_n = 0
+        self._sensors: WalkSensors | None = None
+        self._foot_zmp: dict[str, tuple[float, float, float]] = {}
+        self._zmp_sources: list[tuple[str, int, int, int, int, int]] = []
+        self._sole_half: dict[str, list[float]] = {}
         super().__init__(**kwargs)
 
     # ------------------------------------------------------------------ hooks
@@ -128,7 +149,9 @@ class TulipWalkEnv(TulipEnv):
 
     def _reference(self) -> tuple[np.ndarray, np.ndarray]:
         self._zmp_cache = None  # the physics state changes after this call
-        self._out = self.controller(walk_state(self.robot, self.data))
+        if self._sensors is None:
+            self._sensors = WalkSensors(self.robot)
+        self._out = self.controller(self._sensors(self.data))
         return self._out.q_set.copy(), self._out.qd_set.copy()
 
     # ------------------------------------------------------------------ ZMP bookkeeping
@@ -142,46 +165,74 @@ class TulipWalkEnv(TulipEnv):
         zmp, fn, margin = self._zmp_cache
         return zmp.copy(), fn, margin
 
+    def _zmp_inputs(self) -> list[tuple[str, int, int, int, int, int]]:
+        """Per foot: side, sensordata addresses of ankle force, ankle torque and touch, the
+        ankle site and the sole geom (looked up once)."""
+        if not self._zmp_sources:
+            r = self.robot
+            for side in P.SIDES:
+                self._zmp_sources.append((
+                    side, r.sensor_slice(f"{side}_ankle_force").start,
+                    r.sensor_slice(f"{side}_ankle_torque").start,
+                    r.sensor_slice(f"{side}_foot_touch").start, int(r.ankle_site[side]),
+                    int(r.sole_geom[side])))
+                self._sole_half[side] = self.model.geom_size[r.sole_geom[side]].tolist()
+        return self._zmp_sources
+
     def _compute_zmp_world(self) -> tuple[np.ndarray, float, float]:
-        r, d = self.robot, self.data
+        d = self.data
+        sd = d.sensordata
         pts, fns, corners = [], [], []
-        for side in P.SIDES:
-            force = r.sensor(d, f"{side}_ankle_force")
-            fn = Z.normal_force(force)
-            if r.sensor(d, f"{side}_foot_touch")[0] < self.walk_params.touch_force or fn <= 0:
+        foot_zmp = {}
+        h = P.ANKLE_HEIGHT.value
+        for side, fa, ta, touch, site, geom in self._zmp_inputs():
+            force = sd[fa : fa + 3].tolist()
+            zx, zy = Z.ankle_zmp_xy(force, sd[ta : ta + 3].tolist())
+            fn = Z.FOOT.mass * Z.FOOT.gravity - force[2]
+            foot_zmp[side] = (zx, zy, fn)
+            if sd[touch] < self.walk_params.touch_force or fn <= 0:
                 continue
-            zx, zy = Z.ankle_zmp(force, r.sensor(d, f"{side}_ankle_torque"))
-            site = r.ankle_site[side]
-            rot = d.site_xmat[site].reshape(3, 3)
-            p = d.site_xpos[site] + rot @ np.array([zx, zy, -P.ANKLE_HEIGHT.value])
-            pts.append(p[:2])
+            r = d.site_xmat[site].tolist()
+            c = d.site_xpos[site].tolist()
+            # the ZMP point (zx, zy) on the sole plane, h below the ankle, in the world
+            pts.append((c[0] + r[0] * zx + r[1] * zy - r[2] * h, c[1] + r[3] * zx + r[4] * zy - r[5] * h))
             fns.append(fn)
-            corners.append(Z.sole_corners_world(self.model, d, r.sole_geom[side]))
+            corners.extend(Z.sole_corners_xy(d.geom_xpos[geom].tolist(), d.geom_xmat[geom].tolist(),
+                                             self._sole_half[side]))
+        self._foot_zmp = foot_zmp
         if not fns:
             return np.full(2, np.nan), 0.0, np.nan
-        zmp = Z.cop(np.array(pts), np.array(fns))
-        hull = Z.convex_hull(np.vstack(corners))
-        return zmp, float(sum(fns)), Z.polygon_margin(zmp, hull)
+        total = sum(fns)
+        zmp_x = sum(f * p[0] for f, p in zip(fns, pts)) / total
+        zmp_y = sum(f * p[1] for f, p in zip(fns, pts)) / total
+        if len(fns) == 1:  # one sole: its 4 corners are the polygon (made counter-clockwise)
+            (ax, ay), (bx, by), (cx, cy) = corners[:3]
+            hull = corners if (bx - ax) * (cy - ay) - (by - ay) * (cx - ax) > 0 else corners[::-1]
+        else:
+            hull = Z.convex_hull_xy(corners)
+        margin = Z.polygon_margin_xy(zmp_x, zmp_y, hull)
+        return np.array([zmp_x, zmp_y]), float(total), margin
 
     def _task_obs(self) -> dict[str, np.ndarray]:
+        return dict(zip(self._TASK_OBS, np.split(self._task_obs_vector(), self._TASK_OBS_SPLIT)))
+
+    #: the task's observation parts and their sizes, in order
+    _TASK_OBS = ("gait_phase", "stance", "command", "zmp_ref", "zmp", "zmp_margin")
+    _TASK_OBS_SPLIT = np.cumsum([2, 1, 1, 1, 2])
+
+    def _task_obs_vector(self) -> np.ndarray:
         out = self._out
         phase = 0.0 if out is None else out.phase
         stance = 0.0 if out is None or out.stance == "double" else (1.0 if out.stance == "left" else -1.0)
         zref = 0.0 if out is None else out.zmp_ref
         side = "left" if out is None or out.stance in ("double", "left") else "right"
-        force = self.robot.sensor(self.data, f"{side}_ankle_force")
-        zmp = Z.ankle_zmp(force, self.robot.sensor(self.data, f"{side}_ankle_torque"))
-        if Z.normal_force(force) < self.walk_params.touch_force or not np.all(np.isfinite(zmp)):
-            zmp = np.zeros(2)
         _, _, margin = self.zmp_world()
-        return {
-            "gait_phase": np.array([np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)]),
-            "stance": np.array([stance]),
-            "command": np.array([self.controller.p.speed]),
-            "zmp_ref": np.array([zref]),
-            "zmp": zmp,
-            "zmp_margin": np.array([0.0 if not np.isfinite(margin) else margin]),
-        }
+        zx, zy, fn = self._foot_zmp[side]
+        if fn < self.walk_params.touch_force or not (math.isfinite(zx) and math.isfinite(zy)):
+            zx, zy = 0.0, 0.0
+        angle = 2 * math.pi * phase
+        return np.array([math.sin(angle), math.cos(angle), stance, self.controller.p.speed, zref,
+                         zx, zy, 0.0 if not math.isfinite(margin) else margin])
 
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
         w = self.weights
@@ -207,7 +258,7 @@ class TulipWalkEnv(TulipEnv):
             "upright": w["upright"] * tolerance(tilt, (0.0, 0.0), margin=np.radians(20)),
             "alive": w["alive"] * float(not self.fallen()),
             "energy": -w["energy"] * self.power(),
-            "residual": -w["residual"] * float(np.mean(action**2)),
+            "residual": -w["residual"] * float(action @ action) / N_DRIVEN,
         }
 
     def _step_info(self) -> dict[str, Any]:

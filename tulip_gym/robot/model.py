@@ -128,11 +128,19 @@ class TulipModel:
 
     # -- sensors and bodies ------------------------------------------------------------
     def sensor(self, data: mujoco.MjData, name: str) -> np.ndarray:
+        s = self._sensor_entry(name)
+        return data.sensordata[s.adr : s.adr + s.dim].copy()
+
+    def sensor_slice(self, name: str) -> slice:
+        """Where sensor ``name`` lies in ``data.sensordata`` (for code that reads many per step)."""
+        s = self._sensor_entry(name)
+        return slice(s.adr, s.adr + s.dim)
+
+    def _sensor_entry(self, name: str) -> _Sensor:
         try:
-            s = self._sensors[name]
+            return self._sensors[name]
         except KeyError:
             raise KeyError(f"no sensor {name!r}; sensors are {sorted(self._sensors)}") from None
-        return data.sensordata[s.adr : s.adr + s.dim].copy()
 
     def torso_height(self, data: mujoco.MjData) -> float:
         """Height of the torso COM above the floor [m]."""
