@@ -34,9 +34,11 @@ TulipStand-v0:
 
 TulipGetUp-v0:
   # The routine is timing-sensitive (docs/getup.md): a residual of 0.3 rad with the default
-  # exploration breaks it, so the scale is 0.1 rad with a small std and orthogonal init.
+  # exploration breaks it, so the joint scale is 0.1 rad (std 0.37 x 0.1 rad at the start).
   # Joint residuals alone (377k steps) kept 100 % success but did not lower energy or time;
   # the policy also sets the routine's pace (tempo_range: 0.7x to 1.4x the scripted clock).
+  # With std 0.08 (log_std_init -2.5) and lr 1e-4 the pace mean had moved only 0.04 after 250k
+  # steps, hence the larger initial std and learning rate.
   n_timesteps: !!float 3e5
   policy: MlpPolicy
   n_envs: 2
@@ -46,13 +48,13 @@ TulipGetUp-v0:
   gamma: 0.99
   gae_lambda: 0.95
   n_epochs: 5
-  learning_rate: !!float 1e-4
+  learning_rate: !!float 3e-4
   target_kl: 0.03
   ent_coef: 0.0
   clip_range: 0.2
   max_grad_norm: 0.5
   vf_coef: 0.5
-  policy_kwargs: "dict(log_std_init=-2.5, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  policy_kwargs: "dict(log_std_init=-1.0, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
   env_kwargs:
     action_scale: 0.1
     tempo_range: [0.7, 1.4]
