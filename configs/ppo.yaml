@@ -34,11 +34,12 @@ TulipStand-v0:
 
 TulipGetUp-v0:
   # The routine is timing-sensitive (docs/getup.md): a residual of 0.3 rad with the default
-  # exploration breaks it, so the joint scale is 0.1 rad (std 0.37 x 0.1 rad at the start).
+  # exploration breaks it, so the joint scale is 0.1 rad with a small std (0.08).
   # Joint residuals alone (377k steps) kept 100 % success but did not lower energy or time;
   # the policy also sets the routine's pace (tempo_range: 0.7x to 1.4x the scripted clock).
-  # With std 0.08 (log_std_init -2.5) and lr 1e-4 the pace mean had moved only 0.04 after 250k
-  # steps, hence the larger initial std and learning rate.
+  # With std 0.08 on the pace too its mean moved 0.04 in 250k steps; std 0.37 on every entry
+  # with lr 3e-4 learned the pace but lost 4/20 get-ups and cost 25 % more energy: so the
+  # pace entry alone starts with std 0.61 (action_log_std).
   n_timesteps: !!float 3e5
   policy: MlpPolicy
   n_envs: 2
@@ -48,13 +49,15 @@ TulipGetUp-v0:
   gamma: 0.99
   gae_lambda: 0.95
   n_epochs: 5
-  learning_rate: !!float 3e-4
+  learning_rate: !!float 1e-4
   target_kl: 0.03
   ent_coef: 0.0
   clip_range: 0.2
   max_grad_norm: 0.5
   vf_coef: 0.5
-  policy_kwargs: "dict(log_std_init=-1.0, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  policy_kwargs: "dict(log_std_init=-2.5, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  action_log_std:
+    routine_pace: -0.5
   env_kwargs:
     action_scale: 0.1
     tempo_range: [0.7, 1.4]

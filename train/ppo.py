@@ -88,6 +88,8 @@ KNOWN_KEYS: dict[str, str] = {
     "eval_freq": "timesteps between deterministic evaluations (best model); 0 = off",
     "n_eval_episodes": "episodes per evaluation",
     "save_freq": "timesteps between checkpoints; 0 = only at the end / on interrupt",
+    "action_log_std": "initial log std per named action entry ({name: value}), overriding "
+                      "policy_kwargs.log_std_init for those entries (names from env.action_names)",
 }
 _PPO_KEYS = ("n_steps", "batch_size", "gamma", "gae_lambda", "n_epochs", "learning_rate",
              "ent_coef", "vf_coef", "clip_range", "clip_range_vf", "max_grad_norm",
@@ -647,9 +649,33 @@ def _new_model(cfg: dict[str, Any], venv: Any, run: RunArtifacts, args: argparse
     for key in ("learning_rate", "clip_range"):
         if key in kwargs:
             kwargs[key] = _schedule(kwargs[key], key)
-    return PPO(cfg.get("policy", "MlpPolicy"), venv, seed=args.seed, device=args.device,
-               tensorboard_log=str(run.tb), verbose=args.verbose,
-               policy_kwargs=parse_kwargs_string(cfg.get("policy_kwargs")), **kwargs)
+    model = PPO(cfg.get("policy", "MlpPolicy"), venv, seed=args.seed, device=args.device,
+                tensorboard_log=str(run.tb), verbose=args.verbose,
+                policy_kwargs=parse_kwargs_string(cfg.get("policy_kwargs")), **kwargs)
+    _set_action_log_std(model, cfg.get("action_log_std") or {}, venv.get_attr("action_names")[0],
+                        from_scratch=bool(args.from_scratch))
+    return model
+
+
+def _set_action_log_std(model: Any, per_action: dict[str, float], action_names: list[str],
+                        from_scratch: bool) -> None:
+    """Set the initial log std of named action entries (e.g. a task entry that needs more
+    exploration than the joint residuals). From scratch, entries the env lacks (residual-only
+    ones) are dropped with a message; otherwise an unknown name is an error."""
+    if not isinstance(per_action, dict):
+        raise ConfigError(f"action_log_std must map action names to numbers, got {per_action!r}")
+    missing = sorted(set(per_action) - set(action_names))
+    if missing and not from_scratch:
+        raise ConfigError(f"action_log_std names unknown action entries {missing}; "
+                          f"the env's are {action_names}")
+    if missing:
+        print(f"--from-scratch: dropped action_log_std for absent action entries {missing}")
+    import torch
+
+    with torch.no_grad():
+        for name, value in per_action.items():
+            if name in action_names:
+                model.policy.log_std[action_names.index(name)] = float(value)
 
 
 def _learn(model: Any, run: RunArtifacts, cfg: dict[str, Any], env_id: str, args: argparse.Namespace,
