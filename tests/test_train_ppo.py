@@ -245,3 +245,31 @@ def test_override_reads_exponent_floats():
     cfg = ppo.apply_overrides(ppo.load_config(ppo.DEFAULT_CONFIG, "TulipStand-v0"),
                               ["learning_rate=1e-4", "ent_coef=5e-3"])
     assert cfg["learning_rate"] == 1e-4 and cfg["ent_coef"] == 5e-3
+
+
+def test_action_log_std_sets_named_entries_and_rejects_unknown_names() -> None:
+    from types import SimpleNamespace
+
+    import torch
+
+    names = ["left_knee", "right_knee", "routine_pace"]
+    model = SimpleNamespace(policy=SimpleNamespace(log_std=torch.full((3,), -2.5)))
+    ppo._set_action_log_std(model, {"routine_pace": -0.5}, names, from_scratch=False)
+    assert model.policy.log_std.tolist() == [-2.5, -2.5, -0.5]
+    with pytest.raises(ppo.ConfigError, match="routine_pace"):
+        ppo._set_action_log_std(model, {"routine_pace": -0.5}, names[:2], from_scratch=False)
+    ppo._set_action_log_std(model, {"routine_pace": 0.0}, names[:2], from_scratch=True)  # dropped
+    assert model.policy.log_std.tolist() == [-2.5, -2.5, -0.5]
+    with pytest.raises(ppo.ConfigError, match="map action names"):
+        ppo._set_action_log_std(model, [-0.5], names, from_scratch=False)
+
+
+def test_getup_config_trains_with_the_pace_std(tmp_path) -> None:
+    run_dir = tmp_path / "run"
+    assert ppo.main(["--env", "TulipGetUp", "--total-timesteps", "128", "--run-dir", str(run_dir),
+                     *TINY, "-p", "save_freq=0", "-p", "eval_freq=0"]) == 0
+    model = PPO.load(run_dir / "model.zip", device="cpu")
+    log_std = model.policy.log_std.detach()
+    assert log_std.shape == (13,)
+    assert float(log_std[-1]) == pytest.approx(-0.5, abs=0.05)  # routine_pace, one small update
+    assert float(log_std[:12].max()) == pytest.approx(-2.5, abs=0.05)
