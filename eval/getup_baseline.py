@@ -10,6 +10,10 @@ driven joints), peak torque ratio (max |tau| / continuous limit), per-joint peak
 against the continuous limit, and the wall-clock time (total, per episode, and the real-time
 factor simulated s / wall s). The thesis (table 3.1) reports 12 s simulated, 150 J and
 159.98 s wall-clock in 20-sim.
+
+``--pace RATE`` runs the routine with every duration divided by RATE: what
+``TulipGetUp-v0(tempo_range=...)`` does with a constant ``routine_pace`` action, the
+no-learning reference for the residual policy that sets the pace.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import time
 
 import numpy as np
 
+from tulip_gym.control.getup import GetUpRoutine
 from tulip_gym.control.getup_sim import GetUpSim, GetUpTrace
 from tulip_gym.robot import params as P
 
@@ -27,11 +32,22 @@ __all__ = ["main", "evaluate"]
 THESIS = {"simulated_time": 12.0, "energy": 150.0, "wall_clock": 159.98}
 
 
-def evaluate(episodes: int, seed: int, noise: float) -> dict[str, object]:
+def paced_routine(pace: float) -> GetUpRoutine:
+    """The routine with every duration (profiles, first move, shoulder impulse) / ``pace``."""
+    if not pace > 0:
+        raise ValueError(f"pace must be positive, got {pace}")
+    if pace == 1.0:
+        return GetUpRoutine()
+    return GetUpRoutine(duration=np.asarray(P.GETUP_STATE_DURATION.value) / pace,
+                        first_duration=P.GETUP_FIRST_DURATION.value / pace,
+                        impulse_duration=P.GETUP_IMPULSE_DURATION.value / pace)
+
+
+def evaluate(episodes: int, seed: int, noise: float, pace: float = 1.0) -> dict[str, object]:
     """Run the routine ``episodes`` times (seeds seed, seed+1, ...); metrics and torques."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    sim = GetUpSim(reset_noise_scale=noise)
+    sim = GetUpSim(paced_routine(pace), reset_noise_scale=noise)
     rows, peaks, sq_sums, n_samples = [], [], np.zeros(len(P.DRIVEN_JOINTS)), 0
     at_limit = np.zeros(len(P.DRIVEN_JOINTS))
     t_wall = time.perf_counter()
@@ -71,13 +87,15 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--noise", type=float, default=0.01,
                         help="reset noise scale (uniform, rad and rad/s), as TulipGetUp-v0")
+    parser.add_argument("--pace", type=float, default=1.0,
+                        help="run the routine's clock this much faster (durations / pace)")
     args = parser.parse_args(argv)
-    res = evaluate(args.episodes, args.seed, args.noise)
+    res = evaluate(args.episodes, args.seed, args.noise, args.pace)
     rows = res["rows"]
     succ = [r["success"] for r in rows]
     sim_time = [r["duration"] for r in rows]
     print(f"Scripted get-up routine, {args.episodes} episodes, seeds {args.seed}.."
-          f"{args.seed + args.episodes - 1}, reset noise {args.noise}")
+          f"{args.seed + args.episodes - 1}, reset noise {args.noise}, pace {args.pace}")
     print()
     print("| metric | this model (mean ± std) | thesis table 3.1 |")
     print("|---|---|---|")

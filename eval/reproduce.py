@@ -28,6 +28,7 @@ HELD_OUT_SEED = 1000
 TABLES: dict[str, tuple[str, dict]] = {
     "walk_0694": ("TulipWalk-v0", {"command_speed": 0.694, "push_force": 0.0}),
     "walk_0694_push10": ("TulipWalk-v0", {"command_speed": 0.694, "push_force": 10.0}),
+    "getup": ("TulipGetUp-v0", {}),
 }
 
 

@@ -1,4 +1,5 @@
 """eval/getup_baseline.py and eval/getup_figures.py run in-process and produce their outputs."""
+import pytest
 
 import numpy as np
 
@@ -24,3 +25,20 @@ def test_figures_written(tmp_path):
     for p in paths:
         assert p.stat().st_size > 1000
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_paced_routine_is_the_routine_on_a_faster_clock():
+    import numpy as np
+
+    from eval.getup_baseline import evaluate, paced_routine
+    from tulip_gym.robot import params as P
+
+    r = paced_routine(2.0)
+    np.testing.assert_allclose(r.duration, np.asarray(P.GETUP_STATE_DURATION.value) / 2)
+    assert r.first_duration == P.GETUP_FIRST_DURATION.value / 2
+    assert r.impulse_duration == P.GETUP_IMPULSE_DURATION.value / 2
+    plain, fast = (evaluate(1, 3, 0.01, pace)["rows"][0] for pace in (1.0, 1.4))
+    assert plain["success"] == fast["success"] == 1.0
+    assert fast["time_to_stand"] < 0.8 * plain["time_to_stand"]
+    with pytest.raises(ValueError, match="pace"):
+        paced_routine(0.0)
