@@ -1,7 +1,7 @@
 """eval/getup_baseline.py and eval/getup_figures.py run in-process and produce their outputs."""
-import pytest
 
 import numpy as np
+import pytest
 
 from eval import getup_baseline, getup_figures
 from tulip_gym.robot import params as P
