@@ -22,3 +22,12 @@ def test_missing_policy_is_named(tmp_path, monkeypatch):
     monkeypatch.setattr(reproduce, "POLICIES", tmp_path)
     with pytest.raises(SystemExit):
         reproduce.main(["--episodes", "1", "--only", "walk_0694"])
+
+
+def test_reproduce_getup_table(tmp_path):
+    assert reproduce.main(["--episodes", "1", "--only", "getup", "--out", str(tmp_path)]) == 0
+    rows = list(csv.DictReader((tmp_path / "getup" / "episodes.csv").open()))
+    by = {r["controller"]: r for r in rows}
+    assert by["baseline"]["success"] == by["policy"]["success"] == "1.0"
+    # the shipped policy (it also sets the routine's pace) stands up sooner than the routine
+    assert float(by["policy"]["time_to_stand"]) < 0.85 * float(by["baseline"]["time_to_stand"])
