@@ -24,3 +24,16 @@ def test_curves_from_run_folders(tmp_path_factory, tmp_path, capsys):
 def test_missing_evaluations_are_named(tmp_path):
     with pytest.raises(SystemExit):
         learning_curves.main(["--residual", str(tmp_path / "nope")])
+
+
+def test_budget_crops_both_groups_and_names_short_runs(tmp_path_factory, tmp_path, capsys):
+    res = trained_run("TulipStand-v0", tmp_path_factory)
+    scr = trained_run("TulipStand-v0", tmp_path_factory, from_scratch=True)
+    out = tmp_path / "curves.png"
+    assert learning_curves.main(["--residual", str(res), "--scratch", str(scr), "--budget", "128",
+                                 "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.count("steps 128..128") == 2  # both groups end at the budget
+    with pytest.raises(SystemExit):
+        learning_curves.main(["--residual", str(res), "--budget", "1e9", "--out", str(out)])
+    assert "stop before the budget" in capsys.readouterr().err
