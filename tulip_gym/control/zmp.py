@@ -86,7 +86,7 @@ FOOT = FootGeometry()
 
 def normal_force(force: np.ndarray, foot: FootGeometry = FOOT) -> float:
     """Normal ground force on the foot from the ankle force sensor: ``m_f g - F_az`` [N]."""
-    return float(foot.mass * foot.gravity - np.asarray(force, dtype=float)[2])
+    return float(foot.mass * foot.gravity - force[2])  # indexing only: per-step hot path
 
 
 def ankle_zmp(force: np.ndarray, torque: np.ndarray, foot: FootGeometry = FOOT,
@@ -107,15 +107,14 @@ def ankle_zmp_xy(force: Sequence[float], torque: Sequence[float], foot: FootGeom
                  min_force: float = 1e-6) -> tuple[float, float]:
     """:func:`ankle_zmp` on plain floats (3 + 3, unchecked), as a tuple: the per-step form
     for the controller and the environment, where numpy's per-call cost would dominate."""
-    fx, fy, fz = force[0], force[1], force[2]
-    fn = foot.mass * foot.gravity - fz
+    fn = normal_force(force, foot)
     if not fn >= min_force:  # also NaN
         return (math.nan, math.nan)
     ha = foot.ankle_height
     wg = foot.mass * foot.gravity
     gx, gy, _ = foot.com
     # eq. 8 with the ankle at p_a = (0, 0, h_a)
-    return ((torque[1] + fx * ha + wg * gx) / fn, (-torque[0] + fy * ha + wg * gy) / fn)
+    return ((torque[1] + force[0] * ha + wg * gx) / fn, (-torque[0] + force[1] * ha + wg * gy) / fn)
 
 
 def cop(points: np.ndarray, normal_forces: np.ndarray) -> np.ndarray:

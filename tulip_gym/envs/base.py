@@ -123,11 +123,12 @@ class TulipEnv(MujocoEnv):
         self._push_until = -1.0
         self._power = 0.0
         self._episode: dict[str, float] = {}
-        sensor_adr = {n: self.robot._sensors[n] for n in ("torso_vel", "torso_gyro")}
+        sl = self.robot.sensor_slice
         self._obs_sensor_idx = np.concatenate(
-            [np.arange(s.adr, s.adr + s.dim) for s in sensor_adr.values()]
-            + [[self.robot._sensors[f"{side}_foot_touch"].adr] for side in P.SIDES]
+            [np.arange(sl(n).start, sl(n).stop) for n in ("torso_vel", "torso_gyro")]
+            + [[sl(f"{side}_foot_touch").start] for side in P.SIDES]
         )
+        self._on_model_loaded()
         obs = self._get_obs_dict()
         self._obs_layout = [(k, int(np.size(v))) for k, v in obs.items()]
         size = sum(n for _, n in self._obs_layout)
@@ -142,6 +143,10 @@ class TulipEnv(MujocoEnv):
     # ------------------------------------------------------------------ hooks for tasks
     def _default_gains(self) -> PidGains:
         return PidGains.stand()
+
+    def _on_model_loaded(self) -> None:
+        """Called once the model and ``self.robot`` exist, before the first observation: look
+        up what the task reads every step (sensor addresses, site and geom ids)."""
 
     def _task_action_names(self) -> tuple[str, ...]:
         """Names of task-level action entries that follow the 12 joint entries (default none)."""

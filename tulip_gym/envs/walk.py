@@ -119,10 +119,7 @@ class TulipWalkEnv(TulipEnv):
         self._x0 = 0.0
         self._margin_sum = 0.0
         self._margin_n = 0
-        self._sensors: WalkSensors | None = None
         self._foot_zmp: dict[str, tuple[float, float, float]] = {}
-        self._zmp_sources: list[tuple[str, int, int, int, int, int]] = []
-        self._sole_half: dict[str, list[float]] = {}
         super().__init__(**kwargs)
 
     # ------------------------------------------------------------------ hooks
@@ -147,10 +144,20 @@ class TulipWalkEnv(TulipEnv):
         self._x0 = float(self.robot.com(self.data)[0])
         self._margin_sum, self._margin_n = 0.0, 0
 
+    def _on_model_loaded(self) -> None:
+        r = self.robot
+        self._sensors = WalkSensors(r)
+        #: per foot: side, sensordata addresses of ankle force, ankle torque and touch, the
+        #: ankle site and the sole geom with its half size
+        self._zmp_sources = [
+            (side, r.sensor_slice(f"{side}_ankle_force").start,
+             r.sensor_slice(f"{side}_ankle_torque").start, r.sensor_slice(f"{side}_foot_touch").start,
+             int(r.ankle_site[side]), int(r.sole_geom[side]),
+             self.model.geom_size[r.sole_geom[side]].tolist())
+            for side in P.SIDES]
+
     def _reference(self) -> tuple[np.ndarray, np.ndarray]:
         self._zmp_cache = None  # the physics state changes after this call
-        if self._sensors is None:
-            self._sensors = WalkSensors(self.robot)
         self._out = self.controller(self._sensors(self.data))
         return self._out.q_set.copy(), self._out.qd_set.copy()
 
@@ -165,30 +172,16 @@ class TulipWalkEnv(TulipEnv):
         zmp, fn, margin = self._zmp_cache
         return zmp.copy(), fn, margin
 
-    def _zmp_inputs(self) -> list[tuple[str, int, int, int, int, int]]:
-        """Per foot: side, sensordata addresses of ankle force, ankle torque and touch, the
-        ankle site and the sole geom (looked up once)."""
-        if not self._zmp_sources:
-            r = self.robot
-            for side in P.SIDES:
-                self._zmp_sources.append((
-                    side, r.sensor_slice(f"{side}_ankle_force").start,
-                    r.sensor_slice(f"{side}_ankle_torque").start,
-                    r.sensor_slice(f"{side}_foot_touch").start, int(r.ankle_site[side]),
-                    int(r.sole_geom[side])))
-                self._sole_half[side] = self.model.geom_size[r.sole_geom[side]].tolist()
-        return self._zmp_sources
-
     def _compute_zmp_world(self) -> tuple[np.ndarray, float, float]:
         d = self.data
         sd = d.sensordata
         pts, fns, corners = [], [], []
         foot_zmp = {}
         h = P.ANKLE_HEIGHT.value
-        for side, fa, ta, touch, site, geom in self._zmp_inputs():
+        for side, fa, ta, touch, site, geom, sole_half in self._zmp_sources:
             force = sd[fa : fa + 3].tolist()
             zx, zy = Z.ankle_zmp_xy(force, sd[ta : ta + 3].tolist())
-            fn = Z.FOOT.mass * Z.FOOT.gravity - force[2]
+            fn = Z.normal_force(force)
             foot_zmp[side] = (zx, zy, fn)
             if sd[touch] < self.walk_params.touch_force or fn <= 0:
                 continue
@@ -198,7 +191,7 @@ class TulipWalkEnv(TulipEnv):
             pts.append((c[0] + r[0] * zx + r[1] * zy - r[2] * h, c[1] + r[3] * zx + r[4] * zy - r[5] * h))
             fns.append(fn)
             corners.extend(Z.sole_corners_xy(d.geom_xpos[geom].tolist(), d.geom_xmat[geom].tolist(),
-                                             self._sole_half[side]))
+                                             sole_half))
         self._foot_zmp = foot_zmp
         if not fns:
             return np.full(2, np.nan), 0.0, np.nan
@@ -213,12 +206,14 @@ class TulipWalkEnv(TulipEnv):
         margin = Z.polygon_margin_xy(zmp_x, zmp_y, hull)
         return np.array([zmp_x, zmp_y]), float(total), margin
 
-    def _task_obs(self) -> dict[str, np.ndarray]:
-        return dict(zip(self._TASK_OBS, np.split(self._task_obs_vector(), self._TASK_OBS_SPLIT)))
+    #: the task's observation parts and their sizes, in the order _task_obs_vector builds them
+    _TASK_OBS = (("gait_phase", 2), ("stance", 1), ("command", 1), ("zmp_ref", 1), ("zmp", 2),
+                 ("zmp_margin", 1))
 
-    #: the task's observation parts and their sizes, in order
-    _TASK_OBS = ("gait_phase", "stance", "command", "zmp_ref", "zmp", "zmp_margin")
-    _TASK_OBS_SPLIT = np.cumsum([2, 1, 1, 1, 2])
+    def _task_obs(self) -> dict[str, np.ndarray]:
+        names = [n for n, _ in self._TASK_OBS]
+        cuts = np.cumsum([k for _, k in self._TASK_OBS])[:-1]
+        return dict(zip(names, np.split(self._task_obs_vector(), cuts)))
 
     def _task_obs_vector(self) -> np.ndarray:
         out = self._out
