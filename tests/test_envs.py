@@ -19,7 +19,8 @@ def env_id(request) -> str:
 
 def test_registered_ids_make(env_id):
     env = gym.make(env_id)
-    assert env.spec.max_episode_steps is not None
+    base = env.unwrapped
+    assert base.max_episode_steps * base.dt == pytest.approx(base.episode_time)
     env.close()
 
 

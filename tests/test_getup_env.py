@@ -45,7 +45,7 @@ def test_zero_residual_reproduces_plain_run_and_stands_up():
     sim.reset(seed)
     np.testing.assert_array_equal(env.data.qpos, sim.data.qpos)
     info, k = {}, 0
-    for k in range(env.max_steps):
+    for k in range(env.max_episode_steps):
         _, _, term, _, info = env.step(np.zeros(12))
         sim.step()
         sim._record(trace)
@@ -55,6 +55,7 @@ def test_zero_residual_reproduces_plain_run_and_stands_up():
             break
     assert info["is_success"] and term
     assert sim.timer.first_success == pytest.approx(env.timer.first_success)
+    assert info["energy"] == sim.energy  # one integrator (physics rate) for both loops
     for key in ("success", "time_to_stand", "energy", "peak_torque_ratio"):
         assert key in info
     assert info["success"] == 1.0
@@ -116,7 +117,7 @@ def test_observation_parts_and_progress_potential_telescopes():
 
 def test_registered_and_bad_args():
     env = gym.make("TulipGetUp-v0")
-    assert env.spec.max_episode_steps == 1000
+    assert env.unwrapped.max_episode_steps == 1000
     env.close()
     with pytest.raises(ValueError):
         TulipGetUpEnv(gamma=0.0)

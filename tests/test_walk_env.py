@@ -17,7 +17,7 @@ TERMS = ("velocity", "zmp", "margin", "upright", "alive", "energy", "residual")
 def test_gymnasium_check_env() -> None:
     env = gym.make("TulipWalk-v0")
     check_env(env.unwrapped, skip_render_check=True)
-    assert env.spec.max_episode_steps == 1000
+    assert env.unwrapped.max_episode_steps == 1000
     assert env.unwrapped.dt == pytest.approx(0.02)
 
 

@@ -9,8 +9,9 @@ like Gymnasium's ``np_random``), :meth:`TulipModel.place_on_floor`, setpoints an
 written every ``control_dt`` and MuJoCo's native PID servos at every physics step.
 
 Energy is defined as in the environment: E = integral of sum_i |tau_i qd_i| dt over the 12
-driven joints, sampled at the control rate (mechanical work, both signs counted, since the
-motors cannot recover energy).
+driven joints, integrated at the physics rate by the same
+:class:`~tulip_gym.robot.physics.PhysicsStepper` (mechanical work, both signs counted, since
+the motors cannot recover energy).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from tulip_gym.control.getup import GetUpCommand, GetUpRoutine, StandCriterion, 
 from tulip_gym.control.pid import ServoBank
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import SCENE_XML, TulipModel, load_model
+from tulip_gym.robot.physics import PhysicsStepper
 
 __all__ = [
     "PRONE_ROOT_QUAT",
@@ -123,6 +125,8 @@ class GetUpSim:
         if self.frame_skip < 1 or abs(self.frame_skip * self.model.opt.timestep - control_dt) > 1e-9:
             raise ValueError(f"control_dt {control_dt} must be a whole multiple of the timestep")
         self.control_dt = control_dt
+        self.stepper = PhysicsStepper(self.model, self.data, self.robot.actuator_ids,
+                                      self.robot.torque_limit, self.frame_skip)
         if reset_noise_scale < 0:
             raise ValueError(f"reset_noise_scale must be >= 0, got {reset_noise_scale}")
         self.noise = reset_noise_scale
@@ -148,11 +152,12 @@ class GetUpSim:
         """One control step; returns True once the standing hold is complete."""
         q = self.robot.qpos(self.data)[:N_DRIVEN]
         self._apply(self.routine.step(self.data.time, q))
-        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
-        tau = self.robot.actuator_torque(self.data)
-        qd = self.robot.qvel(self.data)[:N_DRIVEN]
-        self.energy += float(np.abs(tau * qd).sum()) * self.control_dt
-        self.peak_ratio = max(self.peak_ratio, float(np.max(np.abs(tau) / self.robot.torque_limit)))
+        physics = self.stepper.step()
+        if physics.diverged:
+            raise RuntimeError(f"the get-up simulation diverged at t = {self.data.time:.3f} s "
+                               f"({physics.divergence})")
+        self.energy += physics.work
+        self.peak_ratio = max(self.peak_ratio, physics.peak_torque_ratio)
         m = measure(self.robot, self.data)
         return self.timer.update(self.data.time, self.criterion.standing(
             m.tilt, m.height, m.sole_tilts, m.sole_forces))

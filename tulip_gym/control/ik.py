@@ -30,7 +30,8 @@ import numpy as np
 
 from tulip_gym.robot import params as P
 
-__all__ = ["LegGeometry", "LegAngles", "leg_fk", "leg_ik", "leg_jacobian", "side_sign"]
+__all__ = ["LegGeometry", "LegAngles", "leg_fk", "leg_ik", "leg_jacobian", "side_sign",
+           "clamp_to_workspace"]
 
 
 def side_sign(side: str) -> float:
@@ -154,6 +155,42 @@ def leg_ik(
     hip_y = alpha - beta
     return LegAngles(hip_z=float(hip_z), hip_x=s * roll, hip_y=hip_y, knee=knee,
                      ankle_y=float(foot_pitch) - hip_y - knee)
+
+
+def clamp_to_workspace(ankle: tuple[float, float, float], geom: LegGeometry = LegGeometry(),
+                       reach_fraction: float = P.WALK_IK_WORKSPACE.value[0],
+                       min_depth: float = P.WALK_IK_WORKSPACE.value[1],
+                       ) -> tuple[tuple[float, float, float], bool]:
+    """The nearest ankle target :func:`leg_ik` can solve, and whether it had to move.
+
+    The ankle must lie below the hip (the roll ``atan2(p_y, -p_z)`` puts the leg plane
+    through the ankle only for ``p_z < 0``) and in the shell
+    ``|l1 - l2| <= |p| <= reach_fraction (l1 + l2)`` (relative to the hip centre, torso
+    frame). A target with ``p_z > -min_depth`` is first lowered to ``p_z = -min_depth``
+    (x, y kept), then the vector is scaled radially into the shell, which keeps ``p_z < 0``.
+    Both steps are the identity for a target that needs neither, which is returned
+    unchanged with ``False``.
+
+    Controllers call this for targets computed from a measured attitude, which can point
+    anywhere when the torso is knocked far over; the caller reports the clamp (nothing is
+    clipped silently) and the fall test ends the episode if the robot is going down.
+    """
+    if not (0 < reach_fraction <= 1 and 0 < min_depth < reach_fraction * geom.reach):
+        raise ValueError(f"need 0 < reach_fraction <= 1 and 0 < min_depth < reach; got "
+                         f"{reach_fraction}, {min_depth}")
+    px, py, pz = ankle
+    if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(pz)):
+        raise ValueError(f"ankle target must be finite, got {ankle}")
+    clamped = False
+    if pz > -min_depth:
+        pz, clamped = -min_depth, True
+    n = math.sqrt(px * px + py * py + pz * pz)
+    far, near = reach_fraction * geom.reach, abs(geom.upper - geom.lower)
+    if n > far or n < near:
+        scale = (far if n > far else near) / n
+        px, py, pz = px * scale, py * scale, pz * scale
+        clamped = True
+    return (px, py, pz), clamped
 
 
 def leg_jacobian(side: str, angles: LegAngles, geom: LegGeometry = LegGeometry()) -> np.ndarray:

@@ -46,7 +46,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from tulip_gym.control.ik import LegAngles, LegGeometry, leg_fk, leg_ik, side_sign
+from tulip_gym.control.ik import LegAngles, LegGeometry, clamp_to_workspace, leg_fk, leg_ik, side_sign
 from tulip_gym.control.pid import PidGains
 from tulip_gym.control import zmp as Z
 from tulip_gym.control import gait as GD
@@ -191,9 +191,16 @@ def _mat(r: Rows) -> np.ndarray:
 class WalkController:
     """Footstep-planning, ZMP-tracking gait controller (see the module docstring)."""
 
-    def __init__(self, params: WalkParams = WalkParams(), geometry: LegGeometry = LegGeometry()) -> None:
+    def __init__(self, params: WalkParams = WalkParams(), geometry: LegGeometry = LegGeometry(),
+                 control_dt: float = P.CONTROL_DT.value) -> None:
+        if not control_dt > 0:
+            raise ValueError(f"control_dt must be positive, got {control_dt}")
         self.p = params
         self.geom = geometry
+        #: the period at which it is called [s] (the ZMP integral integrates over it)
+        self.control_dt = float(control_dt)
+        #: ankle targets moved into the leg's workspace in the last call (0 in normal walking)
+        self.ik_clamps = 0
         self.omega = float(np.sqrt(P.GRAVITY.value / params.height))
         self._idx = {n: i for i, n in enumerate(P.DRIVEN_JOINTS)}
         self._leg_idx = {side: tuple(self._idx[f"{side}_{k}"]
@@ -229,11 +236,9 @@ class WalkController:
         px = r[0] * tx + r[3] * ty + r[6] * tz
         py = r[1] * tx + r[4] * ty + r[7] * tz - side_sign(side) * self.geom.hip_offset_y
         pz = r[2] * tx + r[5] * ty + r[8] * tz
-        reach = 0.99 * self.geom.reach
-        n = math.sqrt(px * px + py * py + pz * pz)
-        if n > reach:  # reported through foot_targets; the leg is straight at most
-            px, py, pz = px * (reach / n), py * (reach / n), pz * (reach / n)
-        ang = leg_ik(side, (px, py, pz), foot_pitch=foot_pitch, geom=self.geom)
+        target, clamped = clamp_to_workspace((px, py, pz), self.geom)
+        self.ik_clamps += clamped
+        ang = leg_ik(side, target, foot_pitch=foot_pitch, geom=self.geom)
         i_ankle, i_knee, i_hip_y, i_hip_x, i_hip_z = self._leg_idx[side]
         out[i_ankle], out[i_knee], out[i_hip_y] = ang.ankle_y, ang.knee, ang.hip_y
         out[i_hip_x], out[i_hip_z] = ang.hip_x, ang.hip_z
@@ -249,6 +254,7 @@ class WalkController:
     # ------------------------------------------------------------------ main
     def __call__(self, s: WalkState) -> WalkOutput:
         p = self.p
+        self.ik_clamps = 0
         R = _quat_rows(s.torso_quat)
         yaw = math.atan2(R[3], R[0])
         cy, sy = math.cos(yaw), math.sin(yaw)
@@ -309,7 +315,7 @@ class WalkController:
         zref = GD.zmp_reference_walk(ph, p.speed, p.step_time)
         zm, _ = Z.ankle_zmp_xy(s.ankle_force[st].tolist(), s.ankle_torque[st].tolist())
         if s.foot_force[st] > p.touch_force and math.isfinite(zm):
-            self.zmp_int += p.k_zmp * (zref - zm) * P.CONTROL_DT.value
+            self.zmp_int += p.k_zmp * (zref - zm) * self.control_dt
         self._ik_into(q_set, sw, swing_t, r_meas, -pitch)
         self._ik_into(q_set, st, stance_t, r_des, -p.pitch_ref)
         q_set[self._idx[f"{st}_ankle_y"]] += self.zmp_int

@@ -15,14 +15,14 @@ ENV_IDS: list[str] = []
 RESIDUAL_ONLY_KWARGS: frozenset[str] = frozenset({"tempo_range"})
 
 
-def _register(env_id: str, entry_point: str, max_episode_steps: int, **kwargs) -> None:
-    register(id=env_id, entry_point=entry_point, max_episode_steps=max_episode_steps, kwargs=kwargs)
+def _register(env_id: str, entry_point: str, **kwargs) -> None:
+    """Register a Tulip env. No ``max_episode_steps``: each env truncates its own episodes
+    after ``episode_time / control_dt`` steps, so the limit follows its constructor arguments
+    (a TimeLimit fixed here would cut a 0.01 s control step's episode at half its time)."""
+    register(id=env_id, entry_point=entry_point, kwargs=kwargs)
     ENV_IDS.append(env_id)
 
 
-# 10 s at the default 50 Hz control rate.
-_register("TulipStand-v0", "tulip_gym.envs.stand:TulipStandEnv", max_episode_steps=500)
-# 20 s (params.GETUP_EPISODE_TIME) at 50 Hz.
-_register("TulipGetUp-v0", "tulip_gym.envs.getup:TulipGetUpEnv", max_episode_steps=1000)
-# 20 s (params.WALK_EPISODE_TIME) at 50 Hz.
-_register("TulipWalk-v0", "tulip_gym.envs.walk:TulipWalkEnv", max_episode_steps=1000)
+_register("TulipStand-v0", "tulip_gym.envs.stand:TulipStandEnv")
+_register("TulipGetUp-v0", "tulip_gym.envs.getup:TulipGetUpEnv")
+_register("TulipWalk-v0", "tulip_gym.envs.walk:TulipWalkEnv")

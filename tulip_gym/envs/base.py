@@ -21,6 +21,9 @@ every physics step; the policy and baseline run every ``control_dt``.
 from __future__ import annotations
 
 import math
+import os
+import sys
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -31,6 +34,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from tulip_gym.control.pid import PidGains, ServoBank
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import SCENE_XML, TulipModel
+from tulip_gym.robot.physics import PhysicsStepper, StepResult
 
 __all__ = ["TulipEnv", "ObsLayout"]
 
@@ -38,6 +42,19 @@ ObsLayout = list[tuple[str, int]]
 
 N_DRIVEN = len(P.DRIVEN_JOINTS)
 N_JOINTS = len(P.JOINT_NAMES)
+
+
+_RENDER_HINT = ("render offscreen instead: render_mode='rgb_array' with MUJOCO_GL=egl (Debian: "
+                "apt-get install libegl1 libgl1-mesa-dri) or MUJOCO_GL=osmesa")
+
+
+def check_render_backend(render_mode: str) -> None:
+    """Refuse ``render_mode="human"`` where no window can open (Linux without ``DISPLAY`` or
+    ``WAYLAND_DISPLAY``): GLFW would abort the whole process there (SIGABRT), not raise."""
+    if (render_mode == "human" and sys.platform.startswith("linux")
+            and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))):
+        raise RuntimeError(f"render_mode='human' needs a display and none is set (no DISPLAY or "
+                           f"WAYLAND_DISPLAY); {_RENDER_HINT}")
 
 
 class TulipEnv(MujocoEnv):
@@ -56,6 +73,7 @@ class TulipEnv(MujocoEnv):
         push_force: float = 0.0,
         push_interval: tuple[float, float] = (2.0, 4.0),
         push_duration: float = 0.1,
+        episode_time: float,
         model_path: str = str(SCENE_XML),
         render_mode: str | None = None,
         width: int = 640,
@@ -63,7 +81,7 @@ class TulipEnv(MujocoEnv):
         camera_name: str | None = "track",
         **kwargs: Any,
     ) -> None:
-        if timestep <= 0 or control_dt <= 0:
+        if not (timestep > 0 and control_dt > 0):
             raise ValueError(f"timestep and control_dt must be positive, got {timestep}, {control_dt}")
         frame_skip = int(round(control_dt / timestep))
         if frame_skip < 1 or abs(frame_skip * timestep - control_dt) > 1e-9:
@@ -74,8 +92,23 @@ class TulipEnv(MujocoEnv):
         self.action_scale = np.broadcast_to(np.asarray(action_scale, dtype=float), (N_DRIVEN,)).copy()
         if np.any(self.action_scale < 0) or not np.all(np.isfinite(self.action_scale)):
             raise ValueError(f"action_scale must be finite and >= 0, got {action_scale}")
+        if not (reset_noise_scale >= 0 and math.isfinite(reset_noise_scale)):
+            raise ValueError(f"reset_noise_scale must be finite and >= 0, got {reset_noise_scale}")
         self.reset_noise_scale = float(reset_noise_scale)
-        if push_force < 0 or push_duration < 0 or not 0 < push_interval[0] <= push_interval[1]:
+        steps = int(round(episode_time / control_dt)) if episode_time > 0 else 0
+        if steps < 1 or abs(steps * control_dt - episode_time) > 1e-9:
+            raise ValueError(
+                f"episode_time ({episode_time} s) must be a positive whole multiple of control_dt "
+                f"({control_dt} s)"
+            )
+        #: The episode length: ``episode_time / control_dt`` control steps; ``step`` returns
+        #: ``truncated=True`` at the last one (the registration adds no TimeLimit of its own).
+        self.episode_time = float(episode_time)
+        self.max_episode_steps = steps
+        if render_mode is not None:
+            check_render_backend(render_mode)
+        if not (push_force >= 0 and push_duration >= 0 and 0 < push_interval[0] <= push_interval[1]
+                and math.isfinite(push_force) and math.isfinite(push_interval[1])):
             raise ValueError(
                 f"pushes need force >= 0, duration >= 0 and 0 < interval min <= max; got "
                 f"{push_force}, {push_duration}, {push_interval}"
@@ -85,10 +118,12 @@ class TulipEnv(MujocoEnv):
         self.push_duration = float(push_duration)
         self._next_push = math.inf
         self._push_vec = np.zeros(3)
+        self._push_base: np.ndarray | None = None  # xfrc_applied[torso, :3] before our push
         self._pushes = 0
         self._timestep = float(timestep)
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / control_dt))}
         self._obs_layout: ObsLayout | None = None
+        self._render_ok = False  # the first render() created its OpenGL context
         self._step_fallen: bool | None = None  # the fall test of the state step() reached
         # MujocoEnv loads the model, then asks for an observation space; ours is built after.
         super().__init__(
@@ -102,9 +137,8 @@ class TulipEnv(MujocoEnv):
             **kwargs,
         )
         self.robot = TulipModel(self.model)
-        self._driven_dof = self.robot.dof_adr[:N_DRIVEN].copy()
-        self._inv_limit = 1.0 / self.robot.torque_limit
-        self._control_dt = self.dt
+        self._stepper = PhysicsStepper(self.model, self.data, self.robot.actuator_ids,
+                                       self.robot.torque_limit, self.frame_skip)
         self.servos = ServoBank(self.robot, self._default_gains())
         lo = self.robot.joint_range[:N_DRIVEN, 0].copy()
         hi = self.robot.joint_range[:N_DRIVEN, 1].copy()
@@ -122,7 +156,9 @@ class TulipEnv(MujocoEnv):
         self._qd_ref = np.zeros(N_DRIVEN)
         self._push_until = -1.0
         self._power = 0.0
-        self._episode: dict[str, float] = {}
+        self._diverged = False
+        self._t_step_start = 0.0
+        self._episode: dict[str, float] = {"energy": 0.0, "peak_torque_ratio": 0.0, "steps": 0}
         sl = self.robot.sensor_slice
         self._obs_sensor_idx = np.concatenate(
             [np.arange(sl(n).start, sl(n).stop) for n in ("torso_vel", "torso_gyro")]
@@ -139,6 +175,20 @@ class TulipEnv(MujocoEnv):
         model, data = super()._initialize_simulation()
         model.opt.timestep = self._timestep
         return model, data
+
+    def render(self) -> np.ndarray | None:
+        """Gymnasium's MuJoCo rendering; a failure to create the first OpenGL context (no
+        backend, e.g. ``MUJOCO_GL`` unset on a machine without a display) is re-raised as a
+        RuntimeError that says how to render offscreen."""
+        if self._render_ok:
+            return super().render()
+        try:
+            frame = super().render()
+        except Exception as exc:
+            backend = os.environ.get("MUJOCO_GL", "unset (glfw)")
+            raise RuntimeError(f"could not render with MUJOCO_GL={backend}: {exc}; {_RENDER_HINT}") from exc
+        self._render_ok = True
+        return frame
 
     # ------------------------------------------------------------------ hooks for tasks
     def _default_gains(self) -> PidGains:
@@ -205,7 +255,10 @@ class TulipEnv(MujocoEnv):
         return list(self._action_names)
 
     def fallen(self) -> bool:
-        """Torso below ``fall_height`` or its axis tilted past ``fall_tilt`` from vertical."""
+        """Torso below ``fall_height`` or its axis tilted past ``fall_tilt`` from vertical (or
+        the simulation diverged: its state is MuJoCo's reset, not the robot's)."""
+        if self._diverged:
+            return True
         if self._step_fallen is not None:  # inside step(): reward, termination, info all ask
             return self._step_fallen
         return bool(self.robot.torso_height(self.data) < P.FALL_HEIGHT.value
@@ -298,7 +351,10 @@ class TulipEnv(MujocoEnv):
         self.servos.reset(self.data)
         self._last_action = np.zeros(self._n_action)
         self._push_until = -1.0
+        self._push_base = None  # mj_resetData cleared xfrc_applied, our push with it
         self._pushes = 0
+        self._diverged = False
+        self._t_step_start = 0.0
         self._next_push = self._draw_push_time() if self.push_force > 0 else math.inf
         self._episode = {"energy": 0.0, "peak_torque_ratio": 0.0, "steps": 0}
         self._power = 0.0
@@ -317,9 +373,12 @@ class TulipEnv(MujocoEnv):
         self._q_set, self._qd_set = self.action_to_setpoints(a[:N_DRIVEN])
         self.robot.set_setpoints(self.data, self._q_set, self._qd_set)
         self._apply_disturbance()
-        mujoco.mj_step(self.model, self.data, nstep=self.frame_skip)
+        physics = self._stepper.step()
         self._last_action = a
-        self._account(a)
+        self._account(physics)
+        truncated = self._episode["steps"] >= self.max_episode_steps
+        if physics.diverged:
+            return self._diverged_step(physics.divergence, truncated)
         self._step_fallen = self.fallen()
         try:
             terms = self._reward_terms(a)
@@ -327,38 +386,56 @@ class TulipEnv(MujocoEnv):
             terminated = bool(self._terminated())
             info: dict[str, Any] = {f"reward_{k}": float(v) for k, v in terms.items()}
             info.update(self._step_info())
+            if terminated or truncated:
+                info["episode_metrics"] = self.episode_metrics()
         finally:
             self._step_fallen = None
         if self.render_mode == "human":
             self.render()
-        return self._get_obs(), reward, terminated, False, info
+        return self._get_obs(), reward, terminated, truncated, info
+
+    def _diverged_step(self, cause: str | None, truncated: bool) -> tuple[np.ndarray, float, bool, bool,
+                                                                           dict[str, Any]]:
+        """End the episode of a diverged simulation: MuJoCo has reset the state to the model's
+        default, which must not be taken for the robot's. Reward 0, ``info["diverged"]``."""
+        warnings.warn(f"{type(self).__name__}: the simulation diverged at t = {self._t_step_start:.3f} s "
+                      f"({cause}); the episode is terminated (info['diverged'] = True)",
+                      RuntimeWarning, stacklevel=3)
+        self._diverged = True
+        info = {"diverged": True, "divergence": cause, "time": self._t_step_start, "fallen": True,
+                "energy": self._episode["energy"], "peak_torque_ratio": self._episode["peak_torque_ratio"]}
+        info["episode_metrics"] = self.episode_metrics()
+        return self._get_obs(), 0.0, True, truncated, info
 
     def _step_info(self) -> dict[str, Any]:
         return {
             "time": self.time,
             "torso_height": self.robot.torso_height(self.data),
             "fallen": self.fallen(),
+            "diverged": False,
             "energy": self._episode["energy"],
             "peak_torque_ratio": self._episode["peak_torque_ratio"],
         }
 
     def episode_metrics(self) -> dict[str, float]:
-        """Metrics of the episode so far (tasks add theirs); evaluation reads these."""
+        """Metrics of the episode so far (tasks add theirs); evaluation reads these.
+
+        ``energy`` is the integral of sum |tau qd| over the driven joints at the physics rate
+        [J]; ``diverged`` is 1 when the episode ended because the simulation diverged."""
         out = {"energy": self._episode["energy"], "peak_torque_ratio": self._episode["peak_torque_ratio"],
-               "duration": self.time}
+               "duration": self._episode["steps"] * self.dt, "diverged": float(self._diverged)}
         out.update(self._episode_metrics())
         return out
 
-    def _account(self, action: np.ndarray) -> None:
-        """Energy (time integral of sum |tau qd|, sampled at the control rate) and torque ratio."""
-        tau = self.data.actuator_force[self.robot.actuator_ids]
-        qd = self.data.qvel[self._driven_dof]
-        self._power = float(np.abs(tau * qd).sum())
+    def _account(self, physics: StepResult) -> None:
+        """Episode energy (the work integrated at the physics rate), peak torque ratio, steps;
+        ``power()`` is the step's mean absolute power."""
         ep = self._episode
-        ep["energy"] += self._power * self._control_dt
-        ratio = float((np.abs(tau) * self._inv_limit).max())
-        if ratio > ep["peak_torque_ratio"]:
-            ep["peak_torque_ratio"] = ratio
+        self._t_step_start = ep["steps"] * self.dt
+        self._power = physics.work / self.dt
+        ep["energy"] += physics.work
+        if physics.peak_torque_ratio > ep["peak_torque_ratio"]:
+            ep["peak_torque_ratio"] = physics.peak_torque_ratio
         ep["steps"] += 1
 
     def _draw_push_time(self) -> float:
@@ -366,17 +443,29 @@ class TulipEnv(MujocoEnv):
 
     def _apply_disturbance(self) -> None:
         """Random pushes: ``push_force`` N on the torso COM, horizontal in a uniformly random
-        direction, for ``push_duration`` s, every ``push_interval`` = (min, max) s (0 N = off)."""
-        self.data.xfrc_applied[self.robot.torso_id] = 0.0
-        if self.time >= self._next_push:
+        direction, for ``push_duration`` s, every ``push_interval`` = (min, max) s (0 N = off).
+
+        The push is added to whatever ``data.xfrc_applied`` holds for the torso and, when it
+        ends, exactly that value is restored (or, if the user changed it meanwhile, the push
+        alone is subtracted), so a force the user applies from outside the env stays."""
+        xfrc = self.data.xfrc_applied[self.robot.torso_id, :3]
+        starts = self.time >= self._next_push
+        if self._push_base is not None and (starts or self.time >= self._push_until):
+            if np.array_equal(xfrc, self._push_base + self._push_vec):
+                xfrc[:] = self._push_base
+            else:  # the user changed the force during the push: take ours out of it
+                xfrc -= self._push_vec
+            self._push_base = None
+        if starts:
             angle = self.np_random.uniform(0, 2 * np.pi)
             self._push_vec = self.push_force * np.array([np.cos(angle), np.sin(angle), 0.0])
             self._push_until = self.time + self.push_duration
             self._next_push = self._draw_push_time()
             self._pushes += 1
-        if self.time < self._push_until:
-            self.data.xfrc_applied[self.robot.torso_id, :3] = self._push_vec
+            self._push_base = xfrc.copy()
+            xfrc += self._push_vec
 
     def power(self) -> float:
-        """Absolute mechanical power sum |tau qd| of the driven joints at the last step [W]."""
+        """Mean absolute mechanical power sum |tau qd| of the driven joints over the last
+        control step [W] (its work, integrated at the physics rate, over ``dt``)."""
         return self._power

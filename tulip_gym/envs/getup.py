@@ -42,9 +42,10 @@ Reward per step (each term reported as ``info["reward_<name>"]``):
 
 Termination: success only (standing = tilt < 15 deg, torso height >= 90 % of 0.62 m, both soles
 flat and loaded, held 2 s). The base environment's "fallen" test is not used: the robot starts
-on the floor. Time limit: 1000 steps (truncation by Gymnasium's TimeLimit). At the end of an
-episode (success or the last step) ``info`` carries the episode metrics ``success``,
-``time_to_stand`` (NaN if it never stood), ``energy`` and ``peak_torque_ratio``;
+on the floor. The episode is truncated after ``episode_time`` (``episode_time / control_dt``
+steps). At the end of an episode (success or the last step) ``info`` carries the episode
+metrics ``success``, ``time_to_stand`` (NaN if it never stood), ``energy`` (integrated at the
+physics rate) and ``peak_torque_ratio``, flat and under ``info["episode_metrics"]``;
 ``info["is_success"]`` is in every step's info.
 """
 
@@ -101,13 +102,11 @@ class TulipGetUpEnv(TulipEnv):
         bad = {k: v for k, v in weights.items() if not (np.isfinite(v) and v >= 0)}
         if bad:
             raise ValueError(f"reward weights must be finite and >= 0, got {bad}")
-        if not error_scale > 0 or not episode_time > 0:
-            raise ValueError(f"error_scale and episode_time must be positive, got "
-                             f"{error_scale}, {episode_time}")
+        if not error_scale > 0:
+            raise ValueError(f"error_scale must be positive, got {error_scale}")
         self.weights = weights
         self.gamma = float(gamma)
         self.error_scale = float(error_scale)
-        self.episode_time = float(episode_time)
         self.routine = routine or GetUpRoutine()
         self.criterion = criterion or StandCriterion()
         self.timer = StandTimer(self.criterion)
@@ -118,8 +117,7 @@ class TulipGetUpEnv(TulipEnv):
         self._fresh = False
         self._phi = 0.0
         self._success = False
-        super().__init__(**kwargs)
-        self.max_steps = int(round(self.episode_time / self.dt))
+        super().__init__(episode_time=episode_time, **kwargs)
 
     # ------------------------------------------------------------------ task hooks
     def _task_action_names(self) -> tuple[str, ...]:
@@ -217,7 +215,7 @@ class TulipGetUpEnv(TulipEnv):
 
         Paid with the success bonus, so that standing up (which ends the episode) is never
         worth less than staying near-standing without meeting the criterion to farm them."""
-        steps_left = max(0, self.max_steps - self._episode["steps"])
+        steps_left = max(0, self.max_episode_steps - self._episode["steps"])
         return (self.weights["height"] + self.weights["upright"]) * steps_left
 
     def _terminated(self) -> bool:
@@ -229,8 +227,8 @@ class TulipGetUpEnv(TulipEnv):
         info["is_success"] = self._success
         info["routine_state"] = self._cmd.state
         info["routine_clock"] = self.routine_clock
-        if self._success or self._episode["steps"] >= self.max_steps:
-            info.update(self.episode_metrics())
+        if self._success or self._episode["steps"] >= self.max_episode_steps:
+            info.update(self.episode_metrics())  # also flat in info, where SB3's Monitor reads them
         return info
 
     def _episode_metrics(self) -> dict[str, float]:

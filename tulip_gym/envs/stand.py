@@ -11,8 +11,8 @@ down); a zero action keeps it. Reward per step:
 * ``energy``   -w_energy * sum |tau qd| [W]
 * ``action``   -w_action * mean squared action
 
-A fall (torso below ``fall_height`` or tilted past ``fall_tilt``) terminates; the time limit
-truncates. ``info["survived"]`` says whether the robot is still up.
+A fall (torso below ``fall_height`` or tilted past ``fall_tilt``) terminates; the episode is
+truncated after ``episode_time`` (10 s). ``info["survived"]`` says whether the robot is still up.
 """
 
 from __future__ import annotations
@@ -43,13 +43,14 @@ class TulipStandEnv(TulipEnv):
         w_action: float = 0.05,
         upright_margin: float = math.radians(20),
         height_margin: float = 0.1,
+        episode_time: float = P.STAND_EPISODE_TIME.value,
         **kwargs: Any,
     ) -> None:
         self.weights = dict(alive=w_alive, height=w_height, upright=w_upright,
                             posture=w_posture, energy=w_energy, action=w_action)
         self.upright_margin = float(upright_margin)
         self.height_margin = float(height_margin)
-        super().__init__(**kwargs)
+        super().__init__(episode_time=episode_time, **kwargs)
         self.stand_height = self._standing_height()
         self._stand_q = self._initial_qpos()[:N_DRIVEN]
 

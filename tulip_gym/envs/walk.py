@@ -21,7 +21,9 @@ Reward (each reported as ``info["reward_<name>"]``):
 * ``energy``    -w_energy * sum |tau qd| [W]
 * ``residual``  -w_residual * mean squared action
 
-A fall terminates. Episode metrics (``info`` at the end and :meth:`episode_metrics`):
+A fall terminates. ``info["ik_clamped"]`` is True on a step where the controller had to pull
+an ankle target into the leg's workspace (the torso knocked far over: the fall test usually
+follows). Episode metrics (``info`` at the end and :meth:`episode_metrics`):
 distance, mean_speed, fall, cost_of_transport = energy / (m g distance), zmp_margin (mean
 over loaded control steps), steps (footsteps taken).
 """
@@ -93,9 +95,6 @@ class TulipWalkEnv(TulipEnv):
         episode_time: float = P.WALK_EPISODE_TIME.value,
         **kwargs: Any,
     ) -> None:
-        if episode_time <= 0:
-            raise ValueError(f"episode_time must be positive, got {episode_time}")
-        self.episode_time = float(episode_time)
         lo, hi = (command_speed, command_speed) if np.isscalar(command_speed) else command_speed
         lo, hi = float(lo), float(hi)
         if not 0 <= lo <= hi:
@@ -106,7 +105,7 @@ class TulipWalkEnv(TulipEnv):
                 raise ValueError(f"{name} must be positive, got {v}")
         self.speed_range = (lo, hi)
         self.walk_params = walk_params or WalkParams.from_table(speed=lo)
-        self.controller = WalkController(self.walk_params)
+        self.controller: WalkController  # built in _on_model_loaded, with the env's control_dt
         self.weights = dict(velocity=w_velocity, zmp=w_zmp, margin=w_margin, upright=w_upright,
                             alive=w_alive, energy=w_energy, residual=w_residual)
         self.velocity_margin = float(velocity_margin)
@@ -120,7 +119,7 @@ class TulipWalkEnv(TulipEnv):
         self._margin_sum = 0.0
         self._margin_n = 0
         self._foot_zmp: dict[str, tuple[float, float, float]] = {}
-        super().__init__(**kwargs)
+        super().__init__(episode_time=episode_time, **kwargs)
 
     # ------------------------------------------------------------------ hooks
     def _default_gains(self) -> PidGains:
@@ -145,6 +144,7 @@ class TulipWalkEnv(TulipEnv):
         self._margin_sum, self._margin_n = 0.0, 0
 
     def _on_model_loaded(self) -> None:
+        self.controller = WalkController(self.walk_params, control_dt=self.dt)
         r = self.robot
         self._sensors = WalkSensors(r)
         #: per foot: side, sensordata addresses of ankle force, ankle torque and touch, the
@@ -263,9 +263,8 @@ class TulipWalkEnv(TulipEnv):
                     phase=None if out is None else out.phase,
                     zmp_ref=None if out is None else out.zmp_ref,
                     zmp_meas=None if out is None else out.zmp_meas,
-                    zmp_margin=self._margin, pushes=self._pushes)
-        if self.fallen() or self.time >= self.episode_time - 1e-9:
-            info["episode_metrics"] = self.episode_metrics()
+                    zmp_margin=self._margin, pushes=self._pushes,
+                    ik_clamped=self.controller.ik_clamps > 0)
         return info
 
     def _episode_metrics(self) -> dict[str, float]:

@@ -277,6 +277,8 @@ STAND_POSE = _q(
 )
 CONTROL_DT = _q("control_dt", 0.02, "s", "assumption: 50 Hz policy/setpoint rate; the PID "
                 "itself runs natively at every physics step")
+STAND_EPISODE_TIME = _q("stand_episode_time", 10.0, "s", "assumption (task): TulipStand-v0 "
+                        "episodes last 10 s (500 control steps at 50 Hz)")
 
 # ---- Getting up (ch. 3, app. D, E.6, F) ----
 GETUP_PRONE_POSE = _q(
@@ -412,6 +414,11 @@ WALK_VEL_FILTER = _q("walk_vel_filter", 0.3, "-", "assumption: first-order low-p
                      "per control step on the velocimeter (time constant ~ 50 ms)")
 WALK_EPISODE_TIME = _q("walk_episode_time", 20.0, "s", "assumption (task): TulipWalk-v0 "
                        "episodes last 20 s (1000 control steps)")
+WALK_IK_WORKSPACE = _q("walk_ik_workspace", (0.99, 0.05), "(-, m)", "assumption: (reach "
+                       "fraction, min depth) of the gait controller's ankle targets",
+                       "targets beyond 0.99 of the straight leg are pulled in (a straight knee is "
+                       "singular), targets less than 5 cm below the hip (a torso knocked far "
+                       "over) lowered: control/ik.py clamp_to_workspace")
 WALK_K_ZMP = _q("walk_k_zmp", 0.1711, "rad/(m s)", _WALK_TUNED, "integral gain of the "
                 "stance ankle pitch on the ZMP error zmp_ref - zmp_meas")
 
