@@ -2,11 +2,10 @@
 
     python -m eval.getup_baseline --episodes 10 --seed 0
 
-Each episode is the plain controller run (:class:`tulip_gym.control.getup_sim.GetUpSim`,
-identical to ``TulipGetUp-v0`` with a zero residual) from prone with reset noise, until the
-standing criterion has held 2 s or 20 s have passed. Printed: success rate, time to stand
+Each episode is ``TulipGetUp-v0`` with a zero residual (the scripted routine alone) from
+prone with reset noise, until the standing criterion has held 2 s or 20 s have passed. Printed: success rate, time to stand
 (start of the successful standing stretch), energy (integral of sum |tau qd| dt over the 12
-driven joints), peak torque ratio (max |tau| / continuous limit), per-joint peak and RMS torque
+driven joints, at the physics rate), peak torque ratio (max |tau| / continuous limit), per-joint peak and RMS torque
 against the continuous limit, and the wall-clock time (total, per episode, and the real-time
 factor simulated s / wall s). The thesis (table 3.1) reports 12 s simulated, 150 J and
 159.98 s wall-clock in 20-sim.
@@ -21,10 +20,13 @@ from __future__ import annotations
 import argparse
 import time
 
+import gymnasium as gym
 import numpy as np
 
+import tulip_gym  # noqa: F401  (registers the environments)
 from tulip_gym.control.getup import GetUpRoutine
-from tulip_gym.control.getup_sim import GetUpSim, GetUpTrace
+from tulip_gym.envs.getup import GetUpTrace
+from tulip_gym.policy import run_episode
 from tulip_gym.robot import params as P
 
 __all__ = ["main", "evaluate"]
@@ -47,27 +49,29 @@ def evaluate(episodes: int, seed: int, noise: float, pace: float = 1.0) -> dict[
     """Run the routine ``episodes`` times (seeds seed, seed+1, ...); metrics and torques."""
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    sim = GetUpSim(paced_routine(pace), reset_noise_scale=noise)
+    env = gym.make("TulipGetUp-v0", routine=paced_routine(pace), reset_noise_scale=noise)
+    limit = env.unwrapped.robot.torque_limit.copy()
     rows, peaks, sq_sums, n_samples = [], [], np.zeros(len(P.DRIVEN_JOINTS)), 0
     at_limit = np.zeros(len(P.DRIVEN_JOINTS))
     t_wall = time.perf_counter()
     for k in range(episodes):
         trace = GetUpTrace()
         t0 = time.perf_counter()
-        m = sim.run(seed + k, trace=trace)
+        m = dict(run_episode(env, None, seed + k, on_step=trace).metrics)
         m["wall"] = time.perf_counter() - t0
         rows.append(m)
         tau = np.asarray(trace.tau)
         peaks.append(np.abs(tau).max(axis=0))
         sq_sums += (tau**2).sum(axis=0)
-        at_limit += (np.abs(tau) >= sim.robot.torque_limit * (1 - 1e-6)).sum(axis=0)
+        at_limit += (np.abs(tau) >= limit * (1 - 1e-6)).sum(axis=0)
         n_samples += len(tau)
     wall = time.perf_counter() - t_wall
+    env.close()
     return {
         "rows": rows,
         "peak": np.max(peaks, axis=0),
         "rms": np.sqrt(sq_sums / n_samples),
-        "limit": sim.robot.torque_limit.copy(),
+        "limit": limit,
         "saturated": at_limit / n_samples,
         "wall": wall,
     }

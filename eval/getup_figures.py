@@ -2,7 +2,7 @@
 
     MUJOCO_GL=egl python -m eval.getup_figures --seed 0 --out out/getup
 
-writes, for one plain controller run (:class:`tulip_gym.control.getup_sim.GetUpSim`):
+writes, for one run of ``TulipGetUp-v0`` with a zero residual (the scripted routine):
 
 * ``getup_joints.png``  setpoints and measured angles of the left limbs over time (fig. 3.4/D.1),
 * ``getup_torques.png`` the left limbs' motor torques with their continuous limits (D.2),
@@ -18,10 +18,14 @@ from __future__ import annotations
 import argparse
 import os
 from pathlib import Path
+from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
-from tulip_gym.control.getup_sim import GetUpSim, GetUpTrace
+import tulip_gym  # noqa: F401  (registers the environments)
+from tulip_gym.envs.getup import GetUpTrace
+from tulip_gym.policy import run_episode
 from tulip_gym.robot import params as P
 
 __all__ = ["main"]
@@ -78,7 +82,7 @@ def _power_figure(a: dict[str, np.ndarray], dt: float, path: Path) -> None:
 
     energy = np.cumsum(a["power"]) * dt
     fig, ax = plt.subplots(figsize=(9, 4))
-    ax.plot(a["t"], a["power"], lw=1.0, label="power sum |tau qd| [W]")
+    ax.plot(a["t"], a["power"], lw=1.0, label="power sum |tau qd|, mean per control step [W]")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("power [W]")
     _mark_states(ax, a["t"], a["state"])
@@ -92,11 +96,13 @@ def _power_figure(a: dict[str, np.ndarray], dt: float, path: Path) -> None:
     plt.close(fig)
 
 
-def _strip(sim: GetUpSim, a: dict[str, np.ndarray], frames: int, path: Path) -> None:
+def _strip(base: Any, a: dict[str, np.ndarray], frames: int, path: Path) -> None:
+    """Render ``frames`` side views of the recorded qpos with the env's model."""
     import matplotlib.pyplot as plt
     import mujoco
 
-    renderer = mujoco.Renderer(sim.model, 300, 400)
+    model, data = base.model, mujoco.MjData(base.model)
+    renderer = mujoco.Renderer(model, 300, 400)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.azimuth, cam.elevation, cam.distance = 90.0, -8.0, 1.5
@@ -108,11 +114,11 @@ def _strip(sim: GetUpSim, a: dict[str, np.ndarray], frames: int, path: Path) -> 
         ax.axis("off")
     for ax, t in zip(axes.flat, times):
         i = min(int(np.searchsorted(a["t"], t)), len(a["t"]) - 1)
-        sim.data.qpos[:] = a["qpos"][i]
-        mujoco.mj_forward(sim.model, sim.data)
-        com = sim.robot.com(sim.data)
+        data.qpos[:] = a["qpos"][i]
+        mujoco.mj_forward(model, data)
+        com = base.robot.com(data)
         cam.lookat[:] = [com[0], com[1], 0.25]
-        renderer.update_scene(sim.data, cam)
+        renderer.update_scene(data, cam)
         ax.imshow(renderer.render())
         ax.set_title(f"t = {a['t'][i]:.1f} s, state {a['state'][i]}", fontsize=8)
     renderer.close()
@@ -138,18 +144,20 @@ def main(argv: list[str] | None = None) -> list[Path]:
     matplotlib.use("Agg")
     os.environ.setdefault("MUJOCO_GL", "egl")
     args.out.mkdir(parents=True, exist_ok=True)
-    sim = GetUpSim(reset_noise_scale=args.noise)
+    env = gym.make("TulipGetUp-v0", reset_noise_scale=args.noise, episode_time=args.t_max)
+    base = env.unwrapped
     trace = GetUpTrace()
-    metrics = sim.run(args.seed, t_max=args.t_max, trace=trace)
+    metrics = run_episode(env, None, args.seed, on_step=trace).metrics
     a = trace.arrays()
     paths = [args.out / "getup_joints.png", args.out / "getup_torques.png",
              args.out / "getup_power.png"]
     _joint_figure(a, paths[0])
-    _torque_figure(a, sim.robot.torque_limit, paths[1])
-    _power_figure(a, sim.control_dt, paths[2])
+    _torque_figure(a, base.robot.torque_limit, paths[1])
+    _power_figure(a, base.dt, paths[2])
     if not args.no_strip:
         paths.append(args.out / "getup_strip.png")
-        _strip(sim, a, args.frames, paths[-1])
+        _strip(base, a, args.frames, paths[-1])
+    env.close()
     print(f"seed {args.seed}: success {bool(metrics['success'])}, time to stand "
           f"{metrics['time_to_stand']:.2f} s, energy {metrics['energy']:.1f} J")
     for p in paths:

@@ -5,8 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from tulip_gym.control.getup_sim import GetUpSim, GetUpTrace
-from tulip_gym.envs.getup import TulipGetUpEnv
+from tulip_gym.envs.getup import GetUpTrace, TulipGetUpEnv
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import TulipModel, load_model
 
@@ -34,33 +33,31 @@ def test_prone_start_rests_on_torso_knees_and_arm_tips():
     env.close()
 
 
-def test_zero_residual_reproduces_plain_run_and_stands_up():
-    """The env with a zero action follows the plain controller run step for step, and that
-    run gets up (seed 7; the 10-seed check is eval/getup_baseline.py)."""
+def test_zero_residual_is_the_routine_and_stands_up():
+    """With a zero action the servos track exactly the routine's setpoints, and the routine
+    gets up (seed 7, judged from the state; the 10-seed check is eval/getup_baseline.py)."""
     seed = 7
     env = TulipGetUpEnv(action_scale=0.5)
     env.reset(seed=seed)
-    sim = GetUpSim()
     trace = GetUpTrace()
-    sim.reset(seed)
-    np.testing.assert_array_equal(env.data.qpos, sim.data.qpos)
     info, k = {}, 0
     for k in range(env.max_episode_steps):
         _, _, term, _, info = env.step(np.zeros(12))
-        sim.step()
-        sim._record(trace)
-        np.testing.assert_array_equal(env.data.qpos, sim.data.qpos)
-        np.testing.assert_array_equal(env._q_set, trace.q_set[-1])
+        trace(env)
+        np.testing.assert_array_equal(trace.q_set[-1], env._cmd.q_set)
         if term:
             break
     assert info["is_success"] and term
-    assert sim.timer.first_success == pytest.approx(env.timer.first_success)
-    assert info["energy"] == sim.energy  # one integrator (physics rate) for both loops
+    a = trace.arrays()
+    held = a["t"] >= a["t"][-1] - P.GETUP_HOLD_TIME.value + 1e-9
+    assert a["standing"][held].all()  # the last 2 s all stand ...
+    assert np.all(a["height"][held] > 0.9 * P.GETUP_STAND_HEIGHT.value)  # ... tall
+    assert np.all(np.degrees(a["tilt"][held]) < 15.0)  # ... and upright
+    assert np.sum(a["power"]) * env.dt == pytest.approx(info["energy"], rel=1e-12)
     for key in ("success", "time_to_stand", "energy", "peak_torque_ratio"):
         assert key in info
     assert info["success"] == 1.0
     assert 0 < info["time_to_stand"] < P.GETUP_EPISODE_TIME.value - P.GETUP_HOLD_TIME.value
-    assert info["energy"] == pytest.approx(sim.energy)
     assert 0 < info["peak_torque_ratio"] <= 1.0 + 1e-9  # torques clipped at the limits
     assert info["reward_success"] > 0
     env.close()

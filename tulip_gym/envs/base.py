@@ -226,7 +226,13 @@ class TulipEnv(MujocoEnv):
         parts = [np.ravel(v) for v in self._task_obs().values()]
         return np.concatenate(parts) if parts else np.zeros(0)
 
+    def _update_task_state(self) -> None:
+        """Update the task's own state from the new physics state (e.g. a success timer):
+        called once per step, after the physics and the fall test, before the reward and
+        the termination, which only read it."""
+
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
+        """The step's reward terms by name (their sum is the reward); reads state only."""
         raise NotImplementedError
 
     def _terminated(self) -> bool:
@@ -248,6 +254,11 @@ class TulipEnv(MujocoEnv):
         """Names and sizes of the observation's parts, in order."""
         assert self._obs_layout is not None
         return list(self._obs_layout)
+
+    @property
+    def setpoints(self) -> np.ndarray:
+        """The 12 joint position setpoints the servos track in this step [rad] (thesis order)."""
+        return self._q_set.copy()
 
     @property
     def action_names(self) -> list[str]:
@@ -381,6 +392,7 @@ class TulipEnv(MujocoEnv):
             return self._diverged_step(physics.divergence, truncated)
         self._step_fallen = self.fallen()
         try:
+            self._update_task_state()
             terms = self._reward_terms(a)
             reward = float(sum(terms.values()))
             terminated = bool(self._terminated())

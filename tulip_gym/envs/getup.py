@@ -8,8 +8,7 @@ gains of its state.
 Action (12, [-1, 1]; 13 with ``tempo_range``):
 
 * ``residual=True`` (default): ``q_set = q_routine + action_scale * a``, ``qd_set`` = the
-  routine's; a zero action reproduces the plain scripted run
-  (:class:`~tulip_gym.control.getup_sim.GetUpSim`) exactly;
+  routine's; a zero action is the scripted routine (``eval/getup_baseline.py`` runs it so);
 * ``tempo_range=(lo, hi)`` (residual mode only) adds a 13th entry, ``routine_pace`` p, that
   sets how fast the routine's clock runs: each control step it advances by ``rate * dt``
   with ``rate = 1 + p (hi - 1)`` for p >= 0 and ``1 + p (1 - lo)`` for p < 0 (p = 0: the
@@ -51,18 +50,38 @@ physics rate) and ``peak_torque_ratio``, flat and under ``info["episode_metrics"
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from tulip_gym.control.getup import GetUpCommand, GetUpRoutine, StandCriterion, StandTimer
-from tulip_gym.control.getup_sim import PRONE_ROOT_QUAT, measure, prone_qpos
+from tulip_gym.control.getup import (GetUpCommand, GetUpRoutine, StandCriterion, StandTimer,
+                                     posture_vector)
 from tulip_gym.control.pid import PidGains
-from tulip_gym.envs.base import N_DRIVEN, TulipEnv
+from tulip_gym.envs.base import N_DRIVEN, N_JOINTS, TulipEnv
 from tulip_gym.envs.rewards import tolerance
 from tulip_gym.robot import params as P
 
-__all__ = ["TulipGetUpEnv"]
+__all__ = ["TulipGetUpEnv", "GetUpMeasure", "GetUpTrace", "PRONE_ROOT_QUAT", "prone_qpos"]
+
+#: Root orientation of the prone start: +90 deg about y puts the torso front (+x) down and
+#: the head (+z) forward along world +x.
+PRONE_ROOT_QUAT = np.array([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])
+
+
+def prone_qpos() -> np.ndarray:
+    """The 14 joint angles of the prone start (driven from params, passive ankles 0)."""
+    return np.concatenate([posture_vector(P.GETUP_PRONE_POSE.value), np.zeros(N_JOINTS - N_DRIVEN)])
+
+
+@dataclass(frozen=True)
+class GetUpMeasure:
+    """The quantities of the standing criterion, measured in the simulation."""
+
+    tilt: float  #: torso axis from vertical [rad]
+    height: float  #: torso COM height [m]
+    sole_tilts: tuple[float, float]  #: each sole's normal from vertical [rad] (left, right)
+    sole_forces: tuple[float, float]  #: touch sensor of each sole [N] (left, right)
 
 
 class TulipGetUpEnv(TulipEnv):
@@ -117,6 +136,9 @@ class TulipGetUpEnv(TulipEnv):
         self._fresh = False
         self._phi = 0.0
         self._success = False
+        self._done_now = False  # the standing hold completed in this step
+        self._measured: GetUpMeasure | None = None
+        self._standing = False
         super().__init__(episode_time=episode_time, **kwargs)
 
     # ------------------------------------------------------------------ task hooks
@@ -150,11 +172,14 @@ class TulipGetUpEnv(TulipEnv):
         self._fresh = True
         self.timer.reset()
         self._success = False
+        self._done_now = False
+        self._measured = None
+        self._standing = False
         self._phi = self._potential()
 
     def _reference(self) -> tuple[np.ndarray, np.ndarray]:
         """The routine's setpoints; at reset the reset command, afterwards one routine step
-        with the measured angles (exactly what :class:`GetUpSim` does)."""
+        with the measured angles."""
         if self._fresh:
             self._fresh = False
         else:
@@ -185,13 +210,40 @@ class TulipGetUpEnv(TulipEnv):
         return (self.routine.state + float(np.exp(-e / self.error_scale))) / max(
             1, self.routine.n_states - 1)
 
+    def measure(self) -> GetUpMeasure:
+        """Tilt, torso height and sole state now (needs kinematics and sensors up to date)."""
+        r, d = self.robot, self.data
+        up = r.torso_up(d)
+        tilts = tuple(
+            float(np.arccos(np.clip(d.geom_xmat[r.sole_geom[s]].reshape(3, 3)[2, 2], -1, 1)))
+            for s in P.SIDES
+        )
+        forces = tuple(float(r.sensor(d, f"{s}_foot_touch")[0]) for s in P.SIDES)
+        return GetUpMeasure(tilt=float(np.arccos(np.clip(up[2], -1.0, 1.0))), height=r.torso_height(d),
+                            sole_tilts=tilts, sole_forces=forces)  # type: ignore[arg-type]
+
+    @property
+    def measured(self) -> GetUpMeasure | None:
+        """This step's measurement (None before the first step)."""
+        return self._measured
+
+    @property
+    def standing(self) -> bool:
+        """Whether this step meets the standing criterion (before it has held ``hold_time``)."""
+        return self._standing
+
+    def _update_task_state(self) -> None:
+        """Measure the standing state once per step and advance the hold timer."""
+        m = self._measured = self.measure()
+        self._standing = self.criterion.standing(m.tilt, m.height, m.sole_tilts, m.sole_forces)
+        self._done_now = self.timer.update(self.time, self._standing) and not self._success
+        self._success = self._success or self._done_now
+
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
-        # Called once per step, after the physics: update the standing timer here.
-        m = measure(self.robot, self.data)
+        m = self._measured
+        assert m is not None
         c = self.criterion
-        standing = c.standing(m.tilt, m.height, m.sole_tilts, m.sole_forces)
-        done_now = self.timer.update(self.time, standing) and not self._success
-        self._success = self._success or done_now
+        done_now = self._done_now
         w = self.weights
         phi = self._potential()
         shaping = self.gamma * phi - self._phi
@@ -238,3 +290,42 @@ class TulipGetUpEnv(TulipEnv):
             "time_to_stand": float("nan") if first is None else first - self.criterion.hold_time,
             "final_state": float(self.routine.state),
         }
+
+
+@dataclass
+class GetUpTrace:
+    """Samples of a get-up episode, one row per control step (taken after the step).
+
+    A step hook: pass it as ``on_step`` to :func:`tulip_gym.policy.run_episode` (or call it
+    after each ``env.step``); the figures and the baseline table read its arrays."""
+
+    t: list[float] = field(default_factory=list)
+    q: list[np.ndarray] = field(default_factory=list)  #: 14 joint angles [rad]
+    q_set: list[np.ndarray] = field(default_factory=list)  #: 12 setpoints [rad]
+    tau: list[np.ndarray] = field(default_factory=list)  #: 12 motor torques at the step's end [Nm]
+    power: list[float] = field(default_factory=list)  #: mean sum |tau qd| over the step [W]
+    state: list[int] = field(default_factory=list)
+    height: list[float] = field(default_factory=list)
+    tilt: list[float] = field(default_factory=list)
+    standing: list[bool] = field(default_factory=list)
+    qpos: list[np.ndarray] = field(default_factory=list)  #: full MuJoCo qpos (for rendering)
+
+    def __call__(self, env: Any, action: Any = None, reward: float = 0.0,
+                 info: dict[str, Any] | None = None) -> None:
+        base: TulipGetUpEnv = env.unwrapped
+        r, d = base.robot, base.data
+        m = base.measured
+        assert m is not None, "record after a step"
+        self.t.append(base.time)
+        self.q.append(r.qpos(d))
+        self.q_set.append(base.setpoints)
+        self.tau.append(r.actuator_torque(d))
+        self.power.append(base.power())
+        self.state.append(base.routine.state)
+        self.height.append(m.height)
+        self.tilt.append(m.tilt)
+        self.standing.append(base.standing)
+        self.qpos.append(d.qpos.copy())
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(v) for k, v in self.__dict__.items()}
