@@ -2,6 +2,7 @@
 
     python eval/export.py runs/TulipStand-v0__0__20250101-120000 --out out/export
     python eval/export.py runs/.../best/best_model.zip --out out/export_best
+    python eval/export.py policies/TulipWalk-v0/sb3 --out out/walk --trust   # a zip from elsewhere
 
 The graph computes, for a batch of float32 observations,
 
@@ -10,6 +11,10 @@ The graph computes, for a batch of float32 observations,
 
 with ``mu`` the actor's mean (features -> actor MLP -> action_net), exactly what SB3's
 ``predict(deterministic=True)`` returns for a Box action space.
+
+The SB3 zip is loaded with :func:`train.ppo.load_run`: one not written by a run on this
+machine can run code when loaded and needs ``--trust``. The ONNX + JSON written here holds no
+code and is the form to share.
 """
 
 from __future__ import annotations
@@ -26,7 +31,8 @@ if __package__ in (None, ""):  # run as ``python eval/export.py``: make the repo
 import gymnasium as gym
 import numpy as np
 
-from train.ppo import LoadedRun, load_run
+from train.artifacts import ArtifactError
+from train.ppo import ConfigError, LoadedRun, load_run
 from tulip_gym.policy import ONNX_FILE, SPEC_FILE, PolicySpec
 from tulip_gym.robot import params as P
 
@@ -79,11 +85,12 @@ def actor_module(run: LoadedRun):
     return OnnxActor().eval(), obs_dim
 
 
-def export(run_or_model: str | Path, out: str | Path, which: str = "final") -> Path:
-    """Write ``policy.onnx`` and ``policy.json`` for a run (or model file) into ``out``."""
+def export(run_or_model: str | Path, out: str | Path, which: str = "final", trust: bool = False) -> Path:
+    """Write ``policy.onnx`` and ``policy.json`` for a run (or model file) into ``out``
+    (``trust``: see :func:`train.ppo.load_run`)."""
     import torch
 
-    run = load_run(run_or_model, which)
+    run = load_run(run_or_model, which, trust=trust)
     module, obs_dim = actor_module(run)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -143,8 +150,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", required=True, help="folder for policy.onnx + policy.json")
     p.add_argument("--which", choices=("final", "best", "last"), default="final",
                    help="which model of a run folder")
+    p.add_argument("--trust", action="store_true",
+                   help="load an SB3 zip / .pkl not written by a run on this machine (it can run code)")
     args = p.parse_args(argv)
-    out = export(args.run, args.out, args.which)
+    try:
+        out = export(args.run, args.out, args.which, args.trust)
+    except (ConfigError, ArtifactError, FileNotFoundError) as exc:
+        p.error(str(exc))
     print(f"wrote {out / ONNX_FILE} and {out / SPEC_FILE}")
     return 0
 

@@ -5,6 +5,10 @@ the same held-out seeds, 1000..1019, never used in training, which drew seeds fr
 
     python eval/reproduce.py                 # all tables, into out/results/
     python eval/reproduce.py --episodes 5    # quicker, fewer seeds
+    python eval/reproduce.py --force         # replace tables written before
+
+The policies run from their ONNX export (``policies/<env>/policy.onnx``), which loads no
+pickled code, so no ``--trust`` is needed.
 """
 
 from __future__ import annotations
@@ -37,16 +41,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--out", type=Path, default=Path("out/results"))
     parser.add_argument("--only", choices=sorted(TABLES), nargs="*", help="a subset of the tables")
+    parser.add_argument("--force", action="store_true", help="replace tables already in --out")
     args = parser.parse_args(argv)
-    for name in args.only or TABLES:
-        folder, kwargs = TABLES[name]
-        policy = POLICIES / folder
+    names = args.only or list(TABLES)
+    for name in names:  # all checks before the first table, so a refusal leaves no partial set
+        policy = POLICIES / TABLES[name][0]
         if not policy.is_dir():
             parser.error(f"shipped policy {policy} is missing")
+        out = args.out / name
+        if not args.force and out.is_dir() and any(out.iterdir()):
+            parser.error(f"{out} already holds a table; pass --force to replace it or --out elsewhere")
+    for name in names:
+        folder, kwargs = TABLES[name]
         print(f"== {name}: {folder} with {kwargs}")
-        code = evaluate.main(["--policy", str(policy), "--episodes", str(args.episodes),
+        code = evaluate.main(["--policy", str(POLICIES / folder), "--episodes", str(args.episodes),
                               "--seed", str(HELD_OUT_SEED), "--env-kwargs", json.dumps(kwargs),
-                              "--out", str(args.out / name), "--no-progress"])
+                              "--out", str(args.out / name), "--no-progress", "--force"])
         if code:
             return code
     return 0

@@ -1,13 +1,23 @@
 """Shared helpers for the training/eval/export/rerun tests: tiny PPO runs, trained once per
-env and session (a module-level cache, so every test file reuses them)."""
+env and session (a module-level cache, so every test file reuses them).
+
+Importing this module points the trust key (train.artifacts) at a key file of this test
+session, so the tests neither read nor create the user's ``~/.config/tulip_gym/trust.key``.
+"""
 
 from __future__ import annotations
 
+import os
+import tempfile
 from pathlib import Path
 
 import pytest
 
-from train import ppo
+from train import artifacts, ppo
+
+#: The session's trust key file (created 0600 on first use, like the real one).
+TRUST_KEY_FILE = Path(tempfile.mkdtemp(prefix="tulip_trust_")) / "trust.key"
+os.environ[artifacts.TRUST_KEY_ENV] = str(TRUST_KEY_FILE)
 
 #: A PPO run of 256 steps on 2 envs: two 64-step rollouts, a checkpoint and an evaluation each.
 TINY = ["--n-envs", "2", "-p", "n_steps=64", "-p", "batch_size=64", "-p", "n_epochs=2",

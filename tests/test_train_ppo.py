@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import pickle
 import signal
 
 import numpy as np
@@ -15,6 +14,11 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 import tulip_gym
 from train import ppo
+from train.artifacts import NormStats, record_path
+
+
+def _stats(path) -> NormStats:
+    return NormStats.from_bytes(path.read_bytes(), path)
 
 
 # ------------------------------------------------------------------------------ config
@@ -111,14 +115,17 @@ def test_run_folder_holds_everything(env_id: str, tmp_path_factory) -> None:
     assert run.command.read_text().startswith("python train/ppo.py --env")
     assert list(run.tb.glob("PPO_*/events.out.tfevents.*"))
     assert [s for s, _, _ in run.checkpoint_list()] == [128, 256]
-    assert all(vn.is_file() for _, _, vn in run.checkpoint_list())
-    assert (run.best / "best_model.zip").is_file() and (run.best / "vecnormalize.pkl").is_file()
+    assert all(vn.is_file() and vn.suffix == ".npz" for _, _, vn in run.checkpoint_list())
+    assert (run.best / "best_model.zip").is_file() and (run.best / "vecnormalize.npz").is_file()
     assert (run.eval / "evaluations.npz").is_file()
+    # every model has its signature record; no pickle, temp file or lock is left behind
+    for zip_path in [run.model, run.best / "best_model.zip", *(z for _, z, _ in run.checkpoint_list())]:
+        assert record_path(zip_path).is_file()
+    leftovers = [p.name for p in run.root.rglob("*") if p.suffix in (".pkl", ".tmp") or p.name == "train.lock"]
+    assert leftovers == []
     model = PPO.load(run.model, device="cpu")
     assert model.num_timesteps == TINY_STEPS
-    with run.vecnormalize.open("rb") as f:
-        vn = pickle.load(f)
-    assert vn.obs_rms.count > TINY_STEPS  # updated on every training observation
+    assert _stats(run.vecnormalize).obs_rms.count > TINY_STEPS  # updated on every training observation
     assert ppo.find_model(run.root) == run.model
 
 
@@ -156,16 +163,14 @@ def test_sigterm_saves_checkpoint_and_resume_continues(env_id: str, tmp_path, mo
     run = ppo.RunArtifacts(run_dir)
     (steps, model_path, vn_path), = run.checkpoint_list()
     assert steps == 200 and vn_path.is_file() and not run.model.exists()
-    with vn_path.open("rb") as f:
-        count_at_interrupt = pickle.load(f).obs_rms.count
+    count_at_interrupt = _stats(vn_path).obs_rms.count
 
     monkeypatch.setattr(ppo, "extra_callbacks", lambda: [])
     assert ppo.main(["--resume", str(run_dir), "--no-progress"]) == 0
     model = PPO.load(run.model, device="cpu")
     assert model.num_timesteps >= 384  # continued from 200, not restarted at 0
     assert model.num_timesteps < 384 + 2 * 64 * 2
-    with run.vecnormalize.open("rb") as f:
-        vn = pickle.load(f)
+    vn = _stats(run.vecnormalize)
     # statistics continued from the checkpoint's: its count plus the steps trained since
     trained = model.num_timesteps - 200
     n_envs = 2  # (+ one reset observation per env when learning restarts)
@@ -198,8 +203,8 @@ def test_resume_redoes_evaluations_after_the_checkpoint(tmp_path_factory, tmp_pa
     shutil.copytree(src, run_dir)
     run = ppo.RunArtifacts(run_dir)
     (_, last_zip, last_vn) = run.checkpoint_list()[-1]
-    last_zip.unlink()
-    last_vn.unlink()
+    for path in (last_zip, last_vn, run.model, run.vecnormalize):  # the newest left is at 128
+        path.unlink()
     assert ppo.main(["--resume", str(run_dir), "--no-progress"]) == 0
     with np.load(run.eval / "evaluations.npz") as ev:
         assert list(ev["timesteps"]) == [128, 256]

@@ -27,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PolicySpec", "OnnxPolicy", "EpisodeResult", "run_episode", "SPEC_FILE", "ONNX_FILE"]
+__all__ = ["PolicySpec", "OnnxPolicy", "EpisodeResult", "run_episode", "SPEC_FILE", "ONNX_FILE",
+           "PolicyMismatchError", "env_interface", "check_interface"]
 
 SPEC_FILE = "policy.json"
 ONNX_FILE = "policy.onnx"
@@ -35,6 +36,70 @@ SPEC_FORMAT = 1
 
 #: Maps one observation to one action (float arrays); ``None`` stands for the env's baseline.
 Policy = Callable[[np.ndarray], np.ndarray]
+
+
+class PolicyMismatchError(ValueError):
+    """An env that contradicts what a policy was trained with; the message names the keys."""
+
+
+def _task_action_kwargs() -> list[str]:
+    """Env kwargs that define task-level action entries (e.g. ``tempo_range``: the pace range)."""
+    from tulip_gym.envs import RESIDUAL_ONLY_KWARGS
+
+    return sorted(RESIDUAL_ONLY_KWARGS)
+
+
+def _plain(value: Any) -> Any:
+    """JSON-like form for comparisons: tuples/arrays -> lists, numpy scalars -> Python."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def env_interface(env: Any) -> dict[str, Any]:
+    """What a policy depends on in ``env``: observation layout, action entries, residual or
+    absolute, action scale, control rate, and the kwargs of task-level action entries.
+
+    A policy trained in one env acts sensibly only in an env with the same interface; physics
+    and perturbation kwargs (pushes, noise, commands) may differ.
+    """
+    base = env.unwrapped
+    out: dict[str, Any] = {
+        "observation_layout": [[str(k), int(n)] for k, n in base.observation_layout],
+        "action_names": list(base.action_names),
+        "residual": bool(base.residual),
+        "action_scale": [float(x) for x in base.action_scale],
+        "control_rate_hz": float(1.0 / base.dt),
+    }
+    for key in _task_action_kwargs():
+        out[key] = _plain(getattr(base, key, None))
+    return out
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, float) or isinstance(b, float):
+        return (isinstance(a, (int, float)) and isinstance(b, (int, float))
+                and bool(np.isclose(a, b, rtol=1e-9, atol=1e-12)))
+    return a == b
+
+
+def check_interface(expected: dict[str, Any], env: Any, what: str) -> None:
+    """Raise :class:`PolicyMismatchError` naming every key of ``expected`` (an
+    :func:`env_interface`) that ``env`` contradicts. In absolute mode the action scale is
+    unused, so it is not compared."""
+    actual = env_interface(env)
+    diffs = [
+        f"{key}: trained with {_plain(want)!r}, the env has {actual.get(key)!r}"
+        for key, want in expected.items()
+        if not (key == "action_scale" and expected.get("residual") is False)
+        and not _same(_plain(want), actual.get(key))
+    ]
+    if diffs:
+        raise PolicyMismatchError(f"the env contradicts {what}: " + "; ".join(diffs))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,6 +129,19 @@ class PolicySpec:
     @property
     def action_dim(self) -> int:
         return len(self.joint_order) + len(self.task_actions)
+
+    def interface(self) -> dict[str, Any]:
+        """The :func:`env_interface` the policy was trained with, as recorded in this spec."""
+        out: dict[str, Any] = {
+            "observation_layout": [[k, int(n)] for k, n in self.observation_layout],
+            "action_names": list(self.joint_order) + list(self.task_actions),
+            "residual": bool(self.residual),
+            "action_scale": [float(x) for x in self.action_scale],
+            "control_rate_hz": float(self.control_rate_hz),
+        }
+        for key in _task_action_kwargs():
+            out[key] = _plain(self.env_kwargs.get(key))
+        return out
 
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2)
@@ -129,18 +207,9 @@ class OnnxPolicy:
         return env
 
     def check_env(self, env: Any) -> None:
-        """Raise if ``env`` does not match the policy (observation layout, residual mode)."""
-        base = env.unwrapped
-        layout = [(k, int(n)) for k, n in base.observation_layout]
-        if layout != self.spec.observation_layout:
-            raise ValueError(
-                f"observation layout of the env {layout} differs from the policy's "
-                f"{self.spec.observation_layout}"
-            )
-        if bool(base.residual) != self.spec.residual:
-            raise ValueError(
-                f"policy was trained with residual={self.spec.residual}, env has residual={base.residual}"
-            )
+        """Raise :class:`PolicyMismatchError` if ``env`` contradicts the policy (observation
+        layout, action entries, residual mode, action scale, control rate, task-action kwargs)."""
+        check_interface(self.spec.interface(), env, f"policy {self.path}")
 
 
 @dataclasses.dataclass
