@@ -4,8 +4,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from tulip_gym.control.pid import PidGains, ServoBank, ThesisPid, gains_from_bandwidth
-from tulip_gym.control.pid_check import compare_with_reference
+from tulip_gym.control.pid import PidGains, ThesisPid, gains_from_bandwidth
+from tulip_gym.envs.pid_check import compare_with_reference
+from tulip_gym.envs.servos import ServoBank
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import TulipModel, load_model
 

@@ -12,7 +12,8 @@ from ppo_helpers import trained_run
 import tulip_gym
 from eval import evaluate
 from tulip_gym.robot import params as P
-from tulip_gym.viz.rerun_log import floor_contacts, record_episode
+from tulip_gym.envs.contacts import floor_contacts
+from tulip_gym.viz.rerun_log import record_episode
 
 STEPS = 25
 
@@ -64,25 +65,13 @@ def test_recording_has_all_entities(env_id: str, tmp_path) -> None:
     assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
 
 
-class _WithZmp(gym.Wrapper):
-    """Gives an env the optional ``zmp_state()`` protocol (as the walking env will)."""
-
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        env.unwrapped.zmp_state = self.zmp_state  # the recorder looks on env.unwrapped
-
-    def zmp_state(self) -> dict[str, np.ndarray]:
-        com = self.env.unwrapped.robot.com(self.env.unwrapped.data)
-        return {"zmp": com[:2], "zmp_reference": com[:2] + 0.01}
-
-
-def test_zmp_protocol_is_recorded(tmp_path) -> None:
-    env = _WithZmp(gym.make(tulip_gym.ENV_IDS[0]))
+def test_walk_zmp_is_recorded(tmp_path) -> None:
+    """TulipWalk measures a ZMP (zmp_world); the recording shows it while a foot is loaded."""
+    env = gym.make("TulipWalk-v0")
     path = tmp_path / "zmp.rrd"
     record_episode(env, None, path, seed=0, max_steps=5)
     env.close()
-    ents = _entities(path)
-    assert "/world/zmp" in ents and "/world/zmp_reference" in ents
+    assert "/world/zmp" in _entities(path)
 
 
 def test_contact_forces_carry_the_weight() -> None:

@@ -122,6 +122,7 @@ def test_per_step_fast_paths_match_the_array_api() -> None:
     sensor reader give what the documented array functions of tulip_gym.control.zmp and the
     by-name sensor reads give, in double and single support."""
     from tulip_gym.control import zmp as Z
+    from tulip_gym.envs.contacts import sole_corners_world
     from tulip_gym.envs.walk import WalkSensors
     from tulip_gym.robot import params as P
 
@@ -141,11 +142,11 @@ def test_per_step_fast_paths_match_the_array_api() -> None:
             fn = Z.normal_force(force)
             if r.sensor(d, f"{side}_foot_touch")[0] < env.walk_params.touch_force or fn <= 0:
                 continue
-            zx, zy = Z.ankle_zmp(force, torque)
+            zx, zy = Z.ankle_zmp_xy(force, torque)
             rot = d.site_xmat[r.ankle_site[side]].reshape(3, 3)
             pts.append((d.site_xpos[r.ankle_site[side]] + rot @ [zx, zy, -P.ANKLE_HEIGHT.value])[:2])
             fns.append(fn)
-            corners.append(Z.sole_corners_world(env.model, d, r.sole_geom[side]))
+            corners.extend(sole_corners_world(env.model, d, r.sole_geom[side]))
         zmp, total, margin = env.zmp_world()
         seen.add(len(fns))
         if not fns:
@@ -154,7 +155,7 @@ def test_per_step_fast_paths_match_the_array_api() -> None:
         expected = Z.cop(np.array(pts), np.array(fns))
         np.testing.assert_allclose(zmp, expected, atol=1e-12)
         assert total == pytest.approx(sum(fns), abs=1e-9)
-        assert margin == pytest.approx(Z.polygon_margin(expected, Z.convex_hull(np.vstack(corners))),
+        assert margin == pytest.approx(Z.polygon_margin_xy(expected[0], expected[1], Z.convex_hull_xy(corners)),
                                        abs=1e-12)
         fast = reader(d)
         np.testing.assert_array_equal(fast.q, r.qpos(d))

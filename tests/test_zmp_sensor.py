@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from tulip_gym.control import zmp as Z
-from tulip_gym.control.pid import PidGains, ServoBank
+from tulip_gym.envs.contacts import contact_cop
+from tulip_gym.control.pid import PidGains
+from tulip_gym.envs.servos import ServoBank
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import TulipModel, load_model
 
@@ -28,11 +30,11 @@ def _zmp_and_cop(model, robot, data, side):
     mujoco.mj_rnePostConstraint(model, data)
     force = robot.sensor(data, f"{side}_ankle_force")
     torque = robot.sensor(data, f"{side}_ankle_torque")
-    zx, zy = Z.ankle_zmp(force, torque)
+    zx, zy = Z.ankle_zmp_xy(force, torque)
     site = robot.ankle_site[side]
     rot = data.site_xmat[site].reshape(3, 3)
     zmp_w = data.site_xpos[site] + rot @ np.array([zx, zy, -P.ANKLE_HEIGHT.value])
-    cop_w, fn = Z.contact_cop(model, data, [robot.sole_geom[side]], robot.floor_geom)
+    cop_w, fn = contact_cop(model, data, [robot.sole_geom[side]], robot.floor_geom)
     return zmp_w, cop_w, fn, Z.normal_force(force)
 
 
@@ -88,11 +90,11 @@ def test_zmp_outside_polygon_is_reported() -> None:
     foot = Z.FootGeometry(mass=0.0)
     force = np.array([0.0, 0.0, -fn])
     torque = np.array([0.0, 0.2 * fn, 0.0])  # M_ay = 0.2 F_N: ZMP 0.2 m ahead of the ankle
-    zmp = Z.ankle_zmp(force, torque, foot)
+    zmp = np.array(Z.ankle_zmp_xy(force, torque, foot))
     assert zmp == pytest.approx([0.2, 0.0])
-    corners = Z.sole_corners(np.array([0.04, 0.0, 0.005]), np.eye(3), np.array([0.09, 0.065, 0.005]))
-    hull = Z.convex_hull(corners)
-    margin = Z.polygon_margin(zmp, hull)
+    corners = Z.sole_corners_xy([0.04, 0.0, 0.005], np.eye(3).ravel(), [0.09, 0.065, 0.005])
+    hull = Z.convex_hull_xy(corners)
+    margin = Z.polygon_margin_xy(zmp[0], zmp[1], hull)
     assert margin == pytest.approx(-(0.2 - 0.13))
     cop_edge = np.array([0.13, 0.0])  # the COP can only reach the toe edge
     mu = Z.unbalanced_moment(zmp, cop_edge, fn)
@@ -108,7 +110,7 @@ def test_eq8_terms_against_statics() -> None:
     for _ in range(20):
         f = np.array([rng.normal(0, 10), rng.normal(0, 10), -rng.uniform(20, 120)])
         m = rng.normal(0, 3, 3)
-        zx, zy = Z.ankle_zmp(f, m, foot)
+        zx, zy = Z.ankle_zmp_xy(f, m, foot)
         pz = np.array([zx, zy, 0.0])
         pa = np.array([0.0, 0.0, foot.ankle_height])
         pg = np.array(foot.com)
@@ -118,4 +120,4 @@ def test_eq8_terms_against_statics() -> None:
         m_c_about_origin = -(m + np.cross(pa, f) + np.cross(pg, fg))
         m_c_about_z = m_c_about_origin - np.cross(pz, f_c)
         assert m_c_about_z[:2] == pytest.approx([0.0, 0.0], abs=1e-9)
-    assert np.all(np.isnan(Z.ankle_zmp(np.array([0, 0, 10.0]), np.zeros(3))))
+    assert np.all(np.isnan(Z.ankle_zmp_xy([0, 0, 10.0], [0.0, 0.0, 0.0])))

@@ -21,9 +21,8 @@ beta -> 0 (no filter lag, no setpoint kick from a finite difference), and it let
 implicit integrator treat kv as a damper, which keeps stiff gains stable at the physics
 rate. :class:`ThesisPid` is a plain reference of the thesis equations for comparison.
 
-Gains are written into ``MjModel.actuator_biasprm`` / ``gainprm`` at run time (the get-up
-state machine sets them per state). Switching a joint off zeroes its output without touching
-the other joints or the gains it will get back; the integral state is frozen meanwhile.
+The gains are written into the MuJoCo model at run time by
+:class:`tulip_gym.envs.servos.ServoBank` (this module is plain math, no simulator).
 """
 
 from __future__ import annotations
@@ -31,13 +30,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Iterable, Mapping
 
-import mujoco
 import numpy as np
 
 from tulip_gym.robot import params as P
-from tulip_gym.robot.model import TulipModel
 
-__all__ = ["PidGains", "ServoBank", "ThesisPid", "gains_from_bandwidth"]
+__all__ = ["PidGains", "ThesisPid", "gains_from_bandwidth"]
 
 
 def _vec(x: float | Iterable[float], n: int, what: str) -> np.ndarray:
@@ -91,64 +88,6 @@ def gains_from_bandwidth(
         raise ValueError(f"zeta must be positive, got {zeta}")
     kp = inertia * w**2
     return PidGains(kp=kp, ki=integral_ratio * w * kp, kv=2 * zeta * inertia * w)
-
-
-class ServoBank:
-    """The 12 native PID servos of one MuJoCo model: gains and on/off switches by name."""
-
-    def __init__(self, robot: TulipModel, gains: PidGains | None = None) -> None:
-        self.robot = robot
-        self._names = list(robot.driven_names)
-        self._on = np.ones(len(self._names), dtype=bool)
-        self._gains = gains or PidGains.stand()
-        self._write()
-
-    @property
-    def gains(self) -> PidGains:
-        return self._gains
-
-    @property
-    def enabled(self) -> dict[str, bool]:
-        return dict(zip(self._names, self._on.tolist()))
-
-    def set_gains(self, gains: PidGains) -> None:
-        self._gains = gains
-        self._write()
-
-    def set_joint_gains(self, name: str, kp: float, ki: float, kv: float) -> None:
-        i = self._index(name)
-        g = self._gains
-        kps, kis, kvs = g.kp.copy(), g.ki.copy(), g.kv.copy()
-        kps[i], kis[i], kvs[i] = kp, ki, kv
-        self.set_gains(PidGains(kps, kis, kvs))
-
-    def enable(self, names: str | Iterable[str], on: bool = True) -> None:
-        """Switch joints' servos on or off (the thesis' ``on`` vector) without resetting them."""
-        for name in [names] if isinstance(names, str) else names:
-            self._on[self._index(name)] = on
-        self._write()
-
-    def reset(self, data: mujoco.MjData) -> None:
-        """Zero the integral states (start of an episode)."""
-        m = self.robot.model
-        for aid in self.robot.actuator_ids:
-            adr, num = m.actuator_actadr[aid], m.actuator_actnum[aid]
-            if num:
-                data.act[adr : adr + num] = 0.0
-
-    def _index(self, name: str) -> int:
-        try:
-            return self._names.index(name)
-        except ValueError:
-            raise KeyError(f"no driven joint {name!r}; driven joints are {self._names}") from None
-
-    def _write(self) -> None:
-        m = self.robot.model
-        on = self._on.astype(float)
-        ids = self.robot.actuator_ids
-        m.actuator_biasprm[ids, 1] = -self._gains.kp * on
-        m.actuator_biasprm[ids, 2] = -self._gains.kv * on
-        m.actuator_gainprm[ids, 0] = self._gains.ki * on
 
 
 class ThesisPid:

@@ -42,7 +42,7 @@ Structure (per control step, ``control_dt``):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -104,12 +104,10 @@ class WalkOutput:
 
     q_set: np.ndarray
     qd_set: np.ndarray
-    gains: PidGains | None
     stance: str
     phase: float
     zmp_ref: float
     zmp_meas: float
-    foot_targets: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -281,7 +279,7 @@ class WalkController:
                 self._ik_into(q_set, side, (0.0, side_sign(side) * p.start_width, -p.height), r_des,
                               -p.pitch_ref)
             zx, _ = Z.ankle_zmp_xy(s.ankle_force["left"].tolist(), s.ankle_torque["left"].tolist())
-            return WalkOutput(q_set, np.zeros_like(q_set), None, "double", 0.0, 0.0, zx, {})
+            return WalkOutput(q_set, np.zeros_like(q_set), "double", 0.0, 0.0, zx)
 
         swing = _other(self.stance)
         phase = (s.time - self.t_switch) / p.step_time
@@ -319,5 +317,4 @@ class WalkController:
         self._ik_into(q_set, sw, swing_t, r_meas, -pitch)
         self._ik_into(q_set, st, stance_t, r_des, -p.pitch_ref)
         q_set[self._idx[f"{st}_ankle_y"]] += self.zmp_int
-        return WalkOutput(q_set, np.zeros_like(q_set), None, st, float(ph), float(zref), zm,
-                          {st: np.array(stance_t), sw: np.array(swing_t)})
+        return WalkOutput(q_set, np.zeros_like(q_set), st, float(ph), float(zref), zm)

@@ -25,8 +25,9 @@ The COP is the force-weighted mean of the contact points (eq. after 9),
 corners of the feet in contact; :func:`polygon_margin` is the signed distance of a point
 to its boundary (> 0 inside).
 
-Everything here takes arrays, so it is testable without a simulator; :func:`contact_cop` and
-:func:`sole_corners_world` read a MuJoCo model/data for convenience.
+Everything here is plain math on floats and sequences (no simulator; one implementation of
+each function, written for the per-step hot path where numpy's per-call cost would
+dominate); :mod:`tulip_gym.envs.contacts` reads the MuJoCo contacts and sole geoms.
 """
 
 from __future__ import annotations
@@ -35,24 +36,19 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
 from tulip_gym.robot import params as P
 
 __all__ = [
     "FootGeometry",
-    "ankle_zmp",
     "ankle_zmp_xy",
     "normal_force",
+    "foot_point_world",
     "cop",
-    "contact_cop",
-    "sole_corners",
     "sole_corners_xy",
-    "sole_corners_world",
-    "convex_hull",
     "convex_hull_xy",
-    "polygon_margin",
+    "support_polygon_xy",
     "polygon_margin_xy",
     "unbalanced_moment",
 ]
@@ -75,11 +71,6 @@ class FootGeometry:
         if self.ankle_height <= 0 or self.mass < 0 or self.gravity <= 0:
             raise ValueError("FootGeometry needs ankle_height > 0, mass >= 0, gravity > 0")
 
-    @property
-    def x_bounds(self) -> tuple[float, float]:
-        """ZMP x range under the foot relative to the ankle: (-heel, toe) = (-0.05, 0.13) m."""
-        return (-self.heel_to_ankle, self.length - self.heel_to_ankle)
-
 
 FOOT = FootGeometry()
 
@@ -89,24 +80,13 @@ def normal_force(force: np.ndarray, foot: FootGeometry = FOOT) -> float:
     return float(foot.mass * foot.gravity - force[2])  # indexing only: per-step hot path
 
 
-def ankle_zmp(force: np.ndarray, torque: np.ndarray, foot: FootGeometry = FOOT,
-              min_force: float = 1e-6) -> np.ndarray:
-    """ZMP (x, y) in the foot frame relative to the point under the ankle, eq. 8 [m].
-
-    ``force``/``torque``: the parent-on-foot wrench at the ankle (the sensors), foot frame.
-    Returns NaNs when the foot carries less than ``min_force`` (no ZMP without load).
-    """
-    f = np.asarray(force, dtype=float)
-    m = np.asarray(torque, dtype=float)
-    if f.shape != (3,) or m.shape != (3,):
-        raise ValueError(f"force and torque must be 3-vectors, got {f.shape}, {m.shape}")
-    return np.array(ankle_zmp_xy(f.tolist(), m.tolist(), foot, min_force))
-
-
 def ankle_zmp_xy(force: Sequence[float], torque: Sequence[float], foot: FootGeometry = FOOT,
                  min_force: float = 1e-6) -> tuple[float, float]:
-    """:func:`ankle_zmp` on plain floats (3 + 3, unchecked), as a tuple: the per-step form
-    for the controller and the environment, where numpy's per-call cost would dominate."""
+    """ZMP (x, y) in the foot frame relative to the point under the ankle, eq. 8 [m].
+
+    ``force``/``torque``: the parent-on-foot wrench at the ankle (the sensors, 3 + 3 floats),
+    foot frame. Returns NaNs when the foot carries less than ``min_force`` (no ZMP without
+    load)."""
     fn = normal_force(force, foot)
     if not fn >= min_force:  # also NaN
         return (math.nan, math.nan)
@@ -115,6 +95,15 @@ def ankle_zmp_xy(force: Sequence[float], torque: Sequence[float], foot: FootGeom
     gx, gy, _ = foot.com
     # eq. 8 with the ankle at p_a = (0, 0, h_a)
     return ((torque[1] + force[0] * ha + wg * gx) / fn, (-torque[0] + force[1] * ha + wg * gy) / fn)
+
+
+def foot_point_world(center: Sequence[float], rotation: Sequence[float], x: float, y: float,
+                     depth: float) -> tuple[float, float]:
+    """World (x, y) of the point (x, y, -depth) of a frame at ``center`` with ``rotation``
+    (row-major 9): ``c + R (x, y, -depth)``; e.g. a foot-frame ZMP on the sole plane, ``depth``
+    = the ankle height below the ankle site."""
+    r, c = rotation, center
+    return (c[0] + r[0] * x + r[1] * y - r[2] * depth, c[1] + r[3] * x + r[4] * y - r[5] * depth)
 
 
 def cop(points: np.ndarray, normal_forces: np.ndarray) -> np.ndarray:
@@ -131,35 +120,10 @@ def cop(points: np.ndarray, normal_forces: np.ndarray) -> np.ndarray:
     return (fn[:, None] * pts).sum(axis=0) / total
 
 
-def contact_cop(model: mujoco.MjModel, data: mujoco.MjData, geoms: list[int],
-                floor: int) -> tuple[np.ndarray, float]:
-    """World COP (x, y, z) and total normal force of the contacts between ``geoms`` and
-    ``floor``. Returns ``(nan, 0)`` when there is none."""
-    pts, fns = [], []
-    wrench = np.zeros(6)
-    gset = set(int(g) for g in geoms)
-    for i in range(data.ncon):
-        c = data.contact[i]
-        pair = {int(c.geom1), int(c.geom2)}
-        if floor in pair and pair & gset:
-            mujoco.mj_contactForce(model, data, i, wrench)
-            pts.append(c.pos.copy())
-            fns.append(max(wrench[0], 0.0))  # normal along the contact frame's first axis
-    if not fns or sum(fns) <= 0:
-        return np.full(3, np.nan), 0.0
-    return cop(np.array(pts), np.array(fns)), float(sum(fns))
-
-
-def sole_corners(center: np.ndarray, rotation: np.ndarray, half_size: np.ndarray) -> np.ndarray:
-    """The 4 bottom corners (x, y) of a box sole in the world: ``center + R (+-a, +-b, -c)``."""
-    r = np.asarray(rotation, dtype=float).reshape(9).tolist()
-    return np.array(sole_corners_xy(np.asarray(center, dtype=float).tolist(), r,
-                                    np.asarray(half_size, dtype=float).tolist()))
-
-
 def sole_corners_xy(center: Sequence[float], rotation: Sequence[float],
                     half_size: Sequence[float]) -> list[tuple[float, float]]:
-    """:func:`sole_corners` on plain floats (``rotation`` row-major, 9), as (x, y) tuples."""
+    """The 4 bottom corners (x, y) of a box sole in the world, ``center + R (+-a, +-b, -c)``
+    (``rotation`` row-major, 9; ``half_size`` (a, b, c)), in order around the sole."""
     a, b, c = half_size[0], half_size[1], half_size[2]
     r00, r01, r02, r10, r11, r12 = rotation[0], rotation[1], rotation[2], rotation[3], rotation[4], rotation[5]
     x0, y0 = center[0] - r02 * c, center[1] - r12 * c
@@ -167,18 +131,9 @@ def sole_corners_xy(center: Sequence[float], rotation: Sequence[float],
             for sa, sb in ((1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0))]
 
 
-def sole_corners_world(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.ndarray:
-    """World corners (x, y) of a box sole geom."""
-    return sole_corners(data.geom_xpos[geom], data.geom_xmat[geom], model.geom_size[geom])
-
-
-def convex_hull(points: np.ndarray) -> np.ndarray:
-    """Convex hull (counter-clockwise, no repeated point) of 2D points; Andrew's monotone chain."""
-    return np.array(convex_hull_xy(np.asarray(points, dtype=float).reshape(-1, 2).tolist()))
-
-
 def convex_hull_xy(points: Sequence[Sequence[float]]) -> list[tuple[float, float]]:
-    """:func:`convex_hull` on plain (x, y) pairs, as a list of tuples.
+    """Convex hull (counter-clockwise, no repeated point) of 2D points, Andrew's monotone
+    chain; raises when fewer than 3 distinct points are given.
 
     Plain Python: a support polygon has at most 8 corners, where numpy's per-call overhead
     would dominate (this runs every control step)."""
@@ -202,18 +157,21 @@ def convex_hull_xy(points: Sequence[Sequence[float]]) -> list[tuple[float, float
     return lower[:-1] + upper[:-1]
 
 
-def polygon_margin(point: np.ndarray, hull: np.ndarray) -> float:
-    """Signed distance from ``point`` to the boundary of the convex polygon ``hull``
-    (counter-clockwise vertices): positive inside, negative outside [m]."""
-    h = np.asarray(hull, dtype=float)
-    if h.ndim != 2 or h.shape[1] != 2 or len(h) < 3:
-        raise ValueError("hull must be n >= 3 counter-clockwise 2D vertices")
-    px, py = (float(v) for v in np.asarray(point, dtype=float)[:2])
-    return polygon_margin_xy(px, py, h.tolist())
+def support_polygon_xy(soles: Sequence[Sequence[tuple[float, float]]]) -> list[tuple[float, float]]:
+    """The support polygon (counter-clockwise) of the loaded soles' corners (from
+    :func:`sole_corners_xy`): one sole is its own rectangle (made counter-clockwise, no hull
+    needed), several the convex hull of all their corners."""
+    if len(soles) == 1:
+        corners = list(soles[0])
+        (ax, ay), (bx, by), (cx, cy) = corners[:3]
+        return corners if (bx - ax) * (cy - ay) - (by - ay) * (cx - ax) > 0 else corners[::-1]
+    return convex_hull_xy([p for sole in soles for p in sole])
 
 
 def polygon_margin_xy(px: float, py: float, verts: Sequence[Sequence[float]]) -> float:
-    """:func:`polygon_margin` on plain floats (``verts`` as from :func:`convex_hull_xy`)."""
+    """Signed distance from (px, py) to the boundary of the convex polygon ``verts``
+    (counter-clockwise, as from :func:`convex_hull_xy`): positive inside, negative outside [m];
+    NaN for a non-finite point."""
     if not (math.isfinite(px) and math.isfinite(py)):
         return float("nan")
     verts = list(verts)

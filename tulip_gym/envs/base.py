@@ -31,7 +31,8 @@ import mujoco
 import numpy as np
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
-from tulip_gym.control.pid import PidGains, ServoBank
+from tulip_gym.control.pid import PidGains
+from tulip_gym.envs.servos import ServoBank
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import SCENE_XML, TulipModel
 from tulip_gym.robot.physics import PhysicsStepper, StepResult

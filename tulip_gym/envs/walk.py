@@ -113,7 +113,6 @@ class TulipWalkEnv(TulipEnv):
         self.zmp_margin_target = float(zmp_margin_target)
         self._out = None
         self._zmp_cache: tuple[np.ndarray, float, float] | None = None
-        self._zmp_world = np.full(2, np.nan)
         self._margin = np.nan
         self._x0 = 0.0
         self._margin_sum = 0.0
@@ -175,7 +174,7 @@ class TulipWalkEnv(TulipEnv):
     def _compute_zmp_world(self) -> tuple[np.ndarray, float, float]:
         d = self.data
         sd = d.sensordata
-        pts, fns, corners = [], [], []
+        pts, fns, soles = [], [], []
         foot_zmp = {}
         h = P.ANKLE_HEIGHT.value
         for side, fa, ta, touch, site, geom, sole_half in self._zmp_sources:
@@ -185,25 +184,18 @@ class TulipWalkEnv(TulipEnv):
             foot_zmp[side] = (zx, zy, fn)
             if sd[touch] < self.walk_params.touch_force or fn <= 0:
                 continue
-            r = d.site_xmat[site].tolist()
-            c = d.site_xpos[site].tolist()
             # the ZMP point (zx, zy) on the sole plane, h below the ankle, in the world
-            pts.append((c[0] + r[0] * zx + r[1] * zy - r[2] * h, c[1] + r[3] * zx + r[4] * zy - r[5] * h))
+            pts.append(Z.foot_point_world(d.site_xpos[site].tolist(), d.site_xmat[site].tolist(), zx, zy, h))
             fns.append(fn)
-            corners.extend(Z.sole_corners_xy(d.geom_xpos[geom].tolist(), d.geom_xmat[geom].tolist(),
-                                             sole_half))
+            soles.append(Z.sole_corners_xy(d.geom_xpos[geom].tolist(), d.geom_xmat[geom].tolist(),
+                                           sole_half))
         self._foot_zmp = foot_zmp
         if not fns:
             return np.full(2, np.nan), 0.0, np.nan
         total = sum(fns)
         zmp_x = sum(f * p[0] for f, p in zip(fns, pts)) / total
         zmp_y = sum(f * p[1] for f, p in zip(fns, pts)) / total
-        if len(fns) == 1:  # one sole: its 4 corners are the polygon (made counter-clockwise)
-            (ax, ay), (bx, by), (cx, cy) = corners[:3]
-            hull = corners if (bx - ax) * (cy - ay) - (by - ay) * (cx - ax) > 0 else corners[::-1]
-        else:
-            hull = Z.convex_hull_xy(corners)
-        margin = Z.polygon_margin_xy(zmp_x, zmp_y, hull)
+        margin = Z.polygon_margin_xy(zmp_x, zmp_y, Z.support_polygon_xy(soles))
         return np.array([zmp_x, zmp_y]), float(total), margin
 
     #: the task's observation parts and their sizes, in the order _task_obs_vector builds them
@@ -229,17 +221,20 @@ class TulipWalkEnv(TulipEnv):
         return np.array([math.sin(angle), math.cos(angle), stance, self.controller.p.speed, zref,
                          zx, zy, 0.0 if not math.isfinite(margin) else margin])
 
+    def _update_task_state(self) -> None:
+        """The ZMP margin of this step, and its running mean for the episode metrics."""
+        _, _, self._margin = self.zmp_world()
+        if np.isfinite(self._margin):
+            self._margin_sum += self._margin
+            self._margin_n += 1
+
     def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
         w = self.weights
         r, d = self.robot, self.data
         tilt = self.tilt()
         v = float(r.com_vel(d)[0])
         out = self._out
-        zmp_w, _, margin = self.zmp_world()
-        self._zmp_world, self._margin = zmp_w, margin
-        if np.isfinite(margin):
-            self._margin_sum += margin
-            self._margin_n += 1
+        margin = self._margin
         z_meas = out.zmp_meas if out is not None else np.nan
         z_err = (z_meas - out.zmp_ref) if out is not None and np.isfinite(z_meas) else np.inf
         return {

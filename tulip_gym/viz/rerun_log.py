@@ -12,10 +12,8 @@ What the recording holds (timelines ``step`` (control steps) and ``time`` (simul
   pressure of the floor contacts: ``sum(f_z p) / sum(f_z)``), ``world/support_polygon`` (convex
   hull of the floor contact points), ``world/contacts`` (contact forces on the robot as arrows,
   ``force_scale`` metres per newton);
-* ``world/zmp`` (and ``world/zmp_reference``) when the env offers the optional
-  :class:`ZmpProvider` protocol: ``env.unwrapped.zmp_state()`` returning ``None`` or a dict with
-  any of ``zmp``, ``zmp_reference``, ``cop``, ``support_polygon`` (world coordinates; polygons
-  as (N, 2) or (N, 3)); the env's ``cop`` / ``support_polygon`` replace the contact-derived ones;
+* ``world/zmp`` when the env measures one (TulipWalk's ``zmp_world()``: the force-weighted
+  ZMP of the loaded feet, eq. 8);
 * ``plots/joints/<joint>/angle`` and ``/setpoint`` [rad], ``plots/torques/<joint>`` [Nm],
   ``plots/rewards/<term>`` and ``plots/rewards/total`` as scalar time series.
 
@@ -25,26 +23,21 @@ The default blueprint puts the 3D view on the left and the three plot panels on 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from tulip_gym.control import zmp as Z
+from tulip_gym.envs.contacts import floor_contacts
 from tulip_gym.policy import EpisodeResult, Policy, run_episode
 from tulip_gym.robot import params as P
 
-__all__ = ["record_episode", "ZmpProvider", "blueprint", "floor_contacts"]
+__all__ = ["record_episode", "blueprint"]
 
 VISUAL_GROUP = 2
 COLLISION_GROUP = 3
 
-
-@runtime_checkable
-class ZmpProvider(Protocol):
-    """Optional env protocol: the env's own ZMP / COP / support polygon (None when not defined)."""
-
-    def zmp_state(self) -> dict[str, np.ndarray] | None: ...
 
 
 def blueprint():
@@ -63,26 +56,6 @@ def blueprint():
         ),
         collapse_panels=False,
     )
-
-
-def floor_contacts(model: mujoco.MjModel, data: mujoco.MjData, floor_geom: int) -> tuple[np.ndarray, np.ndarray]:
-    """Positions (N, 3) and world forces on the robot (N, 3) [N] of every contact.
-
-    ``mj_contactForce`` gives the force in the contact frame (rows of ``contact.frame``: normal
-    from geom1 to geom2, two tangents), acting on geom2; it is flipped when the robot is geom1.
-    Only contacts with the floor are returned (the robot's own geoms do not collide).
-    """
-    pos, force = [], []
-    f6 = np.zeros(6)
-    for i in range(data.ncon):
-        c = data.contact[i]
-        if floor_geom not in (c.geom1, c.geom2):
-            continue
-        mujoco.mj_contactForce(model, data, i, f6)
-        f = c.frame.reshape(3, 3).T @ f6[:3]
-        pos.append(c.pos.copy())
-        force.append(f if c.geom2 != floor_geom else -f)
-    return np.array(pos).reshape(-1, 3), np.array(force).reshape(-1, 3)
 
 
 def _quat_xyzw(wxyz: np.ndarray) -> list[float]:
@@ -134,10 +107,8 @@ def _log_geoms(rec: Any, model: mujoco.MjModel) -> list[tuple[int, str]]:
 
 
 def _zmp_state(base: Any) -> dict[str, Any]:
-    """The env's :class:`ZmpProvider` state; failing that, TulipWalk's ``zmp_world()``
-    (``(zmp_xy, normal force, margin)``, NaN when unloaded) gives the ZMP; else nothing."""
-    if isinstance(base, ZmpProvider):
-        return dict(base.zmp_state() or {})
+    """``{"zmp": (x, y)}`` from the env's ``zmp_world()`` (``(zmp_xy, normal force,
+    margin)``, NaN when unloaded) where it has one and the feet are loaded; else nothing."""
     zmp_world = getattr(base, "zmp_world", None)
     if callable(zmp_world):
         out = zmp_world()
@@ -197,24 +168,22 @@ def record_episode(env: Any, policy: Policy | None, path: str | Path, seed: int 
         rec.log("world/contacts", rr.Arrows3D(origins=pos, vectors=force * force_scale, colors=[[220, 40, 40]]))
         state = _zmp_state(base)
         fz = np.maximum(force[:, 2], 0.0)  # floor normal forces are >= 0 up to rounding
-        cop = state.get("cop")
-        if cop is None and fz.sum() > 0:
-            cop = Z.cop(pos, fz)
+        cop = Z.cop(pos, fz) if fz.sum() > 0 else None
         if cop is not None:
             rec.log("world/cop", rr.Points3D(_as_points(cop), radii=0.01, colors=[[0, 120, 255]], labels=["COP"]))
         else:
             rec.log("world/cop", rr.Clear(recursive=False))
-        polygon = state.get("support_polygon")
-        if polygon is None and len(np.unique(pos[:, :2].round(9), axis=0)) >= 3:
-            polygon = Z.convex_hull(pos[:, :2])
+        polygon = None
+        if len(np.unique(pos[:, :2].round(9), axis=0)) >= 3:
+            polygon = np.array(Z.convex_hull_xy(pos[:, :2].tolist()))
         if polygon is not None and len(polygon) >= 2:
             ring = _as_points(polygon)
             rec.log("world/support_polygon", rr.LineStrips3D([np.vstack([ring, ring[:1]])], colors=[[0, 180, 0]]))
         else:
             rec.log("world/support_polygon", rr.Clear(recursive=False))
-        for key, label, color in (("zmp", "ZMP", [255, 0, 255]), ("zmp_reference", "ZMP ref", [150, 0, 150])):
-            if state.get(key) is not None:
-                rec.log(f"world/{key}", rr.Points3D(_as_points(state[key]), radii=0.01, colors=[color], labels=[label]))
+        if state.get("zmp") is not None:
+            rec.log("world/zmp", rr.Points3D(_as_points(state["zmp"]), radii=0.01, colors=[[255, 0, 255]],
+                                             labels=["ZMP"]))
         q = robot.qpos(data)
         q_set, _ = robot.setpoints(data)
         tau = robot.actuator_torque(data)

@@ -39,6 +39,8 @@ def _hanging_model() -> mujoco.MjModel:
     for j in list(torso.joints):
         spec.delete(j)
     torso.pos = [0, 0, 1.0]
+    for key in list(spec.keys):  # the keyframes hold the free joint's qpos
+        spec.delete(key)
     return spec.compile()
 
 
