@@ -90,6 +90,35 @@ def test_only_thesis_contact_shapes_collide_and_only_with_the_floor(robot):
     assert m.geom_friction[floor] == pytest.approx(P.FRICTION.value)
 
 
+def test_touch_sites_are_the_soles_grown_by_the_margin(robot):
+    """The touch sensor counts contacts inside its site: the sole's box plus the margin."""
+    m = robot.model
+    pad, pad_z = P.TOUCH_SITE_MARGIN.value
+    for side in P.SIDES:
+        sole, site = robot.sole_geom[side], m.site(f"{side}_sole_touch")
+        assert site.bodyid[0] == m.geom_bodyid[sole]
+        assert site.pos == pytest.approx(m.geom_pos[sole])
+        assert site.size == pytest.approx(m.geom_size[sole] + np.array([pad, pad, pad_z]))
+
+
+def test_helper_bodies_are_tiny_point_masses(robot):
+    m = robot.model
+    helpers = [b for b in range(m.nbody) if m.body(b).name.endswith("_helper")]
+    assert len(helpers) == 4
+    r = P.HELPER_GYRATION_RADIUS.value
+    for b in helpers:
+        assert m.body_mass[b] == pytest.approx(P.HELPER_MASS.value)
+        assert m.body_inertia[b] == pytest.approx(np.full(3, P.HELPER_MASS.value * r**2))
+
+
+def test_contact_time_constant_is_sqrt_penetration_over_gravity(robot):
+    """eq. 2.3: K = M g / eps_ss makes the contact's time constant sqrt(eps_ss / g)."""
+    sole = robot.sole_geom["left"]
+    tau = np.sqrt(P.CONTACT_PENETRATION.value / P.GRAVITY.value)
+    assert robot.model.geom_solref[sole] == pytest.approx((tau, 1.0))
+    assert robot.model.geom_solref[robot.floor_geom] == pytest.approx((tau, 1.0))
+
+
 def test_passive_ankles_have_spring_and_no_actuator(robot):
     m = robot.model
     for name in P.PASSIVE_JOINTS:

@@ -5,12 +5,26 @@ visual and collision geoms apart, a name on every joint, site, actuator and sens
 numbers come from :mod:`tulip_gym.robot.params` only, so the table stays the one place they
 are defined. Run ``python -m tulip_gym.robot.mjcf`` after changing the table; a test fails
 while the committed file is stale.
+
+The robot file also carries named keyframes (:data:`KEYFRAMES`), so that any MuJoCo tool (the
+viewer's key list, ``mujoco.mj_resetDataKeyframe``) can reset to the envs' start states: the
+generator builds the model once without them, poses it the way the envs' ``reset_model`` does
+with zero reset noise (root orientation, joint angles, then ``TulipModel.place_on_floor``) and
+writes the resulting ``qpos`` exactly (shortest round-trip decimals), with ``ctrl`` holding the
+pose (the PID servos' position setpoints at the pose's angles, velocity setpoints zero).
+
+Only physics numbers belong to the table; what a viewer draws and nothing else (the radii of
+the visual geoms, the sizes of the marker sites, the tracking camera) is named below.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
+
+import mujoco
+import numpy as np
 
 from tulip_gym.robot import params as P
 
@@ -18,9 +32,34 @@ ASSETS = Path(__file__).resolve().parent.parent / "envs" / "assets"
 ROBOT_XML = ASSETS / "tulip.xml"
 SCENE_XML = ASSETS / "scene.xml"
 
+# ---- Visual-only constants: group-2 geoms have density 0 and no contacts, sites are read for
+# their position (the touch sites' size is physics: ``params.TOUCH_SITE_MARGIN``) ----
+#: Radii [m] of the visual spheres and capsules of the limbs.
+VISUAL_RADIUS: dict[str, float] = {"hip": 0.03, "upper_leg": 0.025, "lower_leg": 0.022,
+                                   "upper_arm": 0.015, "forearm": 0.013}
+#: Marker radii [m] of the sites (the IMU, the ankle force/torque sensors, reference points).
+SITE_SIZE: dict[str, float] = {"imu": 0.01, "ankle": 0.01, "sole_center": 0.005,
+                               "arm_tip": 0.005}
+#: The ``track`` camera (mode trackcom): position from the robot's COM [m] and its x/y axes.
+TRACK_CAMERA_POS: tuple[float, float, float] = (1.6, -1.6, 0.4)
+TRACK_CAMERA_XYAXES: tuple[float, ...] = (0.707, 0.707, 0.0, -0.15, 0.15, 0.98)
+
+#: The keyframes of ``tulip.xml``: TulipStand-v0's start (``stand_pose`` upright on the
+#: floor) and TulipGetUp-v0's (``getup_prone_pose``, lying face down). TulipWalk-v0's start
+#: (the gait controller's bent-knee ``standing_pose()``) has none: the model's own servo gains
+#: (``stand_gains``; the walk env sets ``walk_gains``) do not hold it: in 1 s it sinks 1 cm
+#: and slides 5 cm back.
+KEYFRAMES: tuple[str, ...] = ("stand", "prone")
+
 
 def _f(*values: float) -> str:
+    """Numbers for an XML attribute, 10 significant digits (the table's precision)."""
     return " ".join(f"{v:.10g}" for v in values)
+
+
+def _exact(values: np.ndarray) -> str:
+    """Numbers for an XML attribute that parse back to the same doubles (shortest repr)."""
+    return " ".join(repr(float(v)) for v in values)
 
 
 def box_inertia(mass: float, half: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -36,8 +75,9 @@ def _inertial(kind: str, pos: tuple[float, float, float]) -> str:
 
 
 def _helper_inertial() -> str:
+    """The massless-in-the-thesis helper bodies between stacked joints (ch. 2.1.1)."""
     m = P.HELPER_MASS.value
-    i = m * 1e-4
+    i = m * P.HELPER_GYRATION_RADIUS.value ** 2
     return f'<inertial pos="0 0 0" mass="{m:.10g}" diaginertia="{_f(i, i, i)}"/>'
 
 
@@ -62,22 +102,24 @@ def _leg(side: str) -> str:
     sole_x = fl / 2 - P.HEEL_TO_ANKLE.value
     st = P.SOLE_THICKNESS.value
     kr, kx = P.KNEE_CAP_RADIUS.value, P.KNEE_CAP_OFFSET_X.value
+    pad, pad_z = P.TOUCH_SITE_MARGIN.value
+    r = VISUAL_RADIUS
     return f"""
       <body name="{side}_hip" pos="{_f(0, y, 0)}">
         {_inertial("hip", (0, 0, 0))}
         {_joint(f"{side}_hip_z", "yaw", s, "z")}
-        <geom class="visual" type="sphere" size="0.03" material="joint"/>
+        <geom class="visual" type="sphere" size="{r['hip']:.10g}" material="joint"/>
         <body name="{side}_hip_helper">
           {_helper_inertial()}
           {_joint(f"{side}_hip_x", "roll", s, "x")}
           <body name="{side}_upper_leg">
             {_inertial("upper_leg", (0, 0, -lu / 2))}
             {_joint(f"{side}_hip_y", "pitch", axis="y")}
-            <geom class="visual" type="capsule" fromto="{_f(0, 0, 0, 0, 0, -lu)}" size="0.025"/>
+            <geom class="visual" type="capsule" fromto="{_f(0, 0, 0, 0, 0, -lu)}" size="{r['upper_leg']:.10g}"/>
             <body name="{side}_lower_leg" pos="{_f(0, 0, -lu)}">
               {_inertial("lower_leg", (0, 0, -ll / 2))}
               {_joint(f"{side}_knee", "pitch", axis="y")}
-              <geom class="visual" type="capsule" fromto="{_f(0, 0, 0, 0, 0, -ll)}" size="0.022"/>
+              <geom class="visual" type="capsule" fromto="{_f(0, 0, 0, 0, 0, -ll)}" size="{r['lower_leg']:.10g}"/>
               <geom name="{side}_knee_cap" class="knee_cap" pos="{_f(kx, 0, 0)}" size="{kr:.10g}"/>
               <body name="{side}_ankle_helper" pos="{_f(0, 0, -ll)}">
                 {_helper_inertial()}
@@ -87,9 +129,9 @@ def _leg(side: str) -> str:
                   {_joint(f"{side}_ankle_x", "passive_roll", s, "x")}
                   <geom class="visual" type="box" pos="{_f(sole_x, 0, -ha / 2)}" size="{_f(fl / 2, fw / 2, ha / 2 - st / 2)}" material="foot"/>
                   <geom name="{side}_sole" class="sole" pos="{_f(sole_x, 0, -ha + st / 2)}" size="{_f(fl / 2, fw / 2, st / 2)}"/>
-                  <site name="{side}_ankle" size="0.01"/>
-                  <site name="{side}_sole_touch" class="touch" pos="{_f(sole_x, 0, -ha + st / 2)}" size="{_f(fl / 2 + 0.002, fw / 2 + 0.002, st / 2 + 0.004)}"/>
-                  <site name="{side}_sole_center" pos="{_f(0, 0, -ha)}" size="0.005"/>
+                  <site name="{side}_ankle" size="{SITE_SIZE['ankle']:.10g}"/>
+                  <site name="{side}_sole_touch" class="touch" pos="{_f(sole_x, 0, -ha + st / 2)}" size="{_f(fl / 2 + pad, fw / 2 + pad, st / 2 + pad_z)}"/>
+                  <site name="{side}_sole_center" pos="{_f(0, 0, -ha)}" size="{SITE_SIZE['sole_center']:.10g}"/>
                 </body>
               </body>
             </body>
@@ -104,14 +146,15 @@ def _arm(side: str) -> str:
     lu, ll, e = P.ARM_UPPER_LENGTH.value, P.ARM_LOWER_LENGTH.value, P.ELBOW_ANGLE.value
     tip = (ll * math.sin(e), 0.0, -lu - ll * math.cos(e))
     com = ((tip[0]) / 2, 0.0, tip[2] / 2)
+    r = VISUAL_RADIUS
     return f"""
       <body name="{side}_arm" pos="{_f(x, s * y, z)}">
         {_inertial("arm", com)}
         {_joint(f"{side}_shoulder", "shoulder", axis="y")}
-        <geom class="visual" type="capsule" fromto="{_f(0, 0, 0, 0, 0, -lu)}" size="0.015"/>
-        <geom class="visual" type="capsule" fromto="{_f(0, 0, -lu, *tip)}" size="0.013"/>
+        <geom class="visual" type="capsule" fromto="{_f(0, 0, 0, 0, 0, -lu)}" size="{r['upper_arm']:.10g}"/>
+        <geom class="visual" type="capsule" fromto="{_f(0, 0, -lu, *tip)}" size="{r['forearm']:.10g}"/>
         <geom name="{side}_arm_tip" class="arm_tip" pos="{_f(*tip)}" size="{P.ARM_TIP_RADIUS.value:.10g}"/>
-        <site name="{side}_arm_tip" pos="{_f(*tip)}" size="0.005"/>
+        <site name="{side}_arm_tip" pos="{_f(*tip)}" size="{SITE_SIZE['arm_tip']:.10g}"/>
       </body>"""
 
 
@@ -143,8 +186,72 @@ def _sensors() -> str:
     return "\n".join(lines)
 
 
+@dataclass(frozen=True)
+class KeyPose:
+    """A start pose as the envs set it before ``place_on_floor``: the root's orientation
+    (w, x, y, z) and the 14 joint angles in thesis order [rad]."""
+
+    name: str
+    root_quat: np.ndarray
+    joints: np.ndarray
+
+
+def _pitch_quat(angle: float) -> np.ndarray:
+    """Quaternion (w, x, y, z) of a rotation by ``angle`` about +y."""
+    return np.array([math.cos(angle / 2), 0.0, math.sin(angle / 2), 0.0])
+
+
+def key_poses() -> tuple[KeyPose, ...]:
+    """The poses of :data:`KEYFRAMES`, from the table as the envs read it: ``stand_pose``
+    upright; ``getup_prone_pose`` on the driven joints (one angle per joint kind, both
+    sides), passive ankles 0 and the root pitched +90 deg about y (torso front down, head
+    forward), as the pose's note says. ``tests/test_keyframes.py`` checks each against its
+    env's reset, which defines the same poses in tulip_gym/envs and tulip_gym/control."""
+    prone = P.GETUP_PRONE_POSE.value
+    poses = (
+        KeyPose("stand", _pitch_quat(0.0), np.array([P.STAND_POSE.value[n] for n in P.JOINT_NAMES])),
+        KeyPose("prone", _pitch_quat(math.pi / 2),
+                np.array([prone[n.split("_", 1)[1]] for n in P.DRIVEN_JOINTS]
+                         + [0.0] * len(P.PASSIVE_JOINTS))),
+    )
+    assert tuple(p.name for p in poses) == KEYFRAMES
+    return poses
+
+
+def _keyframes_xml(model: mujoco.MjModel) -> str:
+    """The ``<keyframe>`` element for ``model`` (the robot compiled without keyframes): each
+    pose placed on the floor with the envs' code, its ``ctrl`` holding the pose."""
+    from tulip_gym.robot.model import TulipModel  # model.py imports this module
+
+    robot = TulipModel(model)
+    data = mujoco.MjData(model)
+    root = robot.root_qpos_adr
+    n_driven = len(P.DRIVEN_JOINTS)
+    lines = ["  <keyframe>"]
+    for pose in key_poses():
+        mujoco.mj_resetData(model, data)  # qpos0: the root at (0, 0, leg_length)
+        data.qpos[root + 3 : root + 7] = pose.root_quat
+        robot.set_qpos(data, pose.joints)
+        robot.place_on_floor(data)
+        robot.set_setpoints(data, pose.joints[:n_driven], np.zeros(n_driven))
+        lines.append(f'    <key name="{pose.name}" qpos="{_exact(data.qpos)}" '
+                     f'ctrl="{_exact(data.ctrl)}"/>')
+    lines.append("  </keyframe>")
+    return "\n".join(lines) + "\n"
+
+
 def robot_xml() -> str:
-    """Return the text of ``tulip.xml``."""
+    """Return the text of ``tulip.xml``: the robot, then its keyframes (computed on the robot
+    compiled without them)."""
+    body = _robot_xml_without_keyframes()
+    keyframes = _keyframes_xml(mujoco.MjModel.from_xml_string(body))
+    end = "</mujoco>\n"
+    assert body.endswith(end)
+    return body[: -len(end)] + "\n" + keyframes + end
+
+
+def _robot_xml_without_keyframes() -> str:
+    """The robot's MJCF: defaults, bodies, actuators and sensors."""
     rx, ry, rz = P.TORSO_ELLIPSOID.value
     zc = P.TORSO_COM_Z.value
     tc, dr = P.CONTACT_SOLREF.value
@@ -194,8 +301,8 @@ def robot_xml() -> str:
       {_inertial("torso", (0, 0, zc))}
       <geom class="visual" type="ellipsoid" pos="{_f(0, 0, zc)}" size="{_f(rx, ry, rz)}"/>
       <geom name="torso_shell" class="torso_shell" pos="{_f(0, 0, zc)}" size="{_f(rx, ry, rz)}"/>
-      <site name="imu" pos="{_f(0, 0, zc)}" size="0.01"/>
-      <camera name="track" mode="trackcom" pos="1.6 -1.6 0.4" xyaxes="0.707 0.707 0 -0.15 0.15 0.98"/>
+      <site name="imu" pos="{_f(0, 0, zc)}" size="{SITE_SIZE['imu']:.10g}"/>
+      <camera name="track" mode="trackcom" pos="{_f(*TRACK_CAMERA_POS)}" xyaxes="{_f(*TRACK_CAMERA_XYAXES)}"/>
 {_arm("left")}{_arm("right")}{_leg("left")}{_leg("right")}
     </body>
   </worldbody>

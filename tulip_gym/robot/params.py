@@ -100,6 +100,10 @@ BODY_MASS = _q(
 )
 HELPER_MASS = _q("helper_mass", 1e-4, "kg", "assumption: ch. 2.1.1 'negligible mass'",
                  "MuJoCo needs a positive mass on a body with joints; 0.1 g, 0.001 % of total")
+HELPER_GYRATION_RADIUS = _q("helper_gyration_radius", 0.01, "m", "assumption: ch. 2.1.1 "
+                            "'negligible mass' gives no inertia; MuJoCo needs a positive one",
+                            "each helper body's principal inertias are helper_mass x r^2 "
+                            "(1e-8 kg m^2): a 0.1 g point 1 cm from the joint axes")
 #: Half sizes of the boxes whose inertia each body is given (uniform box about the COM).
 INERTIA_BOX = _q(
     "inertia_box",
@@ -242,7 +246,7 @@ CONTACT_PENETRATION = _q("contact_penetration", 0.001, "m",
                          "assumption: eps_ss of eq. 2.3, admissible steady penetration")
 CONTACT_SOLREF = _q(
     "contact_solref",
-    (math.sqrt(0.001 / 9.81), 1.0),
+    (math.sqrt(CONTACT_PENETRATION.value / GRAVITY.value), 1.0),
     "(s, -)",
     "eq. 2.3 with the D typo fixed (D = 2 sqrt(K M), critical damping): K = M g / eps_ss "
     "gives a natural frequency sqrt(g / eps_ss) whatever M, hence MuJoCo's solref time "
@@ -254,6 +258,13 @@ FRICTION = _q("friction", (0.5, 0.02, 0.0), "(-, m, m)",
               "(§2.1.2 'rolling friction assumed zero')",
               "MuJoCo's Coulomb cone takes one coefficient per direction: the static value "
               "for sliding, the Coulomb value for torsion; no Stribeck or viscous term")
+TOUCH_SITE_MARGIN = _q("touch_site_margin", (0.002, 0.004), "m",
+                       "assumption: MuJoCo's touch sensor sums the contacts whose point lies "
+                       "inside its site's box; the sole's box grown by 2 mm around its outline "
+                       "(contacts at the sole's edges) and 4 mm below and above (a contact point "
+                       "lies at half the penetration, eps_ss = 1 mm at rest, more on impact)",
+                       "(around the outline, below and above): added to the sole's half sizes "
+                       "(length, width; thickness) for the left_sole_touch and right_sole_touch sites")
 
 # --------------------------------------------------------------------------------------
 # Simulation (assumption; justified in docs/environments.md)
