@@ -105,7 +105,7 @@ def test_observation_parts_and_progress_potential_telescopes():
         terms = sum(v for k, v in info.items() if k.startswith("reward_"))
         assert r == pytest.approx(terms)
     # with gamma = 1 the shaping sums to w (Phi_T - Phi_0): no net gain from going back and forth
-    assert total == pytest.approx(env.weights["progress"] * (env._potential() - phi0))
+    assert total == pytest.approx(env.config.reward_scales["progress"] * (env._potential() - phi0))
     obs_parts = np.split(obs, np.cumsum([n for _, n in env.observation_layout])[:-1])
     onehot = obs_parts[[n for n, _ in env.observation_layout].index("routine_state")]
     assert onehot.sum() == 1.0
@@ -148,7 +148,7 @@ def test_routine_pace_action():
         for _ in range(n):
             _, r, _, _, info = paced.step(a)
         assert info["routine_clock"] == pytest.approx(n * rate * paced.dt)
-        assert info["reward_pace"] == pytest.approx(paced.weights["pace"] * (rate - 1))
+        assert info["reward_pace"] == pytest.approx(paced.config.reward_scales["pace"] * (rate - 1))
         assert r == pytest.approx(sum(v for k, v in info.items() if k.startswith("reward_")))
 
     times = {}

@@ -1,8 +1,10 @@
 """TulipEnv: the base environment that owns physics, actuation, sensing and rendering.
 
 A task subclasses :class:`TulipEnv` and supplies, through a few hooks, only what makes it a
-task: its start pose, its baseline setpoints (the scripted controller the policy acts on top
-of), extra observations, reward terms, termination and episode metrics.
+task: its config (``self.config``, a :class:`~tulip_gym.envs.config.TaskConfig`: reward
+scales, margins, episode time), its start pose, its baseline setpoints (the scripted
+controller the policy acts on top of), extra observations, its per-step task state, one
+method per reward term (``_reward_<name>``), termination and episode metrics.
 
 Action (all tasks): the 12 driven joints' setpoints in thesis order, float32 in [-1, 1],
 followed by the task's own entries where it has any (``action_names``; e.g. the get-up
@@ -32,6 +34,7 @@ import numpy as np
 from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from tulip_gym.control.pid import PidGains
+from tulip_gym.envs.config import TaskConfig
 from tulip_gym.envs.servos import ServoBank
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import SCENE_XML, TulipModel
@@ -74,7 +77,6 @@ class TulipEnv(MujocoEnv):
         push_force: float = 0.0,
         push_interval: tuple[float, float] = (2.0, 4.0),
         push_duration: float = 0.1,
-        episode_time: float,
         model_path: str = str(SCENE_XML),
         render_mode: str | None = None,
         width: int = 640,
@@ -96,6 +98,10 @@ class TulipEnv(MujocoEnv):
         if not (reset_noise_scale >= 0 and math.isfinite(reset_noise_scale)):
             raise ValueError(f"reset_noise_scale must be finite and >= 0, got {reset_noise_scale}")
         self.reset_noise_scale = float(reset_noise_scale)
+        if not isinstance(getattr(self, "config", None), TaskConfig):
+            raise TypeError(f"{type(self).__name__} must set self.config (a TaskConfig) before "
+                            f"TulipEnv.__init__")
+        episode_time = self.config.episode_time
         steps = int(round(episode_time / control_dt)) if episode_time > 0 else 0
         if steps < 1 or abs(steps * control_dt - episode_time) > 1e-9:
             raise ValueError(
@@ -166,6 +172,11 @@ class TulipEnv(MujocoEnv):
             + [[sl(f"{side}_foot_touch").start] for side in P.SIDES]
         )
         self._on_model_loaded()
+        scales = self.config.reward_scales
+        missing = [n for n in self._reward_term_names() if not hasattr(self, f"_reward_{n}")]
+        if missing:
+            raise NotImplementedError(f"{type(self).__name__} has no method for reward terms {missing}")
+        self._reward_fns = [(n, scales[n], getattr(self, f"_reward_{n}")) for n in self._reward_term_names()]
         obs = self._get_obs_dict()
         self._obs_layout = [(k, int(np.size(v))) for k, v in obs.items()]
         size = sum(n for _, n in self._obs_layout)
@@ -232,9 +243,13 @@ class TulipEnv(MujocoEnv):
         called once per step, after the physics and the fall test, before the reward and
         the termination, which only read it."""
 
-    def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
-        """The step's reward terms by name (their sum is the reward); reads state only."""
-        raise NotImplementedError
+    def _reward_term_names(self) -> list[str]:
+        """The reward terms this env pays (default: every scale of its config)."""
+        return list(self.config.reward_scales)
+
+    def _reward_terms(self) -> dict[str, float]:
+        """The step's reward terms, ``scale * _reward_<name>()`` (their sum is the reward)."""
+        return {name: scale * term() for name, scale, term in self._reward_fns}
 
     def _terminated(self) -> bool:
         return self.fallen()
@@ -394,7 +409,7 @@ class TulipEnv(MujocoEnv):
         self._step_fallen = self.fallen()
         try:
             self._update_task_state()
-            terms = self._reward_terms(a)
+            terms = self._reward_terms()
             reward = float(sum(terms.values()))
             terminated = bool(self._terminated())
             info: dict[str, Any] = {f"reward_{k}": float(v) for k, v in terms.items()}

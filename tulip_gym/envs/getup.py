@@ -23,21 +23,23 @@ the routine's setpoints as ``reference``, foot forces, last action) plus ``routi
 (one-hot of the posture index), ``routine_progress`` (fraction of the current profile done),
 ``routine_error`` (sum |posture - q| [rad]) and ``time_left`` (fraction of the episode).
 
-Reward per step (each term reported as ``info["reward_<name>"]``):
+Reward per step: ``scale x term`` (scales and margins in :class:`GetUpConfig`), each term
+reported as ``info["reward_<name>"]``:
 
-* ``progress``  w_progress * (gamma * Phi(s') - Phi(s)), potential-based shaping (Ng et al.
-  1999) with Phi = (k + exp(-e / e_scale)) / (n_states - 1), k the routine's state and e its
-  summed joint error: rewards advancing through the posture sequence, but its discounted sum
+* ``progress``  gamma * Phi(s') - Phi(s), potential-based shaping (Ng et al. 1999) with
+  Phi = (k + exp(-e / error_scale)) / (n_states - 1), k the routine's state and e its summed
+  joint error: rewards advancing through the posture sequence, but its discounted sum
   telescopes, so it cannot be farmed by going back and forth;
-* ``height``    w_height * tolerance(torso height, [0.9 h_stand, inf), margin 0.3 m);
-* ``upright``   w_upright * tolerance(tilt, [0, max_tilt], margin 60 deg);
-* ``energy``    -w_energy * sum |tau qd| [W];
-* ``residual``  -w_residual * mean(a_joints^2);
-* ``pace``      w_pace * (rate - 1), only with ``tempo_range``: pays for running the routine
-  faster than scripted (bounded by the range), costs for running it slower;
-* ``success``   on the step the standing criterion has held ``hold_time``: w_success plus
-  what the height and upright terms could still pay until the time limit, so ending the
-  episode by standing up is never worth less than lingering half-up to farm them.
+* ``height``    tolerance(torso height, [0.9 h_stand, inf), margin ``height_margin`` = 0.3 m);
+* ``upright``   tolerance(tilt, [0, max_tilt], margin ``upright_margin`` = 60 deg);
+* ``energy``    - mean sum |tau qd| over the step [W];
+* ``residual``  - mean(a_joints^2);
+* ``pace``      rate - 1, only with ``tempo_range``: pays for running the routine faster than
+  scripted (bounded by the range), costs for running it slower;
+* ``success``   1 on the step the standing criterion has held ``hold_time``;
+* ``forgone``   on that step, what the height and upright terms could still pay until the
+  time limit (scale 1: in full), so ending the episode by standing up is never worth less
+  than lingering half-up to farm them.
 
 Termination: success only (standing = tilt < 15 deg, torso height >= 90 % of 0.62 m, both soles
 flat and loaded, held 2 s). The base environment's "fallen" test is not used: the robot starts
@@ -50,6 +52,7 @@ physics rate) and ``peak_torque_ratio``, flat and under ``info["episode_metrics"
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -59,10 +62,42 @@ from tulip_gym.control.getup import (GetUpCommand, GetUpRoutine, StandCriterion,
                                      posture_vector)
 from tulip_gym.control.pid import PidGains
 from tulip_gym.envs.base import N_DRIVEN, N_JOINTS, TulipEnv
+from tulip_gym.envs.config import TaskConfig, split_config
 from tulip_gym.envs.rewards import tolerance
 from tulip_gym.robot import params as P
 
-__all__ = ["TulipGetUpEnv", "GetUpMeasure", "GetUpTrace", "PRONE_ROOT_QUAT", "prone_qpos"]
+__all__ = ["TulipGetUpEnv", "GetUpConfig", "GetUpMeasure", "GetUpTrace", "PRONE_ROOT_QUAT",
+           "prone_qpos"]
+
+
+@dataclass(frozen=True)
+class GetUpConfig(TaskConfig):
+    """TulipGetUp-v0's task settings (defaults here only; see the module doc)."""
+
+    episode_time: float = P.GETUP_EPISODE_TIME.value
+    reward_scales: dict[str, float] = field(default_factory=lambda: dict(
+        progress=10.0, height=0.5, upright=0.5, energy=0.002, residual=0.05, success=50.0,
+        forgone=1.0, pace=1.0))
+    gamma: float = 0.99  #: discount of the progress potential (PPO's gamma)
+    error_scale: float = 0.5  #: [rad] summed joint error where the potential's fraction is 1/e
+    height_margin: float = 0.3  #: [m] below the standing band where ``height`` is 0.1
+    upright_margin: float = math.radians(60)  #: [rad] beyond ``max_tilt`` where ``upright`` is 0.1
+    #: (lo, hi): a 13th action entry sets the routine's clock rate in [lo, hi]; None = off
+    tempo_range: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 0 < self.gamma <= 1:
+            raise ValueError(f"gamma must be in (0, 1], got {self.gamma}")
+        for name in ("error_scale", "height_margin", "upright_margin"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.tempo_range is not None:
+            lo, hi = (float(x) for x in self.tempo_range)
+            if not (0 < lo <= 1 <= hi and math.isfinite(hi)) or lo == hi:
+                raise ValueError(f"tempo_range must be (lo, hi) with 0 < lo <= 1 <= hi, lo < hi; "
+                                 f"got {self.tempo_range}")
+            object.__setattr__(self, "tempo_range", (lo, hi))
 
 #: Root orientation of the prone start: +90 deg about y puts the torso front (+x) down and
 #: the head (+z) forward along world +x.
@@ -87,49 +122,20 @@ class GetUpMeasure:
 class TulipGetUpEnv(TulipEnv):
     """Get up from prone with the scripted routine as baseline and shaping (see module doc)."""
 
-    def __init__(
-        self,
-        *,
-        routine: GetUpRoutine | None = None,
-        criterion: StandCriterion | None = None,
-        gamma: float = 0.99,
-        w_progress: float = 10.0,
-        w_height: float = 0.5,
-        w_upright: float = 0.5,
-        w_energy: float = 0.002,
-        w_residual: float = 0.05,
-        w_success: float = 50.0,
-        error_scale: float = 0.5,
-        episode_time: float = P.GETUP_EPISODE_TIME.value,
-        tempo_range: tuple[float, float] | None = None,
-        w_pace: float = 1.0,
-        **kwargs: Any,
-    ) -> None:
-        if not 0 < gamma <= 1:
-            raise ValueError(f"gamma must be in (0, 1], got {gamma}")
-        if tempo_range is not None:
-            lo, hi = (float(x) for x in tempo_range)
-            if not (0 < lo <= 1 <= hi and np.isfinite(hi)) or lo == hi:
-                raise ValueError(f"tempo_range must be (lo, hi) with 0 < lo <= 1 <= hi, lo < hi; "
-                                 f"got {tempo_range}")
-            if not kwargs.get("residual", True):
-                raise ValueError("tempo_range (the routine's pace) needs residual=True: from scratch "
-                                 "the routine does not drive the joints")
-            tempo_range = (lo, hi)
-        weights = dict(progress=w_progress, height=w_height, upright=w_upright,
-                       energy=w_energy, residual=w_residual, success=w_success, pace=w_pace)
-        bad = {k: v for k, v in weights.items() if not (np.isfinite(v) and v >= 0)}
-        if bad:
-            raise ValueError(f"reward weights must be finite and >= 0, got {bad}")
-        if not error_scale > 0:
-            raise ValueError(f"error_scale must be positive, got {error_scale}")
-        self.weights = weights
-        self.gamma = float(gamma)
-        self.error_scale = float(error_scale)
+    def __init__(self, *, config: GetUpConfig | None = None, routine: GetUpRoutine | None = None,
+                 criterion: StandCriterion | None = None, **kwargs: Any) -> None:
+        """``config``: a :class:`GetUpConfig`; keywords ``w_<term>`` and config field names
+        (``tempo_range``, ``gamma``, ...) override it, the rest go to
+        :class:`~tulip_gym.envs.base.TulipEnv`. ``routine`` and ``criterion``: the scripted
+        routine and the standing criterion (the thesis' by default)."""
+        self.config, kwargs = split_config(GetUpConfig(), config, kwargs)
+        if self.config.tempo_range is not None and not kwargs.get("residual", True):
+            raise ValueError("tempo_range (the routine's pace) needs residual=True: from scratch "
+                             "the routine does not drive the joints")
         self.routine = routine or GetUpRoutine()
         self.criterion = criterion or StandCriterion()
         self.timer = StandTimer(self.criterion)
-        self.tempo_range = tempo_range
+        self.tempo_range = self.config.tempo_range
         self._rate = 1.0
         self._clock_offset = 0.0  # routine clock - sim time [s]; exactly 0 at the scripted pace
         self._cmd: GetUpCommand | None = None
@@ -139,7 +145,8 @@ class TulipGetUpEnv(TulipEnv):
         self._done_now = False  # the standing hold completed in this step
         self._measured: GetUpMeasure | None = None
         self._standing = False
-        super().__init__(episode_time=episode_time, **kwargs)
+        self._shaping = 0.0
+        super().__init__(**kwargs)
 
     # ------------------------------------------------------------------ task hooks
     def _task_action_names(self) -> tuple[str, ...]:
@@ -207,7 +214,7 @@ class TulipGetUpEnv(TulipEnv):
     def _potential(self) -> float:
         """Phi = (k + exp(-e / e_scale)) / (n_states - 1): progress through the postures."""
         e = self.routine.error(self.robot.qpos(self.data)[:N_DRIVEN])
-        return (self.routine.state + float(np.exp(-e / self.error_scale))) / max(
+        return (self.routine.state + float(np.exp(-e / self.config.error_scale))) / max(
             1, self.routine.n_states - 1)
 
     def measure(self) -> GetUpMeasure:
@@ -238,37 +245,49 @@ class TulipGetUpEnv(TulipEnv):
         self._standing = self.criterion.standing(m.tilt, m.height, m.sole_tilts, m.sole_forces)
         self._done_now = self.timer.update(self.time, self._standing) and not self._success
         self._success = self._success or self._done_now
+        phi = self._potential()
+        self._shaping = self.config.gamma * phi - self._phi
+        self._phi = phi
 
-    def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
+    # ------------------------------------------------------------------ reward terms
+    def _reward_term_names(self) -> list[str]:
+        names = list(self.config.reward_scales)
+        return names if self.tempo_range is not None else [n for n in names if n != "pace"]
+
+    def _reward_progress(self) -> float:
+        return self._shaping
+
+    def _reward_height(self) -> float:
+        m, c = self._measured, self.criterion
+        assert m is not None
+        return tolerance(m.height, (c.height_fraction * c.stand_height, np.inf), margin=self.config.height_margin)
+
+    def _reward_upright(self) -> float:
         m = self._measured
         assert m is not None
-        c = self.criterion
-        done_now = self._done_now
-        w = self.weights
-        phi = self._potential()
-        shaping = self.gamma * phi - self._phi
-        self._phi = phi
-        joints = action[:N_DRIVEN]
-        terms = {
-            "progress": w["progress"] * shaping,
-            "height": w["height"] * tolerance(m.height, (c.height_fraction * c.stand_height, np.inf),
-                                              margin=0.3),
-            "upright": w["upright"] * tolerance(m.tilt, (0.0, c.max_tilt), margin=np.radians(60)),
-            "energy": -w["energy"] * self.power(),
-            "residual": -w["residual"] * float(np.mean(joints**2)),
-            "success": (w["success"] + self._forgone_reward()) * float(done_now),
-        }
-        if self.tempo_range is not None:
-            terms["pace"] = w["pace"] * (self._rate - 1.0)
-        return terms
+        return tolerance(m.tilt, (0.0, self.criterion.max_tilt), margin=self.config.upright_margin)
 
-    def _forgone_reward(self) -> float:
-        """The most the height and upright terms could still pay until the time limit.
+    def _reward_energy(self) -> float:
+        return -self.power()
 
-        Paid with the success bonus, so that standing up (which ends the episode) is never
-        worth less than staying near-standing without meeting the criterion to farm them."""
+    def _reward_residual(self) -> float:
+        return -float(np.mean(self._last_action[:N_DRIVEN] ** 2))
+
+    def _reward_success(self) -> float:
+        return float(self._done_now)
+
+    def _reward_forgone(self) -> float:
+        """On success, the most the height and upright terms could still pay until the time
+        limit, so that standing up (which ends the episode) is never worth less than staying
+        near-standing without meeting the criterion to farm them."""
+        if not self._done_now:
+            return 0.0
         steps_left = max(0, self.max_episode_steps - self._episode["steps"])
-        return (self.weights["height"] + self.weights["upright"]) * steps_left
+        scales = self.config.reward_scales
+        return (scales["height"] + scales["upright"]) * steps_left
+
+    def _reward_pace(self) -> float:
+        return self._rate - 1.0
 
     def _terminated(self) -> bool:
         return self._success

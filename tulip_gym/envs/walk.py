@@ -10,16 +10,17 @@ Observation = the base observation + ``gait_phase`` (sin, cos), ``stance`` (+1 l
 right, 0 double), ``command`` (speed [m/s]), ``zmp_ref`` (x, stance foot frame), ``zmp``
 (measured x, y of the stance foot, eq. 8; zeros when unloaded) and ``zmp_margin`` [m].
 
-Reward (each reported as ``info["reward_<name>"]``):
+Reward: ``scale x term`` per term (scales and margins in :class:`WalkConfig`), each reported
+as ``info["reward_<name>"]``:
 
-* ``velocity``  w_velocity * tolerance(v_x - command, margin ``velocity_margin``)
-* ``zmp``       w_zmp * tolerance(zmp_x - zmp_ref, margin ``zmp_margin_scale``)
-* ``margin``    w_margin * tolerance(signed distance of the ZMP inside the support polygon,
+* ``velocity``  tolerance(v_x - command, margin ``velocity_margin``)
+* ``zmp``       tolerance(zmp_x - zmp_ref, margin ``zmp_margin_scale``)
+* ``margin``    tolerance(signed distance of the ZMP inside the support polygon,
   [``zmp_margin_target``, inf), margin ``zmp_margin_scale``)
-* ``upright``   w_upright * tolerance(torso tilt, margin 20 deg)
-* ``alive``     w_alive while not fallen
-* ``energy``    -w_energy * sum |tau qd| [W]
-* ``residual``  -w_residual * mean squared action
+* ``upright``   tolerance(torso tilt, margin ``upright_margin`` = 20 deg)
+* ``alive``     1 while not fallen
+* ``energy``    - mean sum |tau qd| over the step [W]
+* ``residual``  - mean squared action
 
 A fall terminates. ``info["ik_clamped"]`` is True on a step where the controller had to pull
 an ankle target into the leg's workspace (the torso knocked far over: the fall test usually
@@ -31,6 +32,7 @@ over loaded control steps), steps (footsteps taken).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from typing import Any
 
 import mujoco
@@ -40,10 +42,32 @@ from tulip_gym.control import zmp as Z
 from tulip_gym.control.pid import PidGains
 from tulip_gym.control.walk import WalkController, WalkParams, WalkState
 from tulip_gym.envs.base import N_DRIVEN, TulipEnv
+from tulip_gym.envs.config import TaskConfig, split_config
 from tulip_gym.envs.rewards import tolerance
 from tulip_gym.robot import params as P
 
-__all__ = ["TulipWalkEnv", "WalkSensors", "walk_state"]
+__all__ = ["TulipWalkEnv", "WalkConfig", "WalkSensors", "walk_state"]
+
+
+@dataclass(frozen=True)
+class WalkConfig(TaskConfig):
+    """TulipWalk-v0's task settings (defaults here only; see the module doc)."""
+
+    episode_time: float = P.WALK_EPISODE_TIME.value
+    reward_scales: dict[str, float] = field(default_factory=lambda: dict(
+        velocity=1.0, zmp=0.3, margin=0.3, upright=0.5, alive=0.5, energy=0.002, residual=0.05))
+    #: [m/s] a number, or a (lo, hi) range drawn per episode
+    command_speed: float | tuple[float, float] = P.WALK_SPEED.value
+    velocity_margin: float = 0.2  #: [m/s] speed error where ``velocity`` is 0.1
+    zmp_margin_scale: float = 0.03  #: [m] ZMP error (and margin shortfall) where the terms are 0.1
+    zmp_margin_target: float = 0.01  #: [m] ZMP margin inside the support polygon that pays fully
+    upright_margin: float = math.radians(20)  #: [rad] tilt where ``upright`` is 0.1
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name in ("velocity_margin", "zmp_margin_scale", "upright_margin"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
 
 
 class WalkSensors:
@@ -77,40 +101,21 @@ def walk_state(robot: Any, data: mujoco.MjData) -> WalkState:
 class TulipWalkEnv(TulipEnv):
     """Walk forward at ``command_speed`` (a number, or a (lo, hi) range drawn per episode)."""
 
-    def __init__(
-        self,
-        *,
-        command_speed: float | tuple[float, float] = P.WALK_SPEED.value,
-        walk_params: WalkParams | None = None,
-        w_velocity: float = 1.0,
-        w_zmp: float = 0.3,
-        w_margin: float = 0.3,
-        w_upright: float = 0.5,
-        w_alive: float = 0.5,
-        w_energy: float = 0.002,
-        w_residual: float = 0.05,
-        velocity_margin: float = 0.2,
-        zmp_margin_scale: float = 0.03,
-        zmp_margin_target: float = 0.01,
-        episode_time: float = P.WALK_EPISODE_TIME.value,
-        **kwargs: Any,
-    ) -> None:
+    def __init__(self, *, config: WalkConfig | None = None, walk_params: WalkParams | None = None,
+                 **kwargs: Any) -> None:
+        """``config``: a :class:`WalkConfig`; keywords ``w_<term>`` and config field names
+        (``command_speed``, ``velocity_margin``, ...) override it, the rest go to
+        :class:`~tulip_gym.envs.base.TulipEnv`. ``walk_params``: the gait controller's."""
+        self.config, kwargs = split_config(WalkConfig(), config, kwargs)
+        command_speed = self.config.command_speed
         lo, hi = (command_speed, command_speed) if np.isscalar(command_speed) else command_speed
         lo, hi = float(lo), float(hi)
         if not 0 <= lo <= hi:
             raise ValueError(f"command_speed must be >= 0 or a range lo <= hi, got {command_speed}")
         WalkParams(speed=hi)  # validates the range's top
-        for name, v in (("velocity_margin", velocity_margin), ("zmp_margin_scale", zmp_margin_scale)):
-            if v <= 0:
-                raise ValueError(f"{name} must be positive, got {v}")
         self.speed_range = (lo, hi)
         self.walk_params = walk_params or WalkParams.from_table(speed=lo)
         self.controller: WalkController  # built in _on_model_loaded, with the env's control_dt
-        self.weights = dict(velocity=w_velocity, zmp=w_zmp, margin=w_margin, upright=w_upright,
-                            alive=w_alive, energy=w_energy, residual=w_residual)
-        self.velocity_margin = float(velocity_margin)
-        self.zmp_margin_scale = float(zmp_margin_scale)
-        self.zmp_margin_target = float(zmp_margin_target)
         self._out = None
         self._zmp_cache: tuple[np.ndarray, float, float] | None = None
         self._margin = np.nan
@@ -118,7 +123,7 @@ class TulipWalkEnv(TulipEnv):
         self._margin_sum = 0.0
         self._margin_n = 0
         self._foot_zmp: dict[str, tuple[float, float, float]] = {}
-        super().__init__(episode_time=episode_time, **kwargs)
+        super().__init__(**kwargs)
 
     # ------------------------------------------------------------------ hooks
     def _default_gains(self) -> PidGains:
@@ -228,28 +233,35 @@ class TulipWalkEnv(TulipEnv):
             self._margin_sum += self._margin
             self._margin_n += 1
 
-    def _reward_terms(self, action: np.ndarray) -> dict[str, float]:
-        w = self.weights
-        r, d = self.robot, self.data
-        tilt = self.tilt()
-        v = float(r.com_vel(d)[0])
+    # ------------------------------------------------------------------ reward terms
+    def _reward_velocity(self) -> float:
+        v = float(self.robot.com_vel(self.data)[0])
+        return tolerance(v - self.controller.p.speed, (0.0, 0.0), margin=self.config.velocity_margin)
+
+    def _reward_zmp(self) -> float:
         out = self._out
-        margin = self._margin
-        z_meas = out.zmp_meas if out is not None else np.nan
-        z_err = (z_meas - out.zmp_ref) if out is not None and np.isfinite(z_meas) else np.inf
-        return {
-            "velocity": w["velocity"] * tolerance(v - self.controller.p.speed, (0.0, 0.0),
-                                                  margin=self.velocity_margin),
-            "zmp": w["zmp"] * (tolerance(z_err, (0.0, 0.0), margin=self.zmp_margin_scale)
-                               if np.isfinite(z_err) else 0.0),
-            "margin": w["margin"] * (tolerance(margin, (self.zmp_margin_target, np.inf),
-                                               margin=self.zmp_margin_scale)
-                                     if np.isfinite(margin) else 0.0),
-            "upright": w["upright"] * tolerance(tilt, (0.0, 0.0), margin=np.radians(20)),
-            "alive": w["alive"] * float(not self.fallen()),
-            "energy": -w["energy"] * self.power(),
-            "residual": -w["residual"] * float(action @ action) / N_DRIVEN,
-        }
+        if out is None or not np.isfinite(out.zmp_meas):
+            return 0.0
+        return tolerance(out.zmp_meas - out.zmp_ref, (0.0, 0.0), margin=self.config.zmp_margin_scale)
+
+    def _reward_margin(self) -> float:
+        if not np.isfinite(self._margin):
+            return 0.0
+        c = self.config
+        return tolerance(self._margin, (c.zmp_margin_target, np.inf), margin=c.zmp_margin_scale)
+
+    def _reward_upright(self) -> float:
+        return tolerance(self.tilt(), (0.0, 0.0), margin=self.config.upright_margin)
+
+    def _reward_alive(self) -> float:
+        return float(not self.fallen())
+
+    def _reward_energy(self) -> float:
+        return -self.power()
+
+    def _reward_residual(self) -> float:
+        a = self._last_action
+        return -float(a @ a) / N_DRIVEN
 
     def _step_info(self) -> dict[str, Any]:
         info = super()._step_info()
