@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from tulip_gym.robot import params as P
 from tulip_gym.robot.mjcf import SCENE_XML
 
 #: keyframe name -> the env whose reset it reproduces
@@ -79,3 +80,21 @@ def test_robot_held_at_keyframe_stays_put_for_one_second(model, name):
     np.testing.assert_array_equal(data.ctrl, ctrl)
     assert np.all(np.isfinite(data.qpos))
     assert abs(data.body("torso").xipos[2] - z0) < 0.01
+
+
+def test_keyframe_joint_angles_are_the_tables_poses(model):
+    """Independently of the generator: every joint of ``stand`` at ``stand_pose``, every driven
+    joint of ``prone`` at ``getup_prone_pose`` (one angle per joint kind) with the passive
+    ankles at 0, read by joint name."""
+    data = mujoco.MjData(model)
+    for name in ("stand", "prone"):
+        mujoco.mj_resetDataKeyframe(model, data, model.key(name).id)
+        for joint in P.JOINT_NAMES:
+            angle = data.joint(joint).qpos[0]
+            if name == "stand":
+                expected = P.STAND_POSE.value[joint]
+            elif joint in P.DRIVEN_JOINTS:
+                expected = P.GETUP_PRONE_POSE.value[joint.split("_", 1)[1]]
+            else:
+                expected = 0.0
+            assert angle == pytest.approx(expected, abs=1e-15), (name, joint)

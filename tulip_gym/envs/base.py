@@ -65,6 +65,8 @@ class TulipEnv(MujocoEnv):
     """Tulip in MuJoCo with PID actuation; subclasses define the task (see module doc)."""
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 50}
+    #: The MJCF keyframe an episode starts from (before reset noise and placing on the floor).
+    START_KEYFRAME: str = "stand"
 
     def __init__(
         self,
@@ -144,6 +146,14 @@ class TulipEnv(MujocoEnv):
             **kwargs,
         )
         self.robot = TulipModel(self.model)
+        try:
+            key = self.model.key(self.START_KEYFRAME)
+        except KeyError:
+            raise ValueError(f"{type(self).__name__} starts from the keyframe {self.START_KEYFRAME!r}, "
+                             f"which {model_path} does not define") from None
+        self._start_q = key.qpos[self.robot.qpos_adr].copy()
+        root = self.robot.root_qpos_adr
+        self._start_root_quat = key.qpos[root + 3 : root + 7].copy()
         self._stepper = PhysicsStepper(self.model, self.data, self.robot.actuator_ids,
                                        self.robot.torque_limit, self.frame_skip)
         self.servos = ServoBank(self.robot, self._default_gains())
@@ -218,12 +228,14 @@ class TulipEnv(MujocoEnv):
         """Use the task-level action entries; called before ``_reference`` each step."""
 
     def _initial_qpos(self) -> np.ndarray:
-        """The 14 joint angles of the start pose (thesis order). Default: ``stand_pose``,
-        straight legs splayed so the passive ankles rest with flat soles."""
-        return np.array([P.STAND_POSE.value[n] for n in P.JOINT_NAMES])
+        """The 14 joint angles of the start pose (thesis order): those of ``START_KEYFRAME``
+        (``stand``: ``stand_pose``, straight legs splayed so the passive ankles rest with
+        flat soles)."""
+        return self._start_q.copy()
 
     def _initial_root_quat(self) -> np.ndarray:
-        return np.array([1.0, 0.0, 0.0, 0.0])
+        """The root orientation of the start pose (``START_KEYFRAME``'s)."""
+        return self._start_root_quat.copy()
 
     def _reference(self) -> tuple[np.ndarray, np.ndarray]:
         """Baseline setpoints (q_ref, qd_ref) for the coming control step. Default: hold the

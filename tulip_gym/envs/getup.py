@@ -1,6 +1,7 @@
 """TulipGetUp-v0: get up from lying face down, on top of the scripted routine of ch. 3.
 
-The episode starts prone (``params.GETUP_PRONE_POSE``, root pitched +90 deg about y) and lasts
+The episode starts prone (the MJCF keyframe ``prone``: ``params.GETUP_PRONE_POSE``, root
+pitched +90 deg about y) and lasts
 ``GETUP_EPISODE_TIME`` = 20 s (1000 control steps at 50 Hz). The scripted routine
 (:class:`~tulip_gym.control.getup.GetUpRoutine`) runs every control step and sets the PID
 gains of its state.
@@ -58,16 +59,14 @@ from typing import Any
 
 import numpy as np
 
-from tulip_gym.control.getup import (GetUpCommand, GetUpRoutine, StandCriterion, StandTimer,
-                                     posture_vector)
+from tulip_gym.control.getup import GetUpCommand, GetUpRoutine, StandCriterion, StandTimer
 from tulip_gym.control.pid import PidGains
-from tulip_gym.envs.base import N_DRIVEN, N_JOINTS, TulipEnv
+from tulip_gym.envs.base import N_DRIVEN, TulipEnv
 from tulip_gym.envs.config import TaskConfig, split_config
 from tulip_gym.envs.rewards import tolerance
 from tulip_gym.robot import params as P
 
-__all__ = ["TulipGetUpEnv", "GetUpConfig", "GetUpMeasure", "GetUpTrace", "PRONE_ROOT_QUAT",
-           "prone_qpos"]
+__all__ = ["TulipGetUpEnv", "GetUpConfig", "GetUpMeasure", "GetUpTrace"]
 
 
 @dataclass(frozen=True)
@@ -99,16 +98,6 @@ class GetUpConfig(TaskConfig):
                                  f"got {self.tempo_range}")
             object.__setattr__(self, "tempo_range", (lo, hi))
 
-#: Root orientation of the prone start: +90 deg about y puts the torso front (+x) down and
-#: the head (+z) forward along world +x.
-PRONE_ROOT_QUAT = np.array([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])
-
-
-def prone_qpos() -> np.ndarray:
-    """The 14 joint angles of the prone start (driven from params, passive ankles 0)."""
-    return np.concatenate([posture_vector(P.GETUP_PRONE_POSE.value), np.zeros(N_JOINTS - N_DRIVEN)])
-
-
 @dataclass(frozen=True)
 class GetUpMeasure:
     """The quantities of the standing criterion, measured in the simulation."""
@@ -121,6 +110,10 @@ class GetUpMeasure:
 
 class TulipGetUpEnv(TulipEnv):
     """Get up from prone with the scripted routine as baseline and shaping (see module doc)."""
+
+    #: lying face down: ``getup_prone_pose``, the root pitched +90 deg about y (torso front
+    #: down, head forward along +x), as the MJCF keyframe ``prone`` holds it
+    START_KEYFRAME = "prone"
 
     def __init__(self, *, config: GetUpConfig | None = None, routine: GetUpRoutine | None = None,
                  criterion: StandCriterion | None = None, **kwargs: Any) -> None:
@@ -165,12 +158,6 @@ class TulipGetUpEnv(TulipEnv):
 
     def _default_gains(self) -> PidGains:
         return self.routine.gains[0]
-
-    def _initial_qpos(self) -> np.ndarray:
-        return prone_qpos()
-
-    def _initial_root_quat(self) -> np.ndarray:
-        return PRONE_ROOT_QUAT.copy()
 
     def _on_reset(self) -> None:
         q = self.robot.qpos(self.data)[:N_DRIVEN]
