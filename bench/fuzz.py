@@ -36,11 +36,7 @@ import sys
 import time
 import traceback
 import warnings
-from pathlib import Path
 from typing import Any
-
-if __package__ in (None, ""):  # run as ``python bench/fuzz.py``
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import gymnasium as gym
 import numpy as np

@@ -16,57 +16,21 @@ Prints the metrics table (mean ± std over episodes; episode k starts from
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
-
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import gymnasium as gym
 import numpy as np
 
-import tulip_gym.envs  # noqa: F401  (registers the environments)
+import tulip_gym  # noqa: F401  (registers the environments)
+from tulip_gym.envs.walk import WalkTrace
+from tulip_gym.policy import run_episode
 from tulip_gym.robot import params as P
 
-__all__ = ["main", "run_episode", "summarize"]
+__all__ = ["main", "summarize"]
 
 METRICS = ("mean_speed", "distance", "fall", "cost_of_transport", "zmp_margin", "energy",
            "footsteps", "duration")
-
-
-def run_episode(seed: int, speed: float, duration: float | None = None,
-                record: bool = False) -> tuple[dict[str, float], dict[str, Any]]:
-    """One zero-residual episode; returns its metrics and (if ``record``) a trace."""
-    kwargs: dict[str, Any] = {"command_speed": speed}
-    if duration is not None:
-        kwargs["episode_time"] = duration
-    env = gym.make("TulipWalk-v0", **kwargs)
-    base = env.unwrapped
-    env.reset(seed=seed)
-    trace: dict[str, list] = {k: [] for k in ("t", "zmp_ref", "zmp_meas", "stance", "com",
-                                              "q", "q_set", "feet")}
-    n_max = int(round((duration or P.WALK_EPISODE_TIME.value) / base.dt))
-    zero = np.zeros(env.action_space.shape, dtype=np.float32)
-    for _ in range(n_max):
-        _, _, term, trunc, info = env.step(zero)
-        if record:
-            r, d = base.robot, base.data
-            trace["t"].append(base.time)
-            trace["zmp_ref"].append(info["zmp_ref"])
-            trace["zmp_meas"].append(info["zmp_meas"])
-            trace["stance"].append(info["stance"])
-            trace["com"].append(r.com(d)[:2])
-            trace["q"].append(r.qpos(d)[: len(P.DRIVEN_JOINTS)])
-            trace["q_set"].append(r.setpoints(d)[0])
-            trace["feet"].append({s: (d.xpos[r.foot_body[s]][:2].copy(),
-                                      float(r.sensor(d, f"{s}_foot_touch")[0]))
-                                  for s in P.SIDES})
-        if term or trunc:
-            break
-    metrics = base.episode_metrics()
-    env.close()
-    return metrics, trace
 
 
 def summarize(rows: list[dict[str, float]]) -> str:
@@ -78,19 +42,18 @@ def summarize(rows: list[dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
-def _plots(trace: dict[str, Any], out: Path, speed: float) -> list[Path]:
+def _plots(trace: WalkTrace, out: Path, speed: float) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t = np.array(trace["t"])
+    t = np.array(trace.t)
     files = []
     # ZMP reference vs measured, a few steps after the start
     sel = (t > 2.0) & (t < 2.0 + 6 * P.WALK_STEP_TIME.value)
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    zr = np.array([np.nan if v is None else v for v in trace["zmp_ref"]], dtype=float)
-    zm = np.array([np.nan if v is None else v for v in trace["zmp_meas"]], dtype=float)
+    zr, zm = np.array(trace.zmp_ref), np.array(trace.zmp_meas)
     ax.plot(t[sel], zr[sel], label="ZMP reference (eq. 14, scaled)")
     ax.plot(t[sel], zm[sel], label="measured ZMP (eq. 8)")
     for b in (P.HEEL_TO_ANKLE.value * -1, P.FOOT_SIZE.value[0] - P.HEEL_TO_ANKLE.value):
@@ -101,16 +64,16 @@ def _plots(trace: dict[str, Any], out: Path, speed: float) -> list[Path]:
     files.append(out / "zmp.png")
     # footprints and COM path from above
     fig, ax = plt.subplots(figsize=(9, 3.5))
-    com = np.array(trace["com"])
+    com = np.array(trace.com)
     ax.plot(com[:, 0], com[:, 1], "k-", lw=1, label="COM")
     fl, fw = P.FOOT_SIZE.value
     back = P.HEEL_TO_ANKLE.value
     colors = {"left": "tab:blue", "right": "tab:red"}
     for side in P.SIDES:
         was = False
-        for feet in trace["feet"]:
-            (x, y), f = feet[side]
-            on = f > P.WALK_TOUCH_FORCE.value
+        for xy, force in zip(trace.foot_xy, trace.foot_force):
+            x, y = xy[side]
+            on = force[side] > P.WALK_TOUCH_FORCE.value
             if on and not was:
                 ax.add_patch(plt.Rectangle((x - back, y - fw / 2), fl, fw, fill=False,
                                            ec=colors[side], lw=0.8))
@@ -121,7 +84,7 @@ def _plots(trace: dict[str, Any], out: Path, speed: float) -> list[Path]:
     fig.tight_layout(), fig.savefig(out / "footprints.png", dpi=120), plt.close(fig)
     files.append(out / "footprints.png")
     # joint setpoints vs angles (left leg)
-    q, qs = np.degrees(np.array(trace["q"])), np.degrees(np.array(trace["q_set"]))
+    q, qs = np.degrees(np.array(trace.q)), np.degrees(np.array(trace.q_set))
     sel = (t > 2.0) & (t < 4.0)
     fig, axes = plt.subplots(5, 1, figsize=(8, 9), sharex=True)
     for ax, j in zip(axes, ("hip_z", "hip_x", "hip_y", "knee", "ankle_y")):
@@ -147,11 +110,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
     args.out.mkdir(parents=True, exist_ok=True)
-    rows, first_trace = [], None
+    kwargs: dict[str, Any] = {"command_speed": args.speed}
+    if args.duration is not None:
+        kwargs["episode_time"] = args.duration
+    env = gym.make("TulipWalk-v0", **kwargs)
+    rows, first_trace = [], WalkTrace()
     for k in range(args.episodes):
-        m, trace = run_episode(args.seed + k, args.speed, args.duration, record=(k == 0))
+        m = run_episode(env, None, args.seed + k, on_step=first_trace if k == 0 else None).metrics
         rows.append(m)
-        first_trace = first_trace or trace
         print(f"episode {k} (seed {args.seed + k}): speed {m['mean_speed']:.3f} m/s, "
               f"distance {m['distance']:.2f} m, fall {int(m['fall'])}, "
               f"CoT {m['cost_of_transport']:.3f}, steps {int(m['footsteps'])}", flush=True)
@@ -159,6 +125,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     header = (f"TulipWalk-v0 gait controller alone, command {args.speed} m/s, "
               f"{args.episodes} episodes from seed {args.seed}, falls "
               f"{int(sum(r['fall'] for r in rows))}/{args.episodes}")
+    env.close()
     print(header)
     print(table)
     (args.out / "metrics.md").write_text(header + "\n\n" + table + "\n")

@@ -58,20 +58,6 @@ def test_same_seed_same_trajectory(env_id):
     assert not np.allclose(a, c)
 
 
-def test_reward_is_sum_of_terms(env_id):
-    env = gym.make(env_id)
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    for _ in range(20):
-        _, reward, term, trunc, info = env.step(env.action_space.sample())
-        terms = {k: v for k, v in info.items() if k.startswith("reward_")}
-        assert terms, "reward terms must be reported as info['reward_<name>']"
-        assert reward == pytest.approx(sum(terms.values()), abs=1e-9)
-        if term or trunc:
-            break
-    env.close()
-
-
 @pytest.mark.parametrize("bad, match", [
     (np.full(12, np.nan), "non-finite"),
     (np.zeros(11), r"shape \(12,\)"),

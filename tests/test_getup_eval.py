@@ -1,10 +1,14 @@
 """eval/getup_baseline.py and eval/getup_figures.py run in-process and produce their outputs."""
 
+import matplotlib.image as mpimg
 import numpy as np
 import pytest
+from scripts import load_script
 
-from eval import getup_baseline, getup_figures
 from tulip_gym.robot import params as P
+
+getup_baseline = load_script("eval/getup_baseline.py")
+getup_figures = load_script("eval/getup_figures.py")
 
 
 def test_baseline_table(capsys):
@@ -22,16 +26,16 @@ def test_figures_written(tmp_path):
     paths = getup_figures.main(["--out", str(tmp_path), "--frames", "2", "--t-max", "2"])
     names = {p.name for p in paths}
     assert names == {"getup_joints.png", "getup_torques.png", "getup_power.png", "getup_strip.png"}
-    for p in paths:
-        assert p.stat().st_size > 1000
-        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for p in paths:  # each image shows something: ink over a good part of it
+        img = mpimg.imread(p)[..., :3]
+        assert np.any(img < 0.9, axis=2).mean() > 0.01, p.name
+        assert img.std() > 0.05, p.name
 
 
 def test_paced_routine_is_the_routine_on_a_faster_clock():
     import numpy as np
 
-    from eval.getup_baseline import evaluate, paced_routine
-    from tulip_gym.robot import params as P
+    evaluate, paced_routine = getup_baseline.evaluate, getup_baseline.paced_routine
 
     r = paced_routine(2.0)
     np.testing.assert_allclose(r.duration, np.asarray(P.GETUP_STATE_DURATION.value) / 2)

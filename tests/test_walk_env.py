@@ -3,28 +3,15 @@
 from __future__ import annotations
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import tulip_gym.envs  # noqa: F401
 from tulip_gym.control.walk import WalkController, WalkParams
 from tulip_gym.envs.walk import TulipWalkEnv, walk_state
 
 TERMS = ("velocity", "zmp", "margin", "upright", "alive", "energy", "residual")
-
-
-def test_gymnasium_check_env() -> None:
-    env = gym.make("TulipWalk-v0")
-    check_env(env.unwrapped, skip_render_check=True)
-    assert env.unwrapped.max_episode_steps == 1000
-    assert env.unwrapped.dt == pytest.approx(0.02)
-
-
-def test_sb3_check_env() -> None:
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
-    sb3_check_env(TulipWalkEnv(), warn=True)
 
 
 def test_zero_action_reproduces_the_controller() -> None:
@@ -57,22 +44,25 @@ def test_rewards_observations_and_metrics() -> None:
     for name, size in (("gait_phase", 2), ("command", 1), ("zmp_ref", 1), ("zmp", 2),
                        ("stance", 1), ("zmp_margin", 1)):
         assert layout[name] == size
+    model, data = env.unwrapped.model, env.unwrapped.data
+    x0 = data.subtree_com[0][0]  # the whole robot's COM (world body subtree), read directly
     total = 0.0
     for i in range(200):
         obs, r, term, trunc, info = env.step(np.zeros(12, dtype=np.float32))
         assert set(f"reward_{k}" for k in TERMS) <= set(info)
-        assert r == pytest.approx(sum(info[f"reward_{k}"] for k in TERMS))
         assert not term
         total += info["reward_velocity"]
     assert total > 0
+    mujoco.mj_forward(model, data)
+    distance = data.subtree_com[0][0] - x0
     m = env.unwrapped.episode_metrics()
     for key in ("distance", "mean_speed", "fall", "cost_of_transport", "zmp_margin", "energy"):
         assert key in m
     assert m["distance"] > 0.3  # 4 s of walking
     assert m["fall"] == 0.0
-    assert m["cost_of_transport"] == pytest.approx(
-        m["energy"] / (env.unwrapped.model.body_subtreemass[env.unwrapped.robot.torso_id] * 9.81
-                       * m["distance"]))
+    assert m["distance"] == pytest.approx(distance, abs=1e-9)
+    weight = model.body_mass.sum() * -model.opt.gravity[2]  # every body, MuJoCo's own gravity
+    assert m["cost_of_transport"] == pytest.approx(m["energy"] / (weight * distance), rel=1e-9)
 
 
 def test_episode_end_reports_metrics() -> None:

@@ -39,21 +39,10 @@ def tolerance(
         raise ValueError(f"tolerance: value_at_margin must be in (0, 1), got {value_at_margin}")
     if sigmoid not in SIGMOIDS:
         raise ValueError(f"tolerance: unknown sigmoid {sigmoid!r}; choose from {SIGMOIDS}")
-    if isinstance(x, (float, int)) or np.ndim(x) == 0:  # scalar fast path (per-step rewards)
+    if isinstance(x, (float, int)) or np.ndim(x) == 0:  # per-step rewards: plain floats
         return _tolerance_scalar(float(x), lo, hi, margin, sigmoid, value_at_margin)
-    x = np.asarray(x, dtype=float)
-    d = np.where(x < lo, lo - x, np.where(x > hi, x - hi, 0.0))
-    if margin == 0:
-        out = (d == 0).astype(float)
-    else:
-        z = d / margin
-        if sigmoid == "gaussian":
-            out = np.exp(-(z**2) * np.log(1.0 / value_at_margin))
-        elif sigmoid == "quadratic":
-            out = np.maximum(0.0, 1.0 - (1.0 - value_at_margin) * z**2)
-        else:
-            out = np.maximum(0.0, 1.0 - (1.0 - value_at_margin) * z)
-    return float(out) if out.ndim == 0 else out
+    return np.vectorize(_tolerance_scalar, otypes=[float])(np.asarray(x, dtype=float), lo, hi, margin,
+                                                           sigmoid, value_at_margin)
 
 
 def _tolerance_scalar(x: float, lo: float, hi: float, margin: float, sigmoid: str,

@@ -26,7 +26,7 @@ A fall terminates. ``info["ik_clamped"]`` is True on a step where the controller
 an ankle target into the leg's workspace (the torso knocked far over: the fall test usually
 follows). Episode metrics (``info`` at the end and :meth:`episode_metrics`):
 distance, mean_speed, fall, cost_of_transport = energy / (m g distance), zmp_margin (mean
-over loaded control steps), steps (footsteps taken).
+over loaded control steps), footsteps (steps taken).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from tulip_gym.envs.config import TaskConfig, split_config
 from tulip_gym.envs.rewards import tolerance
 from tulip_gym.robot import params as P
 
-__all__ = ["TulipWalkEnv", "WalkConfig", "WalkSensors", "walk_state"]
+__all__ = ["TulipWalkEnv", "WalkConfig", "WalkSensors", "WalkTrace", "walk_state"]
 
 
 @dataclass(frozen=True)
@@ -286,3 +286,36 @@ class TulipWalkEnv(TulipEnv):
             "zmp_margin": self._margin_sum / self._margin_n if self._margin_n else float("nan"),
             "footsteps": float(self.controller.steps),
         }
+
+
+@dataclass
+class WalkTrace:
+    """Samples of a walk episode, one row per control step (taken after the step).
+
+    A step hook: pass it as ``on_step`` to :func:`tulip_gym.policy.run_episode`; the
+    baseline's figures (ZMP tracking, footprints, joints) read its arrays."""
+
+    t: list[float] = field(default_factory=list)
+    zmp_ref: list[float] = field(default_factory=list)  #: NaN in double support at the start
+    zmp_meas: list[float] = field(default_factory=list)
+    stance: list[str | None] = field(default_factory=list)
+    com: list[np.ndarray] = field(default_factory=list)  #: COM (x, y) [m]
+    q: list[np.ndarray] = field(default_factory=list)  #: 12 driven joint angles [rad]
+    q_set: list[np.ndarray] = field(default_factory=list)  #: their setpoints [rad]
+    foot_xy: list[dict[str, np.ndarray]] = field(default_factory=list)  #: foot body (x, y) [m]
+    foot_force: list[dict[str, float]] = field(default_factory=list)  #: touch sensors [N]
+
+    def __call__(self, env: Any, action: Any = None, reward: float = 0.0,
+                 info: dict[str, Any] | None = None) -> None:
+        base: TulipWalkEnv = env.unwrapped
+        r, d = base.robot, base.data
+        info = info or {}
+        self.t.append(base.time)
+        self.zmp_ref.append(math.nan if info.get("zmp_ref") is None else float(info["zmp_ref"]))
+        self.zmp_meas.append(math.nan if info.get("zmp_meas") is None else float(info["zmp_meas"]))
+        self.stance.append(info.get("stance"))
+        self.com.append(r.com(d)[:2])
+        self.q.append(r.qpos(d)[:N_DRIVEN])
+        self.q_set.append(base.setpoints)
+        self.foot_xy.append({s: d.xpos[r.foot_body[s]][:2].copy() for s in P.SIDES})
+        self.foot_force.append({s: float(r.sensor(d, f"{s}_foot_touch")[0]) for s in P.SIDES})
