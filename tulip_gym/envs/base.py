@@ -133,7 +133,6 @@ class TulipEnv(MujocoEnv):
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / control_dt))}
         self._obs_layout: ObsLayout | None = None
         self._render_ok = False  # the first render() created its OpenGL context
-        self._step_fallen: bool | None = None  # the fall test of the state step() reached
         # MujocoEnv loads the model, then asks for an observation space; ours is built after.
         super().__init__(
             model_path,
@@ -294,14 +293,12 @@ class TulipEnv(MujocoEnv):
         return list(self._action_names)
 
     def fallen(self) -> bool:
-        """Torso below ``fall_height`` or its axis tilted past ``fall_tilt`` from vertical (or
-        the simulation diverged: its state is MuJoCo's reset, not the robot's)."""
-        if self._diverged:
-            return True
-        if self._step_fallen is not None:  # inside step(): reward, termination, info all ask
-            return self._step_fallen
-        return bool(self.robot.torso_height(self.data) < P.FALL_HEIGHT.value
-                    or self.tilt() > P.FALL_TILT.value)
+        """Whether the current state is a fall: the torso below ``fall_height`` or its axis
+        tilted past ``fall_tilt`` from vertical, or the simulation diverged (its state is
+        MuJoCo's reset, not the robot's). Always read from the state as it is (no cache), so
+        the reward, the termination and the info of a step, and any caller, get one answer."""
+        return self._diverged or bool(self.robot.torso_height(self.data) < P.FALL_HEIGHT.value
+                                      or self.tilt() > P.FALL_TILT.value)
 
     def tilt(self) -> float:
         """Angle between the torso's z axis and the vertical [rad]."""
@@ -418,18 +415,14 @@ class TulipEnv(MujocoEnv):
         truncated = self._episode["steps"] >= self.max_episode_steps
         if physics.diverged:
             return self._diverged_step(physics.divergence, truncated)
-        self._step_fallen = self.fallen()
-        try:
-            self._update_task_state()
-            terms = self._reward_terms()
-            reward = float(sum(terms.values()))
-            terminated = bool(self._terminated())
-            info: dict[str, Any] = {f"reward_{k}": float(v) for k, v in terms.items()}
-            info.update(self._step_info())
-            if terminated or truncated:
-                info["episode_metrics"] = self.episode_metrics()
-        finally:
-            self._step_fallen = None
+        self._update_task_state()
+        terms = self._reward_terms()
+        reward = float(sum(terms.values()))
+        terminated = bool(self._terminated())
+        info: dict[str, Any] = {f"reward_{k}": float(v) for k, v in terms.items()}
+        info.update(self._step_info())
+        if terminated or truncated:
+            info["episode_metrics"] = self.episode_metrics()
         if self.render_mode == "human":
             self.render()
         return self._get_obs(), reward, terminated, truncated, info

@@ -207,13 +207,12 @@ class TulipGetUpEnv(TulipEnv):
     def measure(self) -> GetUpMeasure:
         """Tilt, torso height and sole state now (needs kinematics and sensors up to date)."""
         r, d = self.robot, self.data
-        up = r.torso_up(d)
         tilts = tuple(
             float(np.arccos(np.clip(d.geom_xmat[r.sole_geom[s]].reshape(3, 3)[2, 2], -1, 1)))
             for s in P.SIDES
         )
         forces = tuple(float(r.sensor(d, f"{s}_foot_touch")[0]) for s in P.SIDES)
-        return GetUpMeasure(tilt=float(np.arccos(np.clip(up[2], -1.0, 1.0))), height=r.torso_height(d),
+        return GetUpMeasure(tilt=self.tilt(), height=r.torso_height(d),
                             sole_tilts=tilts, sole_forces=forces)  # type: ignore[arg-type]
 
     @property
