@@ -18,14 +18,12 @@ import sys
 import time
 from pathlib import Path
 
-if __package__ in (None, ""):  # run as ``python bench/ppo_throughput.py``
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 import gymnasium as gym
-import numpy as np
 
 import tulip_gym
-from train import ppo
+from tulip_gym.rl.config import DEFAULT_CONFIG, apply_overrides, load_config, resolve_env_id
+from tulip_gym.rl.errors import ConfigError
+from tulip_gym.rl.factory import DEFAULT_VEC_ENV, VEC_ENVS, new_model, training_env
 
 __all__ = ["main", "measure", "env_step_rate"]
 
@@ -34,15 +32,10 @@ TARGET_RATIO = 0.9
 
 
 def measure(env_id: str, cfg: dict, n_envs: int, vec_env: str, timesteps: int, seed: int = 0) -> float:
-    """PPO training steps per second (``learn`` wall time) with config ``cfg``."""
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    venv = ppo.make_vec_env(env_id, n_envs, seed, dict(cfg.get("env_kwargs") or {}), vec_env)
-    venv = VecNormalize(venv, gamma=float(cfg.get("gamma", 0.99)))
-    kwargs = {k: cfg[k] for k in ppo._PPO_KEYS if k in cfg and k not in ("learning_rate", "clip_range")}
-    model = PPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=0,
-                policy_kwargs=ppo.parse_kwargs_string(cfg.get("policy_kwargs")), **kwargs)
+    """PPO training steps per second (``learn`` wall time) with config entry ``cfg``: the envs,
+    normalization and model that training builds (:mod:`tulip_gym.rl.factory`)."""
+    venv = training_env(env_id, {**cfg, "n_envs": n_envs}, seed, vec_env)
+    model = new_model(cfg, venv, seed)
     try:
         t0 = time.perf_counter()
         model.learn(timesteps, progress_bar=False)
@@ -69,11 +62,11 @@ def env_step_rate(env_id: str, env_kwargs: dict, steps: int = 2000, seed: int = 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="bench/ppo_throughput.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--env", default="TulipWalk", help="Tulip env (falls back to TulipStand if absent)")
-    p.add_argument("--config", default=str(ppo.DEFAULT_CONFIG))
+    p.add_argument("--config", default=str(DEFAULT_CONFIG))
     p.add_argument("--n-envs", type=int, default=2)
     p.add_argument("--rollouts", type=int, default=2, help="rollouts (+ updates) per measurement")
     p.add_argument("--repeats", type=int, default=2)
-    p.add_argument("--vec-envs", nargs="+", default=["dummy", "subproc"], choices=["dummy", "subproc"])
+    p.add_argument("--vec-envs", nargs="+", default=list(VEC_ENVS), choices=VEC_ENVS)
     p.add_argument("-p", "--param", action="append", default=[], help="PPO override, as in train/ppo.py")
     p.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (train/ppo.py's default)")
     args = p.parse_args(argv)
@@ -81,12 +74,12 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(args.torch_threads)
     try:
-        env_id = ppo.resolve_env_id(args.env)
-    except ppo.ConfigError:
-        env_id = ppo.resolve_env_id("TulipStand")
+        env_id = resolve_env_id(args.env)
+    except ConfigError:
+        env_id = resolve_env_id("TulipStand")
         print(f"note: {args.env} is not registered yet (registered: {tulip_gym.ENV_IDS}); "
               f"measuring {env_id} instead")
-    cfg = ppo.apply_overrides(ppo.load_config(args.config, env_id), args.param)
+    cfg = apply_overrides(load_config(args.config, env_id), args.param)
     timesteps = args.rollouts * int(cfg["n_steps"]) * args.n_envs
     print(f"PPO settings from {Path(args.config).name}[{env_id}]: n_steps={cfg['n_steps']} "
           f"batch_size={cfg['batch_size']} n_epochs={cfg['n_epochs']} policy_kwargs={cfg['policy_kwargs']}")
@@ -110,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     if len(args.vec_envs) > 1:
         fastest = max(args.vec_envs, key=lambda v: best[env_id, v])
         print(f"\nfaster vector env for {env_id} with {args.n_envs} envs: {fastest} "
-              f"(train/ppo.py default: {ppo.DEFAULT_VEC_ENV})")
+              f"(train/ppo.py default: {DEFAULT_VEC_ENV})")
     print("all samples: " + ", ".join(f"{k[0]}/{k[1]}: {[round(x) for x in v]}" for k, v in rates.items()))
     return 0
 

@@ -1,7 +1,8 @@
 """Reproduce the README's results tables from the policies shipped in ``policies/``.
 
-Each table is one ``eval/evaluate.py`` run (the scripted baseline and the shipped policy on
-the same held-out seeds, 1000..1019, never used in training, which drew seeds from 0..):
+Each table is one ``eval/evaluate.py`` run (:func:`tulip_gym.rl.cli.eval_main`): the scripted
+baseline and the shipped policy on the same held-out seeds, 1000..1019, never used in
+training, which drew seeds from 0..:
 
     python eval/reproduce.py                 # all tables, into out/results/
     python eval/reproduce.py --episodes 5    # quicker, fewer seeds
@@ -18,10 +19,7 @@ import json
 import sys
 from pathlib import Path
 
-if __package__ in (None, ""):  # run as ``python eval/reproduce.py``
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from eval import evaluate
+from tulip_gym.rl.cli import eval_main
 
 ROOT = Path(__file__).resolve().parents[1]
 POLICIES = ROOT / "policies"
@@ -54,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         folder, kwargs = TABLES[name]
         print(f"== {name}: {folder} with {kwargs}")
-        code = evaluate.main(["--policy", str(POLICIES / folder), "--episodes", str(args.episodes),
+        code = eval_main(["--policy", str(POLICIES / folder), "--episodes", str(args.episodes),
                               "--seed", str(HELD_OUT_SEED), "--env-kwargs", json.dumps(kwargs),
                               "--out", str(args.out / name), "--no-progress", "--force"])
         if code:

@@ -1,8 +1,8 @@
 """Shared helpers for the training/eval/export/rerun tests: tiny PPO runs, trained once per
 env and session (a module-level cache, so every test file reuses them).
 
-Importing this module points the trust key (train.artifacts) at a key file of this test
-session, so the tests neither read nor create the user's ``~/.config/tulip_gym/trust.key``.
+Importing this module points the trust key (:mod:`tulip_gym.rl.artifacts`) at a key file of
+this test session, so the tests neither read nor create the user's ``~/.config/tulip_gym/trust.key``.
 """
 
 from __future__ import annotations
@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from train import artifacts, ppo
+from tulip_gym.rl import artifacts
+from tulip_gym.rl.cli import train_main
 
 #: The session's trust key file (created 0600 on first use, like the real one).
 TRUST_KEY_FILE = Path(tempfile.mkdtemp(prefix="tulip_trust_")) / "trust.key"
@@ -37,6 +38,6 @@ def trained_run(env_id: str, tmp_path_factory: pytest.TempPathFactory, from_scra
         argv = ["--env", env_id, "--total-timesteps", str(TINY_STEPS), "--run-dir", str(run_dir), *TINY]
         if from_scratch:
             argv.append("--from-scratch")
-        assert ppo.main(argv) == 0
+        assert train_main(argv) == 0
         _RUNS[key] = run_dir
     return _RUNS[key]

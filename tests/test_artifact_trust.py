@@ -18,10 +18,16 @@ import pytest
 import torch.nn as nn
 from ppo_helpers import trained_run
 
-from eval import evaluate, export
-from train import artifacts, ppo
-from train.artifacts import NormStats, UntrustedArtifactError, read_model_pair, record_path
 from tulip_gym.policy import OnnxPolicy
+from tulip_gym.rl import artifacts
+from tulip_gym.rl.artifacts import read_model_pair, record_path
+from tulip_gym.rl.cli import eval_main, export_main, train_main
+from tulip_gym.rl.config import DEFAULT_CONFIG, load_config
+from tulip_gym.rl.errors import ArtifactError, ConfigError, DamagedArtifactError, UntrustedArtifactError
+from tulip_gym.rl.factory import make_vec_env
+from tulip_gym.rl.kwargs_syntax import format_kwargs_string, parse_kwargs_string
+from tulip_gym.rl.runs import RunArtifacts
+from tulip_gym.rl.stats import NormStats
 
 ENV = "TulipStand-v0"
 SHIPPED = Path(__file__).resolve().parents[1] / "policies"
@@ -47,10 +53,10 @@ def _payload(target: Path) -> bytes:
 
 
 @pytest.fixture
-def run_copy(tmp_path_factory, tmp_path) -> ppo.RunArtifacts:
+def run_copy(tmp_path_factory, tmp_path) -> RunArtifacts:
     dst = tmp_path / "run"
     shutil.copytree(trained_run(ENV, tmp_path_factory), dst)
-    return ppo.RunArtifacts(dst)
+    return RunArtifacts(dst)
 
 
 def _refused(capsys, call) -> str:
@@ -68,10 +74,10 @@ def test_planted_vecnormalize_pkl_is_never_unpickled(run_copy, tmp_path, capsys)
     run.vecnormalize.unlink()
     (run.root / "vecnormalize.pkl").write_bytes(_payload(pwned))
     calls = {
-        "evaluate": lambda: evaluate.main(["--policy", str(run.root), "--episodes", "1", "--no-progress",
-                                           "--out", str(tmp_path / "ev")]),
-        "export": lambda: export.main([str(run.root), "--out", str(tmp_path / "onnx")]),
-        "resume": lambda: ppo.main(["--resume", str(run.root), "--total-timesteps", "384", "--no-progress"]),
+        "evaluate": lambda: eval_main(["--policy", str(run.root), "--episodes", "1", "--no-progress",
+                                       "--out", str(tmp_path / "ev")]),
+        "export": lambda: export_main([str(run.root), "--out", str(tmp_path / "onnx")]),
+        "resume": lambda: train_main(["--resume", str(run.root), "--total-timesteps", "384", "--no-progress"]),
     }
     for name, call in calls.items():
         err = _refused(capsys, call)
@@ -106,25 +112,25 @@ def test_crafted_model_zip_never_runs(run_copy, tmp_path, capsys) -> None:
     assert (tmp_path / "probe_ran").is_file()
 
     _crafted_zip(run.model, run.model, pwned)  # replaced, its old signature record kept
-    err = _refused(capsys, lambda: export.main([str(run.root), "--out", str(tmp_path / "onnx")]))
+    err = _refused(capsys, lambda: export_main([str(run.root), "--out", str(tmp_path / "onnx")]))
     assert f"{run.model} does not match its signature record" in err
     record_path(run.model).unlink()  # no record at all
-    err = _refused(capsys, lambda: evaluate.main(["--policy", str(run.model), "--episodes", "1",
-                                                  "--no-progress", "--out", str(tmp_path / "ev")]))
+    err = _refused(capsys, lambda: eval_main(["--policy", str(run.model), "--episodes", "1",
+                                              "--no-progress", "--out", str(tmp_path / "ev")]))
     assert f"refusing to load {run.model}" in err and "no signature record" in err and "--trust" in err
-    assert ppo.main(["--resume", str(run.root), "--total-timesteps", "384", "--no-progress"]) == 0
+    assert train_main(["--resume", str(run.root), "--total-timesteps", "384", "--no-progress"]) == 0
     assert f"cannot resume from {run.model}: refusing to load" in capsys.readouterr().out
     assert not pwned.exists()
 
 
 def test_stats_npz_with_an_object_array_is_refused(tmp_path) -> None:
     pwned = tmp_path / "pwned"
-    stats = NormStats.from_bytes(ppo.RunArtifacts(SHIPPED / "TulipWalk-v0" / "sb3").vecnormalize.read_bytes(), "s")
+    stats = NormStats.from_bytes(RunArtifacts(SHIPPED / "TulipWalk-v0" / "sb3").vecnormalize.read_bytes(), "s")
     arrays = dict(np.load(io.BytesIO(stats.to_bytes())))
     arrays["obs_mean"] = np.array([_Touch(pwned)], dtype=object)
     path = tmp_path / "vecnormalize.npz"
     np.savez(path, **arrays)
-    with pytest.raises(artifacts.DamagedArtifactError, match="vecnormalize.npz"):
+    with pytest.raises(DamagedArtifactError, match="vecnormalize.npz"):
         NormStats.from_bytes(path.read_bytes(), path)
     assert not pwned.exists()
 
@@ -134,9 +140,9 @@ def test_shipped_sb3_policies_need_trust_and_match_their_onnx(tmp_path, capsys) 
     for env_id in ("TulipWalk-v0", "TulipGetUp-v0"):
         sb3 = SHIPPED / env_id / "sb3"
         assert not list(sb3.glob("*.pkl"))  # statistics are shipped pickle-free
-        err = _refused(capsys, lambda: export.main([str(sb3), "--out", str(tmp_path / env_id)]))
+        err = _refused(capsys, lambda: export_main([str(sb3), "--out", str(tmp_path / env_id)]))
         assert f"refusing to load {sb3 / 'model.zip'}" in err and "ONNX" in err
-        assert export.main([str(sb3), "--out", str(tmp_path / env_id), "--trust"]) == 0
+        assert export_main([str(sb3), "--out", str(tmp_path / env_id), "--trust"]) == 0
         said = [line for line in capsys.readouterr().out.splitlines() if line.startswith("--trust:")]
         assert len(said) == 1 and "model.zip" in said[0]
         # the npz statistics are the shipped ones: re-exported actions equal the shipped ONNX's
@@ -171,7 +177,7 @@ def test_trust_key_is_private(run_copy, tmp_path, monkeypatch) -> None:
     artifacts.ensure_trust_key()
     assert key.read_text() == first  # created once
     os.chmod(key, 0o644)
-    with pytest.raises(artifacts.ArtifactError, match=f"chmod 600 {key}"):
+    with pytest.raises(ArtifactError, match=f"chmod 600 {key}"):
         read_model_pair(run_copy.model, run_copy.vecnormalize)
 
 
@@ -179,13 +185,13 @@ def test_trust_key_is_private(run_copy, tmp_path, monkeypatch) -> None:
 def test_stats_round_trip_reproduces_vec_normalize(tmp_path) -> None:
     from stable_baselines3.common.vec_env import VecNormalize
 
-    venv = ppo.make_vec_env(ENV, 2, 0, {}, "dummy")
+    venv = make_vec_env(ENV, 2, 0, {}, "dummy")
     vn = VecNormalize(venv, clip_obs=3.0, gamma=0.95)
     vn.reset()
     for _ in range(30):
         vn.step(np.zeros((2, *venv.action_space.shape), dtype=np.float32))
     stats = NormStats.from_bytes(NormStats.from_vec_normalize(vn).to_bytes(), "mem")
-    rebuilt = stats.to_vec_normalize(ppo.make_vec_env(ENV, 2, 0, {}, "dummy"), training=False)
+    rebuilt = stats.to_vec_normalize(make_vec_env(ENV, 2, 0, {}, "dummy"), training=False)
     for name in ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon"):
         assert getattr(rebuilt, name) == getattr(vn, name), name
     for part in ("obs_rms", "ret_rms"):
@@ -205,7 +211,7 @@ def test_stats_file_missing_a_key_is_named(key, tmp_path) -> None:
     del arrays[key]
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    with pytest.raises(artifacts.DamagedArtifactError, match=f"f.npz lacks key.*{key}"):
+    with pytest.raises(DamagedArtifactError, match=f"f.npz lacks key.*{key}"):
         NormStats.from_bytes(buf.getvalue(), "f.npz")
 
 
@@ -230,20 +236,20 @@ def test_stats_file_missing_a_key_is_named(key, tmp_path) -> None:
     ("dict(a=", "cannot parse"),
 ])
 def test_policy_kwargs_parser_rejects_code(text: str, piece: str) -> None:
-    with pytest.raises(ppo.ConfigError) as exc:
-        ppo.parse_kwargs_string(text)
+    with pytest.raises(ConfigError) as exc:
+        parse_kwargs_string(text)
     assert piece in str(exc.value)
 
 
 def test_policy_kwargs_parser_accepts_the_allowed_forms() -> None:
     import torch
 
-    parsed = ppo.parse_kwargs_string(
+    parsed = parse_kwargs_string(
         "dict(a=-1.5, b=[1, -2], c=(3,), d={'k': None}, e=True, f='s', g=nn.SiLU, h=th.optim.Adam, "
         "i=dict(pi=[8], vf=[]))")
     assert parsed == {"a": -1.5, "b": [1, -2], "c": (3,), "d": {"k": None}, "e": True, "f": "s",
                       "g": nn.SiLU, "h": torch.optim.Adam, "i": {"pi": [8], "vf": []}}
-    assert ppo.parse_kwargs_string(ppo.format_kwargs_string(parsed)) == parsed
+    assert parse_kwargs_string(format_kwargs_string(parsed)) == parsed
 
 
 def test_shipped_config_parses_to_the_same_values() -> None:
@@ -257,5 +263,5 @@ def test_shipped_config_parses_to_the_same_values() -> None:
                              net_arch=dict(pi=[256, 256], vf=[256, 256])),
     }
     for env_id, kwargs in expected.items():
-        cfg = ppo.load_config(ppo.DEFAULT_CONFIG, env_id)
-        assert ppo.parse_kwargs_string(cfg["policy_kwargs"]) == kwargs
+        cfg = load_config(DEFAULT_CONFIG, env_id)
+        assert parse_kwargs_string(cfg["policy_kwargs"]) == kwargs

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 from ppo_helpers import trained_run
+from scripts import load_script
 
-from eval import learning_curves
+learning_curves = load_script("eval/learning_curves.py")
 
 
 def test_curves_from_run_folders(tmp_path_factory, tmp_path, capsys):

@@ -1,4 +1,4 @@
-"""eval/evaluate.py: baseline vs learned policies on the same seeds; table, CSV, plots."""
+"""Evaluation (eval/evaluate.py = tulip_gym.rl.cli.eval_main): baseline vs learned policies on the same seeds; table, CSV, plots."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import pytest
 from ppo_helpers import trained_run
 
 import tulip_gym
-from eval import evaluate, export
-from train.ppo import load_run
 from tulip_gym.policy import run_episode
+from tulip_gym.rl.cli import eval_main, export_main
+from tulip_gym.rl.runs import load_run
 
 
 def ppo_env_kwargs(run) -> dict:
@@ -27,8 +27,8 @@ def _read_csv(path):
 @pytest.mark.parametrize("env_id", tulip_gym.ENV_IDS)
 def test_baseline_only_evaluation(env_id: str, tmp_path) -> None:
     out = tmp_path / "ev"
-    assert evaluate.main(["--env", env_id.rsplit("-v", 1)[0], "--episodes", "2", "--out", str(out),
-                          "--no-progress"]) == 0
+    assert eval_main(["--env", env_id.rsplit("-v", 1)[0], "--episodes", "2", "--out", str(out),
+                      "--no-progress"]) == 0
     env = gym.make(env_id)
     env.reset(seed=0)
     metric_keys = list(env.unwrapped.episode_metrics())
@@ -61,10 +61,10 @@ def test_baseline_is_the_zero_residual_action() -> None:
 def test_policy_and_scratch_evaluated_on_the_same_seeds(env_id: str, tmp_path_factory, tmp_path) -> None:
     run = trained_run(env_id, tmp_path_factory)
     onnx_dir = tmp_path / "export"
-    export.main([str(run), "--out", str(onnx_dir)])
+    export_main([str(run), "--out", str(onnx_dir)])
     out = tmp_path / "ev"
-    assert evaluate.main(["--policy", str(run), "--scratch-policy", str(onnx_dir / "policy.onnx"),
-                          "--episodes", "2", "--seed", "7", "--out", str(out), "--no-progress"]) == 0
+    assert eval_main(["--policy", str(run), "--scratch-policy", str(onnx_dir / "policy.onnx"),
+                      "--episodes", "2", "--seed", "7", "--out", str(out), "--no-progress"]) == 0
     rows = _read_csv(out / "episodes.csv")
     by = {c: [r for r in rows if r["controller"] == c] for c in ("baseline", "policy", "scratch")}
     assert all([int(r["seed"]) for r in v] == [7, 8] for v in by.values())
@@ -83,8 +83,8 @@ def test_env_kwargs_reach_every_controller(tmp_path) -> None:
     if "TulipStand-v0" not in tulip_gym.ENV_IDS:
         pytest.skip("needs TulipStand-v0")
     out = tmp_path / "ev"
-    evaluate.main(["--env", "TulipStand", "--episodes", "1", "--out", str(out), "--no-progress",
-                   "--env-kwargs", '{"push_force": 25, "push_interval": [0.2, 0.3]}'])
+    eval_main(["--env", "TulipStand", "--episodes", "1", "--out", str(out), "--no-progress",
+               "--env-kwargs", '{"push_force": 25, "push_interval": [0.2, 0.3]}'])
     (row,) = _read_csv(out / "episodes.csv")
     assert float(row["pushes"]) >= 1
 
@@ -96,6 +96,6 @@ def test_env_kwargs_reach_every_controller(tmp_path) -> None:
 ])
 def test_bad_arguments_fail_clearly(argv, culprit, tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit):
-        evaluate.main([*argv, "--out", str(tmp_path / "ev")])
+        eval_main([*argv, "--out", str(tmp_path / "ev")])
     assert culprit in capsys.readouterr().err
     assert not (tmp_path / "ev").exists()

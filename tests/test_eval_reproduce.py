@@ -3,8 +3,9 @@
 import csv
 
 import pytest
+from scripts import load_script
 
-from eval import reproduce
+reproduce = load_script("eval/reproduce.py")
 
 
 @pytest.mark.skipif(not (reproduce.POLICIES / "TulipWalk-v0").is_dir(), reason="no shipped walk policy")

@@ -1,15 +1,18 @@
-"""eval/evaluate.py refuses env kwargs that contradict a policy (issue 10, point 10) and never
-replaces earlier results silently (point 12)."""
+"""Evaluation (eval/evaluate.py = tulip_gym.rl.cli.eval_main) refuses env kwargs that contradict
+a policy (issue 10, point 10) and never replaces earlier results silently (point 12)."""
 
 from __future__ import annotations
 
 import gymnasium as gym
 import pytest
 from ppo_helpers import trained_run
+from scripts import load_script
 
-from eval import evaluate, export, reproduce
 from tulip_gym.policy import OnnxPolicy, PolicyMismatchError, check_interface, env_interface
+from tulip_gym.rl import evaluation
+from tulip_gym.rl.cli import eval_main, export_main
 
+reproduce = load_script("eval/reproduce.py")
 SHIPPED = reproduce.POLICIES
 
 
@@ -18,13 +21,13 @@ def stand_policies(tmp_path_factory):
     """(run folder, its ONNX export) of the tiny TulipStand run."""
     run = trained_run("TulipStand-v0", tmp_path_factory)
     out = tmp_path_factory.mktemp("stand_export")
-    assert export.main([str(run), "--out", str(out)]) == 0
+    assert export_main([str(run), "--out", str(out)]) == 0
     return run, out
 
 
 def _err(capsys, argv) -> str:
     with pytest.raises(SystemExit) as exc:
-        evaluate.main(argv)
+        eval_main(argv)
     assert exc.value.code == 2
     return capsys.readouterr().err
 
@@ -47,9 +50,9 @@ def test_contradicting_env_kwargs_are_refused(stand_policies, form, kwargs, key,
 
 def test_physics_kwargs_may_differ(stand_policies, tmp_path) -> None:
     run, onnx = stand_policies
-    assert evaluate.main(["--policy", str(run), "--scratch-policy", str(onnx), "--episodes", "1",
-                          "--no-progress", "--env-kwargs", '{"push_force": 25, "residual": true}',
-                          "--out", str(tmp_path / "ev")]) == 0
+    assert eval_main(["--policy", str(run), "--scratch-policy", str(onnx), "--episodes", "1",
+                      "--no-progress", "--env-kwargs", '{"push_force": 25, "residual": true}',
+                      "--out", str(tmp_path / "ev")]) == 0
 
 
 def test_shipped_walk_policy_refuses_absolute_mode(tmp_path, capsys) -> None:
@@ -87,12 +90,12 @@ def test_env_kwargs_the_env_rejects_are_a_clear_error(stand_policies, tmp_path, 
 
 # ------------------------------------------------------------------ 12: output folders
 def test_default_output_is_per_env_and_policy_and_never_replaced(stand_policies, tmp_path, monkeypatch,
-                                                                  capsys) -> None:
+                                                                 capsys) -> None:
     _, onnx = stand_policies
-    monkeypatch.setattr(evaluate, "DEFAULT_OUT_ROOT", tmp_path / "out" / "eval")
+    monkeypatch.setattr(evaluation, "DEFAULT_OUT_ROOT", tmp_path / "out" / "eval")
     base = ["--episodes", "1", "--no-progress"]
-    assert evaluate.main(["--policy", str(onnx / "policy.onnx"), *base]) == 0
-    assert evaluate.main(["--env", "TulipStand", *base]) == 0
+    assert eval_main(["--policy", str(onnx / "policy.onnx"), *base]) == 0
+    assert eval_main(["--env", "TulipStand", *base]) == 0
     folders = sorted(p.name for p in (tmp_path / "out" / "eval").iterdir())
     assert folders == ["TulipStand-v0__baseline", f"TulipStand-v0__{onnx.name}"]
     table = tmp_path / "out" / "eval" / "TulipStand-v0__baseline" / "metrics.md"
@@ -101,16 +104,16 @@ def test_default_output_is_per_env_and_policy_and_never_replaced(stand_policies,
     err = _err(capsys, ["--env", "TulipStand", *base])
     assert "TulipStand-v0__baseline already holds results" in err and "--force" in err
     assert table.stat().st_mtime_ns == before
-    assert evaluate.main(["--env", "TulipStand", *base, "--force"]) == 0
+    assert eval_main(["--env", "TulipStand", *base, "--force"]) == 0
     assert table.stat().st_mtime_ns > before
 
 
 def test_policy_names_for_output_folders(tmp_path) -> None:
-    shipped = evaluate.default_out("TulipWalk-v0", SHIPPED / "TulipWalk-v0" / "sb3")
+    shipped = evaluation.default_out("TulipWalk-v0", SHIPPED / "TulipWalk-v0" / "sb3")
     assert shipped.name == "TulipWalk-v0__TulipWalk-v0_sb3"
-    assert evaluate.default_out("E-v0", "runs/r1/best/best_model.zip").name == "E-v0__best_best_model"
-    assert evaluate.default_out("E-v0", "out/exp/policy.onnx", "out/scr").name == "E-v0__exp__scr"
-    assert evaluate.default_out("E-v0").name == "E-v0__baseline"
+    assert evaluation.default_out("E-v0", "runs/r1/best/best_model.zip").name == "E-v0__best_best_model"
+    assert evaluation.default_out("E-v0", "out/exp/policy.onnx", "out/scr").name == "E-v0__exp__scr"
+    assert evaluation.default_out("E-v0").name == "E-v0__baseline"
 
 
 def test_reproduce_refuses_to_replace_a_table(tmp_path, capsys) -> None:

@@ -1,4 +1,4 @@
-"""eval/export.py + tulip_gym.policy: ONNX parity with SB3, runtime episodes, policy.json."""
+"""Export (eval/export.py = tulip_gym.rl.cli.export_main) + tulip_gym.policy: ONNX parity with SB3, runtime episodes, policy.json."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ import pytest
 from ppo_helpers import trained_run
 
 import tulip_gym
-from eval import export
-from train.ppo import load_run
 from tulip_gym.policy import OnnxPolicy, PolicySpec, run_episode
+from tulip_gym.rl.cli import export_main
+from tulip_gym.rl.runs import load_run
 from tulip_gym.robot import params as P
 
 PARITY_TOL = 1e-5
@@ -24,7 +24,7 @@ def _exported(env_id: str, tmp_path_factory, from_scratch: bool = False):
     run = trained_run(env_id, tmp_path_factory, from_scratch)
     out = run.parent / "export"
     if not (out / "policy.onnx").is_file():
-        assert export.main([str(run), "--out", str(out)]) == 0
+        assert export_main([str(run), "--out", str(out)]) == 0
     return run, out
 
 

@@ -10,9 +10,9 @@ import rerun as rr
 from ppo_helpers import trained_run
 
 import tulip_gym
-from eval import evaluate
-from tulip_gym.robot import params as P
 from tulip_gym.envs.contacts import floor_contacts
+from tulip_gym.rl.cli import eval_main
+from tulip_gym.robot import params as P
 from tulip_gym.viz.rerun_log import record_episode
 
 STEPS = 25
@@ -95,7 +95,7 @@ def test_evaluate_writes_a_recording_of_the_policy(tmp_path_factory, tmp_path) -
     env_id = tulip_gym.ENV_IDS[0]
     run = trained_run(env_id, tmp_path_factory)
     rrd = tmp_path / "policy.rrd"
-    assert evaluate.main(["--policy", str(run), "--episodes", "1", "--out", str(tmp_path / "ev"),
-                          "--rerun", str(rrd), "--no-progress"]) == 0
+    assert eval_main(["--policy", str(run), "--episodes", "1", "--out", str(tmp_path / "ev"),
+                      "--rerun", str(rrd), "--no-progress"]) == 0
     ents = _entities(rrd)
     assert "/world/bodies/torso" in ents and "/plots/rewards/total" in ents

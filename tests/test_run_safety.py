@@ -1,4 +1,4 @@
-"""train/ppo.py run-folder safety: resume from the newest of checkpoints and final model,
+"""Run-folder safety (train/ppo.py = tulip_gym.rl.cli.train_main): resume from the newest of checkpoints and final model,
 fallback past damaged files, atomic signed pairs, the run lock, and argument validation
 before any folder exists (issue 10, points 6-8)."""
 
@@ -15,22 +15,26 @@ import yaml
 from ppo_helpers import TINY, trained_run
 from stable_baselines3 import PPO
 
-from train import artifacts, ppo
-from train.artifacts import DamagedArtifactError, RunLock, atomic_write, read_model_pair, record_path
+from tulip_gym.rl import artifacts
+from tulip_gym.rl.artifacts import atomic_write, read_model_pair, record_path
+from tulip_gym.rl.cli import train_main
+from tulip_gym.rl.errors import ArtifactError, DamagedArtifactError
+from tulip_gym.rl.runs import RunArtifacts, RunLock
+from tulip_gym.rl.stats import NormStats
 
 ENV = "TulipStand-v0"
 
 
 @pytest.fixture
-def run_copy(tmp_path_factory, tmp_path) -> ppo.RunArtifacts:
+def run_copy(tmp_path_factory, tmp_path) -> RunArtifacts:
     """A private copy of the finished tiny run: checkpoints at 128 and 256, final model at 256."""
     dst = tmp_path / "run"
     shutil.copytree(trained_run(ENV, tmp_path_factory), dst)
-    return ppo.RunArtifacts(dst)
+    return RunArtifacts(dst)
 
 
-def _resume(run: ppo.RunArtifacts, *extra: str) -> int:
-    return ppo.main(["--resume", str(run.root), "--no-progress", *extra])
+def _resume(run: RunArtifacts, *extra: str) -> int:
+    return train_main(["--resume", str(run.root), "--no-progress", *extra])
 
 
 def _steps(zip_path: Path) -> int:
@@ -40,9 +44,9 @@ def _steps(zip_path: Path) -> int:
 # ------------------------------------------------------------------ 6: newest of checkpoints and final
 def test_finished_run_without_checkpoints_resumes_from_its_final_model(tmp_path, capsys) -> None:
     run_dir = tmp_path / "run"
-    assert ppo.main(["--env", ENV, "--total-timesteps", "128", "--run-dir", str(run_dir), *TINY,
-                     "-p", "save_freq=0", "-p", "eval_freq=0"]) == 0
-    run = ppo.RunArtifacts(run_dir)
+    assert train_main(["--env", ENV, "--total-timesteps", "128", "--run-dir", str(run_dir), *TINY,
+                       "-p", "save_freq=0", "-p", "eval_freq=0"]) == 0
+    run = RunArtifacts(run_dir)
     assert run.checkpoint_list() == [] and _steps(run.model) == 128
     capsys.readouterr()
     assert _resume(run, "--total-timesteps", "256") == 0
@@ -102,7 +106,7 @@ def test_pair_cut_after_its_statistics_is_detected(run_copy, monkeypatch) -> Non
     leaves new statistics beside the old model and record: reading it fails, naming the file."""
     run = run_copy
     model = PPO.load(run.model, device="cpu")
-    newer = artifacts.NormStats.from_bytes(run.vecnormalize.read_bytes(), run.vecnormalize)
+    newer = NormStats.from_bytes(run.vecnormalize.read_bytes(), run.vecnormalize)
     newer.obs_rms.count += 1.0  # other statistics than the pair on disk
     monkeypatch.setattr(model, "get_vec_normalize_env", lambda: newer)
 
@@ -112,7 +116,7 @@ def test_pair_cut_after_its_statistics_is_detected(run_copy, monkeypatch) -> Non
     monkeypatch.setattr(model, "save", crash)
     with pytest.raises(OSError, match="disk full"):
         artifacts.write_model_pair(model, run.model, run.vecnormalize)
-    assert artifacts.NormStats.from_bytes(run.vecnormalize.read_bytes(), "new").obs_rms.count == newer.obs_rms.count
+    assert NormStats.from_bytes(run.vecnormalize.read_bytes(), "new").obs_rms.count == newer.obs_rms.count
     with pytest.raises(DamagedArtifactError, match=str(run.vecnormalize)):
         read_model_pair(run.model, run.vecnormalize)
 
@@ -177,7 +181,7 @@ def test_lock_refuses_a_second_live_writer_and_takes_over_a_dead_ones(run_copy, 
 def test_lock_in_one_process(tmp_path) -> None:
     first = RunLock(tmp_path)
     first.acquire()
-    with pytest.raises(artifacts.ArtifactError, match=f"PID {os.getpid()}"):
+    with pytest.raises(ArtifactError, match=f"PID {os.getpid()}"):
         RunLock(tmp_path).acquire()
     first.release()
     with RunLock(tmp_path):
@@ -209,7 +213,7 @@ def test_lock_in_one_process(tmp_path) -> None:
 def test_bad_argument_fails_before_the_run_folder_exists(extra, culprit, tmp_path, capsys) -> None:
     run_dir = tmp_path / "r"
     with pytest.raises(SystemExit) as exc:
-        ppo.main(["--env", ENV, "--total-timesteps", "128", "--run-dir", str(run_dir), *TINY, *extra])
+        train_main(["--env", ENV, "--total-timesteps", "128", "--run-dir", str(run_dir), *TINY, *extra])
     assert exc.value.code == 2
     assert culprit in capsys.readouterr().err
     assert not run_dir.exists()

@@ -5,8 +5,9 @@ from __future__ import annotations
 import re
 
 import pytest
+from scripts import load_script
 
-from bench import ppo_throughput
+ppo_throughput = load_script("bench/ppo_throughput.py")
 
 
 def test_benchmark_prints_both_envs_and_ratio(capsys: pytest.CaptureFixture[str]) -> None:

@@ -1,20 +1,30 @@
-"""train/ppo.py: config resolution and validation, run folders, checkpoints, resume, interrupts."""
+"""Training (train/ppo.py = tulip_gym.rl.cli.train_main): config resolution and validation, run
+folders, checkpoints, resume, interrupts."""
 
 from __future__ import annotations
 
 import json
+import re
+import runpy
 import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 import yaml
 from ppo_helpers import TINY, TINY_STEPS, trained_run
+from scripts import ROOT, load_script
 from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 
 import tulip_gym
-from train import ppo
-from train.artifacts import NormStats, record_path
+from tulip_gym.rl import callbacks, config, factory, runs, trainer
+from tulip_gym.rl.artifacts import record_path
+from tulip_gym.rl.cli import train_main, train_parser
+from tulip_gym.rl.errors import ConfigError
+from tulip_gym.rl.kwargs_syntax import format_kwargs_string, parse_kwargs_string
+from tulip_gym.rl.stats import NormStats
 
 
 def _stats(path) -> NormStats:
@@ -25,8 +35,8 @@ def _stats(path) -> NormStats:
 def test_bare_name_resolves_to_latest_version() -> None:
     for env_id in tulip_gym.ENV_IDS:
         bare = env_id.rsplit("-v", 1)[0]
-        assert ppo.resolve_env_id(bare) == env_id
-        assert ppo.resolve_env_id(env_id) == env_id
+        assert config.resolve_env_id(bare) == env_id
+        assert config.resolve_env_id(env_id) == env_id
 
 
 def test_bare_name_picks_the_highest_version(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -34,32 +44,99 @@ def test_bare_name_picks_the_highest_version(monkeypatch: pytest.MonkeyPatch) ->
 
     for version in (2, 10):
         monkeypatch.setitem(gym.registry, f"TulipFake-v{version}", gym.registry[tulip_gym.ENV_IDS[0]])
-    assert ppo.resolve_env_id("TulipFake") == "TulipFake-v10"
+    assert config.resolve_env_id("TulipFake") == "TulipFake-v10"
+
+
+@pytest.mark.parametrize("script, command", [("train/ppo.py", "tulip-train"), ("eval/evaluate.py", "tulip-eval"),
+                                             ("eval/export.py", "tulip-export")])
+def test_scripts_and_console_commands_run_the_same_command_line(script, command, monkeypatch, capsys) -> None:
+    from importlib.metadata import entry_points
+
+    (entry,) = entry_points(group="console_scripts", name=command)
+    assert load_script(script).main is entry.load()
+    monkeypatch.setattr(sys, "argv", [script, "--help"])
+    with pytest.raises(SystemExit) as exc:
+        runpy.run_path(str(ROOT / script), run_name="__main__")
+    assert exc.value.code == 0 and "usage:" in capsys.readouterr().out
+
+
+def test_training_script_runs_from_anywhere(tmp_path) -> None:
+    """``python train/ppo.py`` imports the installed package: no repository path is needed."""
+    proc = subprocess.run([sys.executable, str(ROOT / "train" / "ppo.py"), "--env", "TulipStnd"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "unknown environment 'TulipStnd'" in proc.stderr and "did you mean 'TulipStand'?" in proc.stderr
 
 
 @pytest.mark.parametrize("name", ["TulipNope", "TulipStand-v99"])
 def test_unknown_env_fails_naming_it(name: str, capsys: pytest.CaptureFixture[str], tmp_path) -> None:
     with pytest.raises(SystemExit):
-        ppo.main(["--env", name, "--run-dir", str(tmp_path / "r")])
+        train_main(["--env", name, "--run-dir", str(tmp_path / "r")])
     assert name in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
 
 
 def test_config_has_entries_for_all_planned_envs() -> None:
-    data = yaml.safe_load(ppo.DEFAULT_CONFIG.read_text())
-    assert {"TulipStand-v0", "TulipGetUp-v0", "TulipWalk-v0"} <= set(data)
-    for env_id, entry in data.items():
-        ppo.validate_entry(env_id, entry)
-        assert entry["normalize"] is True
+    entries = config.load_entries(config.DEFAULT_CONFIG)
+    assert {"TulipStand-v0", "TulipGetUp-v0", "TulipWalk-v0"} <= set(entries)
+    for env_id, entry in entries.items():
+        config.validate_entry(env_id, entry)
+        assert entry["normalize"] is True and entry["eval_freq"] > 0 and entry["save_freq"] > 0, env_id
+    assert entries["TulipGetUp-v0"]["action_log_std"] == {"routine_pace": -0.5}  # from its callback entry
+    assert entries["TulipWalk-v0"]["n_steps"] == 2048 and entries["TulipStand-v0"]["n_steps"] == 1024  # anchors
+
+
+def test_config_entries_are_what_the_zoo_accepts() -> None:
+    """RL Baselines3 Zoo passes every entry key it does not handle itself to PPO (so an
+    ``eval_freq`` there failed), evaluates policy_kwargs as Python and imports callbacks by name."""
+    import importlib
+    import inspect
+
+    import torch as th
+    from torch import nn
+
+    zoo_handled = {"n_timesteps", "policy", "n_envs", "normalize", "policy_kwargs", "env_kwargs", "callback"}
+    ppo_args = set(inspect.signature(PPO.__init__).parameters)
+    data = yaml.safe_load(config.DEFAULT_CONFIG.read_text())
+    for env_id in tulip_gym.ENV_IDS:
+        entry = data[env_id]
+        assert set(entry) - zoo_handled <= ppo_args, env_id
+        text = entry["policy_kwargs"]
+        assert eval(text, {"nn": nn, "th": th}) == parse_kwargs_string(text)  # noqa: S307 (the Zoo's reading)
+        for item in entry.get("callback", []):
+            ((name, kwargs),) = item.items()
+            module, cls = name.rsplit(".", 1)
+            assert isinstance(getattr(importlib.import_module(module), cls)(**kwargs), BaseCallback)
+    assert config.ACTION_LOG_STD_CALLBACK == f"{callbacks.__name__}.{callbacks.ActionLogStd.__name__}"
+
+
+@pytest.mark.parametrize("edit, culprit", [
+    (lambda d: d["TulipStand-v0"].update(eval_freq=100), "eval_freq in the entry of 'TulipStand-v0'"),
+    (lambda d: d["TulipGetUp-v0"].update(action_log_std={"routine_pace": 0.0}), "ActionLogStd"),
+    (lambda d: d["TulipGetUp-v0"].update(callback=["rl_zoo3.callbacks.RawStatisticsCallback"]),
+     "rl_zoo3.callbacks.RawStatisticsCallback"),
+    (lambda d: d["TulipWalk-v0"].update(frame_stack=4), "frame_stack"),
+    (lambda d: d["train_ppo"]["TulipWalk-v0"].update(n_steps=8), "train_ppo.TulipWalk-v0"),
+    (lambda d: d["train_ppo"].update({"TulipNope-v0": {}}), "TulipNope-v0"),
+    (lambda d: d.update(defaults={}), "'defaults'"),
+])
+def test_config_file_keeps_the_zoo_entries_loadable(edit, culprit, tmp_path) -> None:
+    """What the Zoo would reject (or ignore) in an entry is refused here too, saying where it goes."""
+    data = yaml.safe_load(config.DEFAULT_CONFIG.read_text())
+    edit(data)
+    path = tmp_path / "edited.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=re.escape(culprit)):
+        config.load_entries(path)
 
 
 def test_unknown_config_key_fails_naming_it(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
-    cfg = yaml.safe_load(ppo.DEFAULT_CONFIG.read_text())
+    cfg = yaml.safe_load(config.DEFAULT_CONFIG.read_text())
     cfg["TulipStand-v0"]["n_stepz"] = 64
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(cfg))
     with pytest.raises(SystemExit):
-        ppo.main(["--env", "TulipStand", "--config", str(path), "--run-dir", str(tmp_path / "r")])
+        train_main(["--env", "TulipStand", "--config", str(path), "--run-dir", str(tmp_path / "r")])
     assert "n_stepz" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
 
@@ -75,39 +152,39 @@ def test_unknown_config_key_fails_naming_it(tmp_path, capsys: pytest.CaptureFixt
 def test_bad_override_fails_naming_it(override: str, culprit: str, tmp_path,
                                       capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit):
-        ppo.main(["--env", "TulipStand", "-p", override, "--run-dir", str(tmp_path / "r")])
+        train_main(["--env", "TulipStand", "-p", override, "--run-dir", str(tmp_path / "r")])
     assert culprit in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
 
 
 def test_overrides_parse_yaml_and_nested_kwargs() -> None:
-    cfg = ppo.load_config(ppo.DEFAULT_CONFIG, "TulipStand-v0")
-    out = ppo.apply_overrides(cfg, ["n_steps=32", "learning_rate=lin_1e-3", "policy_kwargs.net_arch=[8, 8]",
-                                    "policy_kwargs.activation_fn=nn.ReLU", "env_kwargs.push_force=5",
-                                    "normalize.norm_reward=false"])
+    cfg = config.load_config(config.DEFAULT_CONFIG, "TulipStand-v0")
+    out = config.apply_overrides(cfg, ["n_steps=32", "learning_rate=lin_1e-3", "policy_kwargs.net_arch=[8, 8]",
+                                       "policy_kwargs.activation_fn=nn.ReLU", "env_kwargs.push_force=5",
+                                       "normalize.norm_reward=false"])
     import torch.nn as nn
 
-    pk = ppo.parse_kwargs_string(out["policy_kwargs"])
+    pk = parse_kwargs_string(out["policy_kwargs"])
     assert out["n_steps"] == 32 and pk["net_arch"] == [8, 8] and pk["activation_fn"] is nn.ReLU
-    assert pk["log_std_init"] == ppo.parse_kwargs_string(cfg["policy_kwargs"])["log_std_init"]
+    assert pk["log_std_init"] == parse_kwargs_string(cfg["policy_kwargs"])["log_std_init"]
     assert out["env_kwargs"]["push_force"] == 5 and out["normalize"] == {"norm_reward": False}
-    schedule = ppo._schedule(out["learning_rate"], "learning_rate")
+    schedule = config.schedule(out["learning_rate"], "learning_rate")
     assert schedule(1.0) == pytest.approx(1e-3) and schedule(0.25) == pytest.approx(2.5e-4)
     assert cfg["n_steps"] != 32  # the loaded entry is not mutated
 
 
 def test_kwargs_string_round_trips() -> None:
     text = "dict(log_std_init=-1.5, ortho_init=False, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64]))"
-    parsed = ppo.parse_kwargs_string(text)
-    assert ppo.parse_kwargs_string(ppo.format_kwargs_string(parsed)) == parsed
-    with pytest.raises(ppo.ConfigError, match="open"):
-        ppo.parse_kwargs_string("dict(x=open('f'))")
+    parsed = parse_kwargs_string(text)
+    assert parse_kwargs_string(format_kwargs_string(parsed)) == parsed
+    with pytest.raises(ConfigError, match="open"):
+        parse_kwargs_string("dict(x=open('f'))")
 
 
 # ------------------------------------------------------------------------------ runs
 @pytest.mark.parametrize("env_id", tulip_gym.ENV_IDS)
 def test_run_folder_holds_everything(env_id: str, tmp_path_factory) -> None:
-    run = ppo.RunArtifacts(trained_run(env_id, tmp_path_factory))
+    run = runs.RunArtifacts(trained_run(env_id, tmp_path_factory))
     (cfg_env, cfg), = yaml.safe_load(run.config.read_text()).items()
     assert cfg_env == env_id and cfg["n_timesteps"] == TINY_STEPS and cfg["n_steps"] == 64
     args = json.loads(run.args.read_text())
@@ -126,14 +203,14 @@ def test_run_folder_holds_everything(env_id: str, tmp_path_factory) -> None:
     model = PPO.load(run.model, device="cpu")
     assert model.num_timesteps == TINY_STEPS
     assert _stats(run.vecnormalize).obs_rms.count > TINY_STEPS  # updated on every training observation
-    assert ppo.find_model(run.root) == run.model
+    assert runs.find_model(run.root) == run.model
 
 
 def test_existing_run_folder_is_not_overwritten(tmp_path_factory, capsys: pytest.CaptureFixture[str]) -> None:
     run = trained_run(tulip_gym.ENV_IDS[0], tmp_path_factory)
     before = {p: p.stat().st_mtime_ns for p in run.rglob("*")}
     with pytest.raises(SystemExit):
-        ppo.main(["--env", tulip_gym.ENV_IDS[0], "--run-dir", str(run), *TINY])
+        train_main(["--env", tulip_gym.ENV_IDS[0], "--run-dir", str(run), *TINY])
     assert "--resume" in capsys.readouterr().err
     assert {p: p.stat().st_mtime_ns for p in run.rglob("*")} == before
 
@@ -156,17 +233,17 @@ def test_sigterm_saves_checkpoint_and_resume_continues(env_id: str, tmp_path, mo
     run_dir = tmp_path / "run"
     argv = ["--env", env_id, "--total-timesteps", "384", "--run-dir", str(run_dir), *TINY,
             "-p", "save_freq=0", "-p", "eval_freq=0"]
-    monkeypatch.setattr(ppo, "extra_callbacks", lambda: [_SigtermAt(200)])
+    monkeypatch.setattr(trainer, "extra_callbacks", lambda: [_SigtermAt(200)])
     handler_before = signal.getsignal(signal.SIGTERM)
-    assert ppo.main(argv) == ppo.INTERRUPTED_EXIT_CODE
+    assert train_main(argv) == trainer.INTERRUPTED_EXIT_CODE
     assert signal.getsignal(signal.SIGTERM) is handler_before
-    run = ppo.RunArtifacts(run_dir)
+    run = runs.RunArtifacts(run_dir)
     (steps, model_path, vn_path), = run.checkpoint_list()
     assert steps == 200 and vn_path.is_file() and not run.model.exists()
     count_at_interrupt = _stats(vn_path).obs_rms.count
 
-    monkeypatch.setattr(ppo, "extra_callbacks", lambda: [])
-    assert ppo.main(["--resume", str(run_dir), "--no-progress"]) == 0
+    monkeypatch.setattr(trainer, "extra_callbacks", lambda: [])
+    assert train_main(["--resume", str(run_dir), "--no-progress"]) == 0
     model = PPO.load(run.model, device="cpu")
     assert model.num_timesteps >= 384  # continued from 200, not restarted at 0
     assert model.num_timesteps < 384 + 2 * 64 * 2
@@ -185,8 +262,8 @@ def test_resume_extends_total_and_keeps_earlier_evaluations(tmp_path_factory, tm
     src = trained_run(tulip_gym.ENV_IDS[0], tmp_path_factory)
     run_dir = tmp_path / "copy"
     shutil.copytree(src, run_dir)
-    assert ppo.main(["--resume", str(run_dir), "--total-timesteps", "384", "--no-progress"]) == 0
-    run = ppo.RunArtifacts(run_dir)
+    assert train_main(["--resume", str(run_dir), "--total-timesteps", "384", "--no-progress"]) == 0
+    run = runs.RunArtifacts(run_dir)
     assert [s for s, _, _ in run.checkpoint_list()] == [128, 256, 384]
     with np.load(run.eval / "evaluations.npz") as ev:
         assert list(ev["timesteps"]) == [128, 256, 384]
@@ -201,20 +278,20 @@ def test_resume_redoes_evaluations_after_the_checkpoint(tmp_path_factory, tmp_pa
     src = trained_run(tulip_gym.ENV_IDS[0], tmp_path_factory)
     run_dir = tmp_path / "older"
     shutil.copytree(src, run_dir)
-    run = ppo.RunArtifacts(run_dir)
+    run = runs.RunArtifacts(run_dir)
     (_, last_zip, last_vn) = run.checkpoint_list()[-1]
     for path in (last_zip, last_vn, run.model, run.vecnormalize):  # the newest left is at 128
         path.unlink()
-    assert ppo.main(["--resume", str(run_dir), "--no-progress"]) == 0
+    assert train_main(["--resume", str(run_dir), "--no-progress"]) == 0
     with np.load(run.eval / "evaluations.npz") as ev:
         assert list(ev["timesteps"]) == [128, 256]
 
 
 def test_from_scratch_drops_residual_only_env_kwargs(capsys: pytest.CaptureFixture[str]) -> None:
     env_id = "TulipGetUp-v0"
-    _, cfg = ppo._resolve(ppo._parser().parse_args(["--env", env_id]))
+    _, cfg = trainer.resolve_config(train_parser().parse_args(["--env", env_id]))
     assert "tempo_range" in cfg["env_kwargs"]  # the config's residual run sets the pace range
-    _, cfg = ppo._resolve(ppo._parser().parse_args(["--env", env_id, "--from-scratch"]))
+    _, cfg = trainer.resolve_config(train_parser().parse_args(["--env", env_id, "--from-scratch"]))
     assert "tempo_range" not in cfg["env_kwargs"] and cfg["env_kwargs"]["residual"] is False
     assert "dropped residual-only env_kwargs ['tempo_range']" in capsys.readouterr().out
 
@@ -222,33 +299,33 @@ def test_from_scratch_drops_residual_only_env_kwargs(capsys: pytest.CaptureFixtu
 def test_resume_refuses_to_change_the_run(tmp_path_factory, capsys: pytest.CaptureFixture[str]) -> None:
     run = trained_run(tulip_gym.ENV_IDS[0], tmp_path_factory)
     with pytest.raises(SystemExit):
-        ppo.main(["--resume", str(run), "-p", "gamma=0.5"])
+        train_main(["--resume", str(run), "-p", "gamma=0.5"])
     assert "param" in capsys.readouterr().err
 
 
 def test_from_scratch_trains_absolute_mode(tmp_path_factory) -> None:
-    run = ppo.RunArtifacts(trained_run(tulip_gym.ENV_IDS[0], tmp_path_factory, from_scratch=True))
+    run = runs.RunArtifacts(trained_run(tulip_gym.ENV_IDS[0], tmp_path_factory, from_scratch=True))
     (_, cfg), = yaml.safe_load(run.config.read_text()).items()
     assert cfg["env_kwargs"]["residual"] is False
-    loaded = ppo.load_run(run.root)
+    loaded = runs.load_run(run.root)
     assert loaded.env_kwargs["residual"] is False
 
 
 @pytest.mark.parametrize("vec_env", ["dummy", "subproc"])
 def test_vec_env_choice(vec_env: str) -> None:
-    venv = ppo.make_vec_env(tulip_gym.ENV_IDS[0], 2, 0, {}, vec_env)
+    venv = factory.make_vec_env(tulip_gym.ENV_IDS[0], 2, 0, {}, vec_env)
     try:
         obs = venv.reset()
         assert obs.shape[0] == 2 and type(venv).__name__.lower().startswith(vec_env)
     finally:
         venv.close()
-    with pytest.raises(ppo.ConfigError, match="threads"):
-        ppo.make_vec_env(tulip_gym.ENV_IDS[0], 2, 0, {}, "threads")
+    with pytest.raises(ConfigError, match="threads"):
+        factory.make_vec_env(tulip_gym.ENV_IDS[0], 2, 0, {}, "threads")
 
 
 def test_override_reads_exponent_floats():
-    cfg = ppo.apply_overrides(ppo.load_config(ppo.DEFAULT_CONFIG, "TulipStand-v0"),
-                              ["learning_rate=1e-4", "ent_coef=5e-3"])
+    cfg = config.apply_overrides(config.load_config(config.DEFAULT_CONFIG, "TulipStand-v0"),
+                                 ["learning_rate=1e-4", "ent_coef=5e-3"])
     assert cfg["learning_rate"] == 1e-4 and cfg["ent_coef"] == 5e-3
 
 
@@ -258,23 +335,62 @@ def test_action_log_std_sets_named_entries_and_rejects_unknown_names() -> None:
     import torch
 
     names = ["left_knee", "right_knee", "routine_pace"]
-    model = SimpleNamespace(policy=SimpleNamespace(log_std=torch.full((3,), -2.5)))
-    ppo._set_action_log_std(model, {"routine_pace": -0.5}, names, from_scratch=False)
-    assert model.policy.log_std.tolist() == [-2.5, -2.5, -0.5]
-    with pytest.raises(ppo.ConfigError, match="routine_pace"):
-        ppo._set_action_log_std(model, {"routine_pace": -0.5}, names[:2], from_scratch=False)
-    ppo._set_action_log_std(model, {"routine_pace": 0.0}, names[:2], from_scratch=True)  # dropped
-    assert model.policy.log_std.tolist() == [-2.5, -2.5, -0.5]
-    with pytest.raises(ppo.ConfigError, match="map action names"):
-        ppo._set_action_log_std(model, [-0.5], names, from_scratch=False)
+    policy = SimpleNamespace(log_std=torch.full((3,), -2.5))
+    callbacks.set_action_log_std(policy, {"routine_pace": -0.5}, names, from_scratch=False)
+    assert policy.log_std.tolist() == [-2.5, -2.5, -0.5]
+    with pytest.raises(ConfigError, match="routine_pace"):
+        callbacks.set_action_log_std(policy, {"routine_pace": -0.5}, names[:2], from_scratch=False)
+    callbacks.set_action_log_std(policy, {"routine_pace": 0.0}, names[:2], from_scratch=True)  # dropped
+    assert policy.log_std.tolist() == [-2.5, -2.5, -0.5]
+    with pytest.raises(ConfigError, match="map action names"):
+        callbacks.set_action_log_std(policy, [-0.5], names, from_scratch=False)
+
+
+def test_action_log_std_callback_sets_an_untrained_model_only() -> None:
+    """The Zoo's hook: at the start of training, the named entries of a model never updated."""
+    import torch
+
+    venv = factory.make_vec_env("TulipGetUp-v0", 1, 0, {"tempo_range": (0.7, 1.4)})
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, device="cpu", policy_kwargs={"log_std_init": -2.5})
+    cb = callbacks.ActionLogStd(routine_pace=-0.5)
+    cb.init_callback(model)
+    cb.on_training_start({}, {})
+    assert model.policy.log_std.tolist() == [-2.5] * 12 + [-0.5]
+    with torch.no_grad():
+        model.policy.log_std.fill_(-1.0)
+    model._n_updates = 3  # a trained agent continued (the Zoo's -i) keeps its learned std
+    cb.on_training_start({}, {})
+    assert model.policy.log_std.tolist() == [-1.0] * 13
+    venv.close()
+    with pytest.raises(ConfigError, match="finite numbers"):
+        callbacks.ActionLogStd(routine_pace="wide")
 
 
 def test_getup_config_trains_with_the_pace_std(tmp_path) -> None:
     run_dir = tmp_path / "run"
-    assert ppo.main(["--env", "TulipGetUp", "--total-timesteps", "128", "--run-dir", str(run_dir),
-                     *TINY, "-p", "save_freq=0", "-p", "eval_freq=0"]) == 0
+    assert train_main(["--env", "TulipGetUp", "--total-timesteps", "128", "--run-dir", str(run_dir),
+                       *TINY, "-p", "save_freq=0", "-p", "eval_freq=0"]) == 0
     model = PPO.load(run_dir / "model.zip", device="cpu")
     log_std = model.policy.log_std.detach()
     assert log_std.shape == (13,)
     assert float(log_std[-1]) == pytest.approx(-0.5, abs=0.05)  # routine_pace, one small update
     assert float(log_std[:12].max()) == pytest.approx(-2.5, abs=0.05)
+
+
+@pytest.mark.slow
+def test_rl_zoo_trains_from_the_config(tmp_path) -> None:
+    """``python -m rl_zoo3.train ... -conf configs/ppo.yaml`` trains TulipGetUp-v0 with the
+    entry's settings, its ActionLogStd callback included (a tiny budget)."""
+    pytest.importorskip("rl_zoo3")
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "TulipGetUp-v0", "--gym-packages",
+           "tulip_gym", "-conf", str(config.DEFAULT_CONFIG), "-n", "256", "--log-folder", str(tmp_path),
+           "--eval-freq", "-1", "--seed", "1", "-params", "n_steps:64", "batch_size:64", "n_epochs:1"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "env_kwargs={'action_scale': 0.1, 'tempo_range': [0.7, 1.4]}" in proc.stdout
+    (model_zip,) = tmp_path.glob("ppo/TulipGetUp-v0_*/TulipGetUp-v0.zip")
+    model = PPO.load(model_zip, device="cpu")  # written by this test
+    assert model.num_timesteps == 256 and model.target_kl == 0.03
+    log_std = model.policy.log_std.detach()
+    assert float(log_std[-1]) == pytest.approx(-0.5, abs=0.05)  # routine_pace, from the callback
+    assert float(log_std[:12].max()) == pytest.approx(-2.5, abs=0.05)  # policy_kwargs' log_std_init

@@ -1,24 +1,18 @@
-"""Run-folder artifacts written and read safely: atomic files, pickle-free normalization
-statistics, signed SB3 models and a lock against a second writer.
+"""Model files written and read safely: atomic files and signed model + statistics pairs.
 
-Why: an SB3 ``.zip`` holds cloudpickled objects and SB3's ``vecnormalize.pkl`` is a pickle, so
-loading either runs whatever code the file carries; a file written in place is half a file
-after ``kill -9``. Hence:
+Why: an SB3 ``.zip`` holds cloudpickled objects, so loading one runs whatever code the file
+carries; a file written in place is half a file after ``kill -9``. Hence:
 
 * **Atomic writes** (:func:`atomic_write`): a temp file in the same folder, fsync, ``os.replace``.
-* **Statistics** (:class:`NormStats`): VecNormalize's running means/variances/counts as
-  ``.npz`` arrays read with ``allow_pickle=False``, plus its scalar settings (clip_obs,
-  epsilon, norm_obs, norm_reward, gamma, clip_reward) as a JSON string inside the same file.
-* **Pairs** (:func:`write_model_pair` / :func:`read_model_pair`): statistics, then the model
-  zip, then a record ``<model>.zip.hmac`` with the SHA-256 of both files and an HMAC-SHA256 of
-  that over a machine-local secret key (:func:`trust_key_file`). The record is written last,
-  so it marks the pair complete: a pair whose record is missing or does not match both files
-  is half-written, damaged or not ours.
+* **Pairs** (:func:`write_model_pair` / :func:`read_model_pair`): statistics
+  (:class:`~tulip_gym.rl.stats.NormStats`, no pickle), then the model zip, then a record
+  ``<model>.zip.hmac`` with the SHA-256 of both files and an HMAC-SHA256 of that over a
+  machine-local secret key (:func:`trust_key_file`). The record is written last, so it marks
+  the pair complete: a pair whose record is missing or does not match both files is
+  half-written, damaged or not ours.
 * **Trust**: a model zip whose record verifies with this machine's key was written by this
   project here and is loaded; any other pickle-based file (an unsigned zip, a legacy ``.pkl``)
   needs ``trust=True`` (``--trust``), and says why in one printed line.
-* **Lock** (:class:`RunLock`): ``train.lock`` in the run folder names the writing PID; a live
-  holder refuses a second writer, a dead one's lock is taken over with a message.
 """
 
 from __future__ import annotations
@@ -31,43 +25,26 @@ import io
 import json
 import os
 import secrets
-import socket
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
-import numpy as np
+from tulip_gym.rl.errors import ArtifactError, DamagedArtifactError, UntrustedArtifactError
+from tulip_gym.rl.stats import NormStats
 
 __all__ = [
-    "ArtifactError", "UntrustedArtifactError", "DamagedArtifactError", "atomic_write",
-    "NormStats", "trust_key_file", "ensure_trust_key", "record_path", "write_model_pair", "read_model_pair",
-    "ModelPair", "RunLock", "TRUST_KEY_ENV", "STATS_FORMAT", "RECORD_SUFFIX",
+    "atomic_write", "trust_key_file", "ensure_trust_key", "record_path", "write_model_pair", "read_model_pair",
+    "ModelPair", "TRUST_KEY_ENV", "RECORD_SUFFIX", "UNTRUSTED_ADVICE",
 ]
 
 #: Environment variable naming the trust key file (tests point it into a temp folder).
 TRUST_KEY_ENV = "TULIP_GYM_TRUST_KEY_FILE"
-STATS_FORMAT = 1
 RECORD_FORMAT = 1
 RECORD_SUFFIX = ".hmac"
 _KEY_BYTES = 32
-_STATS_ARRAYS = ("obs_mean", "obs_var", "obs_count", "ret_mean", "ret_var", "ret_count")
-_STATS_SETTINGS = {"norm_obs": bool, "norm_reward": bool, "clip_obs": float, "clip_reward": float,
-                   "gamma": float, "epsilon": float}
 UNTRUSTED_ADVICE = ("an SB3 .zip (and a .pkl) contains pickled Python objects that can run code "
                     "when loaded; use the exported ONNX policy (policy.onnx + policy.json), or pass "
                     "--trust (trust=True) if you trust where the file comes from")
-
-
-class ArtifactError(ValueError):
-    """A run artifact that cannot be used; the message names the file and why."""
-
-
-class UntrustedArtifactError(ArtifactError):
-    """A pickle-based file not written by this project on this machine, loaded without trust."""
-
-
-class DamagedArtifactError(ArtifactError):
-    """A file that does not match what was written (truncated, half-written or modified)."""
 
 
 # ---------------------------------------------------------------------------------- atomic files
@@ -111,108 +88,6 @@ def _write_bytes(path: Path, data: bytes) -> None:
     with atomic_write(path) as f:
         f.write(data)
 
-
-# ---------------------------------------------------------------------------------- statistics
-@dataclasses.dataclass
-class NormStats:
-    """VecNormalize's statistics and settings, without the pickle (see module doc).
-
-    ``obs_rms`` / ``ret_rms`` are SB3 ``RunningMeanStd`` objects (mean, var, count), so the
-    attributes read by evaluation and export are those of a VecNormalize.
-    """
-
-    norm_obs: bool
-    norm_reward: bool
-    clip_obs: float
-    clip_reward: float
-    gamma: float
-    epsilon: float
-    obs_rms: Any
-    ret_rms: Any
-
-    @classmethod
-    def from_vec_normalize(cls, vn: Any) -> NormStats:
-        """The statistics of a VecNormalize (copied: later training does not change them)."""
-        if getattr(vn, "norm_obs_keys", None) is not None or isinstance(vn.obs_rms, dict):
-            raise ArtifactError("dict observation spaces are not supported by the statistics format")
-        return cls(bool(vn.norm_obs), bool(vn.norm_reward), float(vn.clip_obs), float(vn.clip_reward),
-                   float(vn.gamma), float(vn.epsilon), vn.obs_rms.copy(), vn.ret_rms.copy())
-
-    def to_vec_normalize(self, venv: Any, training: bool = True) -> Any:
-        """A VecNormalize around ``venv`` with these statistics (what ``VecNormalize.load`` gave)."""
-        from stable_baselines3.common.vec_env import VecNormalize
-
-        vn = VecNormalize(venv, training=training, norm_obs=self.norm_obs, norm_reward=self.norm_reward,
-                          clip_obs=self.clip_obs, clip_reward=self.clip_reward, gamma=self.gamma,
-                          epsilon=self.epsilon)
-        if vn.obs_rms.mean.shape != self.obs_rms.mean.shape:
-            raise ArtifactError(f"statistics are for observations of shape {self.obs_rms.mean.shape}, "
-                                f"the env has {vn.obs_rms.mean.shape}")
-        vn.obs_rms = self.obs_rms.copy()
-        vn.ret_rms = self.ret_rms.copy()
-        return vn
-
-    def normalize_obs(self, obs: np.ndarray) -> np.ndarray:
-        """``VecNormalize.normalize_obs``: clip((obs - mean) / sqrt(var + eps)) as float32."""
-        if not self.norm_obs:
-            return np.array(obs, copy=True)
-        x = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
-        return np.clip(x, -self.clip_obs, self.clip_obs).astype(np.float32)
-
-    def to_bytes(self) -> bytes:
-        """The ``.npz`` file contents (arrays + a JSON string of the settings)."""
-        settings = {"format": STATS_FORMAT, **{k: getattr(self, k) for k in _STATS_SETTINGS}}
-        buf = io.BytesIO()
-        np.savez(buf, settings=np.array(json.dumps(settings)),
-                 obs_mean=np.asarray(self.obs_rms.mean, np.float64),
-                 obs_var=np.asarray(self.obs_rms.var, np.float64),
-                 obs_count=np.float64(self.obs_rms.count),
-                 ret_mean=np.asarray(self.ret_rms.mean, np.float64),
-                 ret_var=np.asarray(self.ret_rms.var, np.float64),
-                 ret_count=np.float64(self.ret_rms.count))
-        return buf.getvalue()
-
-    @classmethod
-    def from_bytes(cls, data: bytes, name: str | Path) -> NormStats:
-        """Parse ``.npz`` contents (no pickle); errors name ``name`` and the bad key."""
-        from stable_baselines3.common.running_mean_std import RunningMeanStd
-
-        try:
-            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-                arrays = {k: np.array(npz[k]) for k in npz.files}
-        except Exception as exc:  # zipfile/format errors: the file is not a readable npz
-            raise DamagedArtifactError(f"statistics file {name} is not a readable .npz ({exc})") from None
-        missing = sorted({"settings", *_STATS_ARRAYS} - set(arrays))
-        if missing:
-            raise DamagedArtifactError(f"statistics file {name} lacks key(s) {missing}")
-        try:
-            settings = json.loads(str(arrays["settings"]))
-        except json.JSONDecodeError as exc:
-            raise DamagedArtifactError(f"statistics file {name}: key 'settings' is not JSON ({exc})") from None
-        if not isinstance(settings, dict) or settings.get("format") != STATS_FORMAT:
-            raise ArtifactError(f"statistics file {name}: settings format is not {STATS_FORMAT}")
-        values: dict[str, Any] = {}
-        for key, kind in _STATS_SETTINGS.items():
-            value = settings.get(key)
-            if kind is bool and not isinstance(value, bool):
-                raise ArtifactError(f"statistics file {name}: setting {key!r} must be true/false, got {value!r}")
-            if kind is float and (isinstance(value, bool) or not isinstance(value, (int, float))):
-                raise ArtifactError(f"statistics file {name}: setting {key!r} must be a number, got {value!r}")
-            values[key] = kind(value)
-        rms = {}
-        for part in ("obs", "ret"):
-            mean, var, count = (arrays[f"{part}_{k}"] for k in ("mean", "var", "count"))
-            for key, arr in ((f"{part}_mean", mean), (f"{part}_var", var), (f"{part}_count", count)):
-                if arr.dtype.kind != "f" or not np.all(np.isfinite(arr)):
-                    raise ArtifactError(f"statistics file {name}: key {key!r} must hold finite floats")
-            if mean.shape != var.shape or count.shape != () or not count > 0 or np.any(var < 0):
-                raise ArtifactError(f"statistics file {name}: {part}_mean/{part}_var/{part}_count have "
-                                    f"shapes {mean.shape}/{var.shape}/{count.shape} (need equal, equal, "
-                                    f"scalar), count > 0 and var >= 0")
-            r = RunningMeanStd(shape=mean.shape)
-            r.mean, r.var, r.count = mean.astype(np.float64), var.astype(np.float64), float(count)
-            rms[part] = r
-        return cls(obs_rms=rms["obs"], ret_rms=rms["ret"], **values)
 
 
 # ---------------------------------------------------------------------------------- trust key
@@ -399,75 +274,3 @@ def _read_stats(path: Path, files: dict[str, str] | None, trust: bool, record: P
     _check_sha(path, data, files, record)
     return NormStats.from_bytes(data, path)
 
-
-# ---------------------------------------------------------------------------------- lock
-class RunLock:
-    """``<run>/train.lock``: at most one live process writes a run folder (see module doc)."""
-
-    NAME = "train.lock"
-
-    def __init__(self, root: str | Path) -> None:
-        self.path = Path(root) / self.NAME
-        self._held = False
-
-    def acquire(self) -> None:
-        """Take the lock, or raise :class:`ArtifactError` naming the live holder's PID."""
-        me = {"pid": os.getpid(), "host": socket.gethostname()}
-        for _ in range(3):
-            try:
-                fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-            except FileExistsError:
-                holder = self._holder()
-                if holder is None:
-                    continue  # released between our two looks
-                if not self._stale(holder):
-                    raise ArtifactError(
-                        f"run folder {self.path.parent} is in use by PID {holder.get('pid')} on "
-                        f"{holder.get('host')} (lock file {self.path}); wait for it to finish, or remove "
-                        f"the lock file if that process is not training this run")
-                print(f"taking over the stale lock {self.path} of PID {holder.get('pid')} (no longer running)")
-                self.path.unlink(missing_ok=True)
-                continue
-            with os.fdopen(fd, "w") as f:
-                json.dump(me, f)
-            self._held = True
-            return
-        raise ArtifactError(f"could not take the lock {self.path}: other processes keep taking it")
-
-    def _holder(self) -> dict[str, Any] | None:
-        try:
-            data = json.loads(self.path.read_text())
-        except FileNotFoundError:
-            return None
-        except ValueError:  # a lock written half by a killed process: no PID to protect
-            return {"pid": None, "host": socket.gethostname()}
-        return data if isinstance(data, dict) else {"pid": None, "host": socket.gethostname()}
-
-    @staticmethod
-    def _stale(holder: dict[str, Any]) -> bool:
-        """True when the holder is gone: its PID is not running here (another host: never)."""
-        if holder.get("host") != socket.gethostname():
-            return False
-        pid = holder.get("pid")
-        if not isinstance(pid, int) or pid <= 0:
-            return True
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return True
-        except PermissionError:  # alive, another user's
-            return False
-        return False
-
-    def release(self) -> None:
-        """Remove the lock if this object holds it."""
-        if self._held:
-            self.path.unlink(missing_ok=True)
-            self._held = False
-
-    def __enter__(self) -> RunLock:
-        self.acquire()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.release()

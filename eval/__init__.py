@@ -1,1 +1,0 @@
-"""Evaluation and export scripts (``python eval/evaluate.py``, ``python eval/export.py``)."""

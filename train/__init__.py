@@ -1,1 +1,0 @@
-"""Training scripts for the Tulip environments (``python train/ppo.py --env TulipWalk``)."""

@@ -1,0 +1,154 @@
+"""Training callbacks: signed checkpoints, the best model, evaluation history, and the initial
+std of named action entries.
+
+:class:`ActionLogStd` is also the config file's hook for RL Baselines3 Zoo: an entry's
+``callback: [{tulip_gym.rl.callbacks.ActionLogStd: {routine_pace: -0.5}}]`` makes the Zoo set
+those entries' initial log std when training starts; ``train/ppo.py`` reads the same entry as
+``action_log_std`` and sets it right after building the model (:func:`set_action_log_std`).
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+
+from tulip_gym.rl.artifacts import write_model_pair
+from tulip_gym.rl.config import log_std_map_rule
+from tulip_gym.rl.errors import ConfigError
+from tulip_gym.rl.factory import evaluation_env
+from tulip_gym.rl.runs import STATS_FILE, RunArtifacts
+
+__all__ = ["ActionLogStd", "check_action_log_std", "set_action_log_std", "training_callbacks", "save_checkpoint",
+           "EVAL_SEED_OFFSET"]
+
+#: The evaluation env's seed is the run's seed plus this (its episodes differ from training's).
+EVAL_SEED_OFFSET = 10_000
+
+
+# ---------------------------------------------------------------------------------- action log std
+def check_action_log_std(per_action: Any, action_names: list[str], from_scratch: bool = False) -> dict[str, float]:
+    """The ``action_log_std`` entries to set, checked against the env's action names. From
+    scratch, entries the env lacks (residual-only ones) are dropped with a message; otherwise an
+    unknown name is an error, as is a value that is not a finite number."""
+    if log_std_map_rule(per_action):
+        raise ConfigError(f"action_log_std must map action names to finite numbers, got {per_action!r}")
+    missing = sorted(set(per_action) - set(action_names))
+    if missing and not from_scratch:
+        raise ConfigError(f"action_log_std names unknown action entries {missing}; "
+                          f"the env's are {action_names}")
+    if missing:
+        print(f"--from-scratch: dropped action_log_std for absent action entries {missing}")
+    return {k: float(v) for k, v in per_action.items() if k in action_names}
+
+
+def set_action_log_std(policy: Any, per_action: Any, action_names: list[str], from_scratch: bool = False) -> None:
+    """Set the initial log std of named action entries of a Gaussian ``policy`` (e.g. a task
+    entry that needs more exploration than the joint residuals), checked as
+    :func:`check_action_log_std` does."""
+    import torch
+
+    with torch.no_grad():
+        for name, value in check_action_log_std(per_action, action_names, from_scratch).items():
+            policy.log_std[action_names.index(name)] = value
+
+
+class ActionLogStd(BaseCallback):
+    """``ActionLogStd(routine_pace=-0.5)``: when training starts, set those action entries'
+    log std (names from the env's ``action_names``), overriding ``log_std_init`` for them.
+
+    Only a model that has not been updated yet is changed, so continuing a trained agent
+    (the Zoo's ``-i``) keeps its learned std.
+    """
+
+    def __init__(self, **per_action: float) -> None:
+        super().__init__()
+        if log_std_map_rule(per_action):
+            raise ConfigError(f"ActionLogStd takes action names = finite numbers, got {per_action!r}")
+        self.per_action = dict(per_action)
+
+    def _on_training_start(self) -> None:
+        if self.model._n_updates:  # SB3's update counter, saved with the model
+            return
+        (names,) = self.training_env.get_attr("action_names", indices=[0])
+        set_action_log_std(self.model.policy, self.per_action, list(names))
+
+    def _on_step(self) -> bool:
+        return True
+
+
+# ---------------------------------------------------------------------------------- run folders
+def save_checkpoint(model: Any, run: RunArtifacts) -> Path:
+    """Save model + statistics as the pair ``checkpoints/rl_model_<steps>_steps``; return the zip."""
+    return write_model_pair(model, *run.checkpoint_pair(int(model.num_timesteps)))
+
+
+class _Checkpoint(BaseCallback):
+    """Every ``every`` calls (``save_freq`` timesteps over ``n_envs``), as SB3's
+    CheckpointCallback counts, save a checkpoint pair atomically."""
+
+    def __init__(self, run: RunArtifacts, every: int) -> None:
+        super().__init__()
+        self.run, self.every = run, every
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.every == 0:
+            save_checkpoint(self.model, self.run)
+        return True
+
+
+class _SaveBest(BaseCallback):
+    """Save the new best model with the training statistics as a signed pair (SB3's own
+    saver writes in place)."""
+
+    def __init__(self, run: RunArtifacts) -> None:
+        super().__init__()
+        self.run = run
+
+    def _on_step(self) -> bool:
+        write_model_pair(self.model, self.run.best_model, self.run.best / STATS_FILE)
+        return True
+
+
+def training_callbacks(run: RunArtifacts, cfg: dict[str, Any], env_id: str, n_envs: int, seed: int,
+                       done_steps: int = 0) -> list[BaseCallback]:
+    """Atomic checkpoints every ``save_freq`` steps and an evaluation every ``eval_freq``
+    steps keeping the best model, both as signed pairs; on resume (``done_steps``) the
+    earlier evaluations are kept."""
+    out: list[BaseCallback] = []
+    save_freq = int(cfg.get("save_freq", 0) or 0)
+    if save_freq > 0:
+        out.append(_Checkpoint(run, max(save_freq // n_envs, 1)))
+    eval_freq = int(cfg.get("eval_freq", 0) or 0)
+    if eval_freq > 0:
+        cb = EvalCallback(evaluation_env(env_id, cfg, seed + EVAL_SEED_OFFSET), callback_on_new_best=_SaveBest(run),
+                          n_eval_episodes=int(cfg.get("n_eval_episodes", 5)),
+                          eval_freq=max(eval_freq // n_envs, 1), log_path=str(run.eval),
+                          best_model_save_path=None, deterministic=True, verbose=0)
+        _restore_eval_history(cb, run, done_steps)
+        out.append(cb)
+    return out
+
+
+def _restore_eval_history(cb: EvalCallback, run: RunArtifacts, done_steps: int) -> None:
+    """On resume, keep earlier evaluations (and the best score) instead of overwriting them;
+    those made after the checkpoint (``done_steps``) are dropped, as that stretch is redone.
+    An unreadable history (SB3 writes it in place: a kill can cut it) is named and restarted."""
+    path = run.eval / "evaluations.npz"
+    if not path.is_file():
+        return
+    try:
+        with np.load(path, allow_pickle=False) as old:
+            keep = np.asarray(old["timesteps"]) <= done_steps
+            timesteps, results, lengths = old["timesteps"][keep], old["results"][keep], old["ep_lengths"][keep]
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        print(f"cannot read the evaluation history {path} ({exc}); it starts afresh")
+        return
+    cb.evaluations_timesteps = list(timesteps)
+    cb.evaluations_results = [list(r) for r in results]
+    cb.evaluations_length = [list(r) for r in lengths]
+    if cb.evaluations_results:
+        cb.best_mean_reward = float(max(np.mean(r) for r in cb.evaluations_results))

@@ -1,0 +1,115 @@
+"""Vector envs, their normalization and the PPO model, built from a resolved config entry.
+
+One factory for training (:mod:`tulip_gym.rl.trainer`) and the PPO throughput benchmark
+(``bench/ppo_throughput.py``), so that both run the same envs and PPO settings.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import gymnasium as gym
+
+from tulip_gym.rl.config import PPO_KEYS, normalize_config, schedule
+from tulip_gym.rl.errors import ConfigError
+from tulip_gym.rl.kwargs_syntax import parse_kwargs_string
+from tulip_gym.rl.stats import NormStats
+
+__all__ = ["DEFAULT_VEC_ENV", "VEC_ENVS", "make_vec_env", "check_env_kwargs", "training_env", "evaluation_env",
+           "ppo_kwargs", "new_model"]
+
+#: Which VecEnv runs the environments by default: measured with bench/ppo_throughput.py on
+#: 2 cores (see docs/training.md); "dummy" (same process) beat "subproc".
+DEFAULT_VEC_ENV = "dummy"
+VEC_ENVS = ("dummy", "subproc")
+
+
+def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any], vec_env: str = DEFAULT_VEC_ENV):
+    """``n_envs`` Monitor-wrapped copies of ``env_id`` in a Dummy- or SubprocVecEnv."""
+    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    classes = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}
+    if vec_env not in classes:
+        raise ConfigError(f"unknown vec env {vec_env!r}; choose from {sorted(classes)}")
+    if n_envs < 1:
+        raise ConfigError(f"n_envs must be >= 1, got {n_envs}")
+    kwargs = {"start_method": "forkserver"} if vec_env == "subproc" else None
+    return sb3_make_vec_env(functools.partial(_make_registered, env_id), n_envs=n_envs, seed=seed,
+                            env_kwargs=env_kwargs, vec_env_cls=classes[vec_env], vec_env_kwargs=kwargs)
+
+
+def _make_registered(env_id: str, **kwargs: Any) -> gym.Env:
+    """``gymnasium.make`` after registering the Tulip envs (subprocess workers start bare)."""
+    import tulip_gym  # noqa: F401
+
+    return gym.make(env_id, **kwargs)
+
+
+def check_env_kwargs(env_id: str, env_kwargs: dict[str, Any]) -> list[str]:
+    """Build the env once so that a bad env_kwargs key or value (the envs raise TypeError for an
+    unknown key, ValueError for a bad value) fails before any folder is written; returns the
+    env's action names (for ``action_log_std``)."""
+    try:
+        env = gym.make(env_id, **env_kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"env_kwargs {env_kwargs} rejected by {env_id}: {exc}") from None
+    try:
+        return list(env.unwrapped.action_names)
+    finally:
+        env.close()
+
+
+def training_env(env_id: str, cfg: dict[str, Any], seed: int, vec_env: str = DEFAULT_VEC_ENV,
+                 stats: NormStats | None = None):
+    """The training VecEnv of ``cfg``: normalized with ``stats`` (a resume), with fresh statistics
+    (VecNormalize with PPO's gamma, as the Zoo does) when ``cfg`` normalizes, else plain."""
+    venv = make_vec_env(env_id, int(cfg.get("n_envs", 1)), seed, cfg.get("env_kwargs") or {}, vec_env)
+    norm = normalize_config(cfg)
+    if stats is not None:
+        try:
+            return stats.to_vec_normalize(venv, training=True)
+        except BaseException:
+            venv.close()
+            raise
+    if norm is not None:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        return VecNormalize(venv, **{"gamma": float(cfg.get("gamma", 0.99)), **norm})
+    return venv
+
+
+def evaluation_env(env_id: str, cfg: dict[str, Any], seed: int):
+    """One env for periodic evaluation: VecNormalize without training or reward normalization
+    when ``cfg`` normalizes (SB3's EvalCallback copies the training statistics into it)."""
+    venv = make_vec_env(env_id, 1, seed, dict(cfg.get("env_kwargs") or {}), "dummy")
+    norm = normalize_config(cfg)
+    if norm is None:
+        return venv
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    return VecNormalize(venv, training=False, norm_reward=False, **{k: v for k, v in norm.items() if k != "norm_reward"})
+
+
+def ppo_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The PPO constructor's settings in ``cfg`` (``lin_<x>`` strings as schedules)."""
+    kwargs = {k: cfg[k] for k in PPO_KEYS if k in cfg}
+    for key in ("learning_rate", "clip_range"):
+        if key in kwargs:
+            kwargs[key] = schedule(kwargs[key], key)
+    return kwargs
+
+
+def new_model(cfg: dict[str, Any], venv: Any, seed: int, device: str = "cpu", tensorboard_log: str | None = None,
+              verbose: int = 0):
+    """PPO with the config's settings; a setting PPO or the policy rejects is a ConfigError."""
+    from stable_baselines3 import PPO
+
+    kwargs = ppo_kwargs(cfg)
+    try:
+        return PPO(cfg.get("policy", "MlpPolicy"), venv, seed=seed, device=device, tensorboard_log=tensorboard_log,
+                   verbose=verbose, policy_kwargs=parse_kwargs_string(cfg.get("policy_kwargs")), **kwargs)
+    except (TypeError, ValueError, AssertionError, RuntimeError) as exc:
+        raise ConfigError(f"PPO rejected the configuration (policy_kwargs "
+                          f"{cfg.get('policy_kwargs')!r}, PPO settings {kwargs}): {exc}") from None

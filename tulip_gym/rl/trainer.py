@@ -1,0 +1,316 @@
+"""Train (or resume) one PPO run into a run folder (:mod:`tulip_gym.rl.runs`).
+
+Every key and value is checked (known key, type, range, the env accepts its kwargs,
+``action_log_std`` names its actions, PPO accepts the settings) before the run folder is
+created, so a bad argument stops with its name and leaves nothing behind. Models are saved
+with their statistics as signed pairs (checkpoints, best, final; :mod:`tulip_gym.rl.artifacts`).
+
+Ctrl-C or SIGTERM saves a checkpoint before exiting (:data:`INTERRUPTED_EXIT_CODE`); a resume
+continues from the newest of the checkpoints and the final model (normalization statistics
+and step count included), falling back to the previous one when the newest cannot be loaded;
+``--total-timesteps`` may extend a finished run. SB3 zips not signed here need ``--trust``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import io
+import json
+import shlex
+import signal
+import sys
+import time
+import zipfile
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+import tulip_gym
+from tulip_gym.envs import RESIDUAL_ONLY_KWARGS
+from tulip_gym.rl.artifacts import ensure_trust_key, read_model_pair, write_model_pair
+from tulip_gym.rl.callbacks import check_action_log_std, save_checkpoint, set_action_log_std, training_callbacks
+from tulip_gym.rl.config import (
+    apply_overrides,
+    check_rollout,
+    load_config,
+    normalize_config,
+    resolve_env_id,
+    validate_entry,
+)
+from tulip_gym.rl.errors import ArtifactError, ConfigError
+from tulip_gym.rl.factory import check_env_kwargs, new_model, training_env
+from tulip_gym.rl.kwargs_syntax import format_kwargs_string, parse_kwargs_string
+from tulip_gym.rl.runs import RunArtifacts, RunLock, stats_or_legacy
+
+__all__ = ["Start", "prepare", "run", "resolve_config", "INTERRUPTED_EXIT_CODE", "COMMAND", "extra_callbacks"]
+
+INTERRUPTED_EXIT_CODE = 130
+#: How a run's command lines are recorded (and the resume hint spelled).
+COMMAND = ("python", "train/ppo.py")
+#: The arguments a resume cannot change (it continues the run as it was configured).
+_RESUME_FIXED = ("env", "from_scratch", "run_dir", "param", "seed")
+#: What loading a resume candidate can raise when the file is damaged or not ours.
+_LOAD_ERRORS = (ArtifactError, zipfile.BadZipFile, OSError, ValueError, KeyError, EOFError, RuntimeError)
+
+#: Hook for tests: extra callbacks appended to the training callbacks.
+extra_callbacks: Callable[[], list] = lambda: []  # noqa: E731
+
+
+@dataclasses.dataclass
+class Start:
+    """A run ready to learn: its model, folder (locked) and what to record once it starts."""
+
+    run: RunArtifacts
+    lock: RunLock
+    env_id: str
+    cfg: dict[str, Any]
+    model: Any
+    steps: int  # timesteps still to learn (<= 0: nothing to do)
+    reset: bool  # reset the step counter (a new run) or continue it (a resume)
+    record: Callable[[], None]  # writes config / args / command line when learning starts
+
+
+def prepare(args: argparse.Namespace, argv: list[str], defaults: dict[str, Any]) -> Start:
+    """Check the arguments, then build (or load) the model and lock its run folder.
+
+    ``args`` are :func:`tulip_gym.rl.cli.train_parser`'s, ``argv`` the command line to record and
+    ``defaults`` the parser's defaults (what a resume may leave unset). Raises
+    :class:`ConfigError` / :class:`ArtifactError` before anything is written.
+    """
+    _check_args(args)
+    import torch
+
+    torch.set_num_threads(args.torch_threads)
+    ensure_trust_key()  # every model this run saves is signed with it
+    return _prepare_resume(args, argv, defaults) if args.resume else _prepare_new(args, argv)
+
+
+def run(start: Start, args: argparse.Namespace) -> int:
+    """Learn what is left; returns 0, or :data:`INTERRUPTED_EXIT_CODE` when interrupted
+    (checkpoint saved). The lock is released in any case."""
+    try:
+        if start.steps <= 0:
+            _close_quietly(start.model.get_env())
+            print("nothing left to train")
+            return 0
+        start.record()
+        return _learn(start, args)
+    finally:
+        start.lock.release()
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    """The command-line values that the config checks do not see."""
+    import torch
+
+    for name, value, low in (("--torch-threads", args.torch_threads, 1), ("--n-envs", args.n_envs, 1),
+                             ("--total-timesteps", args.total_timesteps, 1), ("--seed", args.seed, 0),
+                             ("--verbose", args.verbose, 0)):
+        if value is not None and value < low:
+            raise ConfigError(f"{name} must be >= {low}, got {value}")
+    try:
+        torch.device(args.device)
+    except RuntimeError as exc:
+        raise ConfigError(f"--device {args.device!r} is not a torch device ({exc})") from None
+    if args.trust and not args.resume:
+        raise ConfigError("--trust only applies to --resume (a new run loads no files)")
+
+
+def resolve_config(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
+    """(env id, resolved entry) of a new run: the config's entry, ``-p`` overrides, the
+    command-line totals, and ``--from-scratch`` (absolute mode, residual-only kwargs dropped)."""
+    env_id = resolve_env_id(args.env)
+    cfg = apply_overrides(load_config(args.config, env_id), args.param)
+    if args.total_timesteps is not None:
+        cfg["n_timesteps"] = args.total_timesteps
+    if args.n_envs is not None:
+        cfg["n_envs"] = args.n_envs
+    env_kwargs = dict(cfg.get("env_kwargs") or {})
+    if args.from_scratch:
+        env_kwargs["residual"] = False
+        dropped = sorted(k for k in env_kwargs if k in RESIDUAL_ONLY_KWARGS)
+        for k in dropped:
+            del env_kwargs[k]
+        if dropped:
+            print(f"--from-scratch: dropped residual-only env_kwargs {dropped}")
+    cfg["env_kwargs"] = env_kwargs
+    cfg["policy_kwargs"] = format_kwargs_string(parse_kwargs_string(cfg.get("policy_kwargs")))
+    cfg["n_timesteps"] = int(float(cfg.get("n_timesteps", 0)))
+    if cfg["n_timesteps"] <= 0:
+        raise ConfigError(f"n_timesteps must be positive, got {cfg['n_timesteps']}")
+    check_rollout(cfg)
+    return env_id, cfg
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    return {"tulip_gym": tulip_gym.__version__, "stable_baselines3": stable_baselines3.__version__,
+            "torch": torch.__version__, "gymnasium": gymnasium.__version__, "python": sys.version.split()[0]}
+
+
+def _command_line(argv: list[str]) -> str:
+    return shlex.join([*COMMAND, *argv])
+
+
+def _prepare_new(args: argparse.Namespace, argv: list[str]) -> Start:
+    """Validate everything and build the model, then create and lock the run folder."""
+    if not args.env:
+        raise ConfigError("--env is required (or --resume RUN_DIR)")
+    env_id, cfg = resolve_config(args)
+    action_names = check_env_kwargs(env_id, cfg["env_kwargs"])
+    log_std = check_action_log_std(cfg.get("action_log_std") or {}, action_names, bool(args.from_scratch))
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    root = Path(args.run_dir) if args.run_dir else Path(args.runs_root) / f"{env_id}__{args.seed}__{stamp}"
+    if root.exists() and (not root.is_dir() or any(root.iterdir())):
+        raise ConfigError(f"run folder {root} exists and is not empty; use --resume {root}")
+    run_folder = RunArtifacts(root)
+    venv = training_env(env_id, cfg, args.seed, args.vec_env)
+    try:
+        model = new_model(cfg, venv, args.seed, args.device, str(run_folder.tb), args.verbose)
+        set_action_log_std(model.policy, log_std, action_names)
+        root.mkdir(parents=True, exist_ok=True)
+        lock = RunLock(root)
+        lock.acquire()
+    except BaseException:
+        venv.close()
+        raise
+
+    def record() -> None:
+        run_folder.config.write_text(yaml.safe_dump({env_id: cfg}, sort_keys=False))
+        run_folder.args.write_text(json.dumps({**vars(args), "env_id": env_id, "versions": _versions()}, indent=2))
+        run_folder.command.write_text(_command_line(argv) + "\n")
+        print(f"run folder: {root}")
+
+    return Start(run_folder, lock, env_id, cfg, model, cfg["n_timesteps"], True, record)
+
+
+def _learn(start: Start, args: argparse.Namespace) -> int:
+    """Learn ``start.steps`` more timesteps; save a checkpoint on Ctrl-C/SIGTERM, the final
+    model at the end."""
+    model, run_folder = start.model, start.run
+    callbacks = (training_callbacks(run_folder, start.cfg, start.env_id, model.n_envs, args.seed,
+                                    int(model.num_timesteps)) + list(extra_callbacks()))
+    try:
+        with _sigterm_as_keyboard_interrupt():
+            model.learn(start.steps, callback=callbacks, progress_bar=not args.no_progress,
+                        reset_num_timesteps=start.reset, tb_log_name="PPO")
+    except KeyboardInterrupt:
+        path = save_checkpoint(model, run_folder)
+        print(f"\ninterrupted at {model.num_timesteps} steps: saved {path}; "
+              f"continue with: {shlex.join([*COMMAND, '--resume', str(run_folder.root)])}")
+        return INTERRUPTED_EXIT_CODE
+    finally:
+        _close_quietly(model.get_env())
+    write_model_pair(model, run_folder.model, run_folder.vecnormalize)
+    print(f"done: {model.num_timesteps} steps; final model {run_folder.model}")
+    return 0
+
+
+@contextlib.contextmanager
+def _sigterm_as_keyboard_interrupt() -> Iterator[None]:
+    """Turn SIGTERM into KeyboardInterrupt while training, so both save a checkpoint."""
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _close_quietly(venv: Any) -> None:
+    """Close the envs; subprocess workers may already be gone after Ctrl-C (SIGINT hits them too)."""
+    try:
+        venv.close()
+    except (EOFError, BrokenPipeError, ConnectionResetError) as exc:
+        print(f"(vec env workers already stopped: {type(exc).__name__})")
+
+
+def _prepare_resume(args: argparse.Namespace, argv: list[str], defaults: dict[str, Any]) -> Start:
+    """Lock the run and load the newest loadable of its checkpoints and final model."""
+    run_folder = RunArtifacts(Path(args.resume))
+    if not run_folder.root.is_dir():
+        raise ConfigError(f"--resume {run_folder.root}: no such run folder")
+    env_id, cfg = run_folder.read_config()
+    try:
+        saved = json.loads(run_folder.args.read_text())
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"cannot read {run_folder.args} ({exc})") from None
+    changed = [k for k in _RESUME_FIXED if getattr(args, k) != defaults[k] and getattr(args, k) != saved.get(k)]
+    if changed:
+        raise ConfigError(f"--resume continues a run as it was configured; cannot change {changed}")
+    if args.total_timesteps is not None:
+        cfg["n_timesteps"] = args.total_timesteps
+    if args.n_envs is not None:
+        cfg["n_envs"] = args.n_envs
+    validate_entry(f"{env_id} (in {run_folder.config})", cfg)
+    check_rollout(cfg)
+    lock = RunLock(run_folder.root)
+    lock.acquire()
+    try:
+        seed = int(saved.get("seed", 0))
+        model, steps, path = _load_newest(run_folder, env_id, cfg, seed, args)
+    except BaseException:
+        lock.release()
+        raise
+    remaining = int(cfg["n_timesteps"]) - steps
+    print(f"resuming {run_folder.root} from {path.relative_to(run_folder.root)} ({steps} steps, "
+          f"{max(remaining, 0)} to go)")
+    args.seed = seed
+
+    def record() -> None:
+        if args.total_timesteps is not None:
+            run_folder.config.write_text(yaml.safe_dump({env_id: cfg}, sort_keys=False))
+        with run_folder.command.open("a") as f:
+            f.write(_command_line(argv) + "\n")
+
+    return Start(run_folder, lock, env_id, cfg, model, remaining, False, record)
+
+
+def _load_newest(run_folder: RunArtifacts, env_id: str, cfg: dict[str, Any], seed: int,
+                 args: argparse.Namespace) -> tuple[Any, int, Path]:
+    """(model with its training env, steps, path) of the newest candidate that loads; each one
+    that does not is named with the reason, and the previous one is tried."""
+    from stable_baselines3 import PPO
+
+    normalized = normalize_config(cfg) is not None
+    problems: list[str] = []
+    for steps, model_path, stats_path in run_folder.resume_candidates():
+        try:
+            pair = read_model_pair(model_path, stats_or_legacy(stats_path) if normalized else None, args.trust)
+            if steps is None:
+                raise ArtifactError("its step count (num_timesteps in the zip's data) is unreadable")
+            venv = training_env(env_id, cfg, seed + steps, args.vec_env, pair.stats)
+            try:
+                model = PPO.load(io.BytesIO(pair.model_bytes), env=venv, device=args.device,
+                                 tensorboard_log=str(run_folder.tb))
+            except BaseException:
+                venv.close()
+                raise
+        except _LOAD_ERRORS as exc:
+            reason = str(exc) if isinstance(exc, ArtifactError) else f"{type(exc).__name__}: {exc}"
+            problems.append(f"{model_path}: {reason}")
+            print(f"cannot resume from {model_path}: {reason}; trying the previous checkpoint")
+            continue
+        if int(model.num_timesteps) != steps:
+            print(f"note: {model_path.name} holds {model.num_timesteps} steps")
+        return model, int(model.num_timesteps), model_path
+    if not problems:
+        raise ConfigError(f"run {run_folder.root} has no checkpoint or final model to resume from; remove the "
+                          f"folder to start it anew")
+    hint = " (pass --trust if you trust these files)" if any("--trust" in p for p in problems) else ""
+    raise ConfigError(f"run {run_folder.root}: no checkpoint or final model could be loaded{hint}:\n  "
+                      + "\n  ".join(problems))
