@@ -129,3 +129,24 @@ def test_composition_helpers():
     labelled = draw_label(a[0], ["baseline", "t = 0.0 s"])
     assert labelled.shape == a[0].shape and not np.array_equal(labelled, a[0])
     assert fit_frame(np.zeros((100, 200, 3), np.uint8), zoom=2.0).shape == (50, 100, 3)
+
+
+def test_evaluate_writes_one_video_per_episode_and_the_same_results(tmp_path):
+    """``eval/evaluate.py --video DIR``: one mp4 per controller and episode, with a frame per
+    step (plus the reset frame), and the metrics of a run without videos."""
+    import csv
+
+    from tulip_gym.rl.cli import eval_main
+
+    common = ["--env", "TulipStand", "--episodes", "2", "--seed", "5", "--no-progress",
+              "--env-kwargs", '{"episode_time": 0.2, "push_force": 30.0, "push_interval": [0.05, 0.1]}']
+    assert eval_main(common + ["--out", str(tmp_path / "plain")]) == 0
+    assert eval_main(common + ["--out", str(tmp_path / "video"), "--video", str(tmp_path / "mp4")]) == 0
+    names = sorted(p.name for p in (tmp_path / "mp4").iterdir())
+    assert names == ["baseline_seed5.mp4", "baseline_seed6.mp4"]
+    frames, _ = _read_mp4(tmp_path / "mp4" / "baseline_seed5.mp4")
+    assert len(frames) == 10 + 1  # 0.2 s at 50 Hz, and the frame after reset
+    rows = [list(csv.DictReader((tmp_path / d / "episodes.csv").open())) for d in ("plain", "video")]
+    assert rows[0] == rows[1]
+    with pytest.raises(SystemExit):  # the videos are not replaced silently
+        eval_main(common + ["--out", str(tmp_path / "again"), "--video", str(tmp_path / "mp4")])

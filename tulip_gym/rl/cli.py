@@ -106,6 +106,8 @@ residual. Writes metrics.md, summary.csv, episodes.csv, metrics_box.png, metrics
     p.add_argument("--rerun", metavar="FILE.rrd", help="record the first episode of the learned policy "
                    "(the baseline without --policy) for the rerun viewer")
     p.add_argument("--env-kwargs", default="{}", help='JSON env kwargs for all controllers, e.g. {"push_force": 30}')
+    p.add_argument("--video", metavar="DIR", help="also write every episode as DIR/<controller>_seed<seed>.mp4 "
+                   "(baseline and policies; offscreen rendering: MUJOCO_GL=egl)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -137,18 +139,21 @@ def eval_main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"the environment ids disagree: {sorted(ids)}")
         (env_id,) = ids
         out = Path(args.out) if args.out else ev.default_out(env_id, args.policy, args.scratch_policy)
-        ev.check_free(out, args.rerun, args.force)
+        ev.check_free(out, args.rerun, args.force, args.video)
         base_kwargs = {k: v for k, v in (learned[0].env_kwargs if learned else {}).items() if k != "residual"}
         controllers = [ev.baseline_for(env_id, base_kwargs), *learned]
         # evaluate() builds and checks every env before the first episode, so a rejected or
         # contradicting env kwarg stops here too, before anything is written
-        results = ev.evaluate(controllers, args.episodes, args.seed, env_kwargs, progress=not args.no_progress)
+        results = ev.evaluate(controllers, args.episodes, args.seed, env_kwargs, progress=not args.no_progress,
+                              video_dir=args.video)
     except (ConfigError, ArtifactError, PolicyMismatchError, FileNotFoundError, json.JSONDecodeError) as exc:
         parser.error(str(exc))
     title = f"{env_id}" + (f" {env_kwargs}" if env_kwargs else "")
     paths = ev.write_outputs(results, out, title)
     print(paths["markdown"].read_text())
     print("wrote " + ", ".join(str(p) for p in paths.values()))
+    if args.video:
+        print(f"videos: {args.video}/<controller>_seed<seed>.mp4")
     if args.rerun:
         from tulip_gym.viz.rerun_log import record_episode
 

@@ -73,13 +73,15 @@ def baseline_for(env_id: str, env_kwargs: dict[str, Any]) -> Controller:
     return Controller("baseline", env_id, {**env_kwargs, "residual": True}, None)
 
 
-def controller_env(c: Controller, env_kwargs: dict[str, Any] | None = None) -> gym.Env:
+def controller_env(c: Controller, env_kwargs: dict[str, Any] | None = None,
+                   render_mode: str | None = None) -> gym.Env:
     """The env ``c`` runs in (its kwargs, then ``env_kwargs`` on top), checked against the
     policy: raises :class:`ConfigError` for kwargs the env rejects and
     :class:`PolicyMismatchError` for ones that contradict the policy, naming the key."""
     overrides = dict(env_kwargs or {})
+    extra = {} if render_mode is None else {"render_mode": render_mode}
     try:
-        env = gym.make(c.env_id, **{**c.env_kwargs, **overrides})
+        env = gym.make(c.env_id, **{**c.env_kwargs, **overrides}, **extra)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"env kwargs {overrides} rejected by {c.env_id} ({c.name}): {exc}") from None
     check = getattr(c.policy, "check_env", None)
@@ -94,11 +96,19 @@ def controller_env(c: Controller, env_kwargs: dict[str, Any] | None = None) -> g
 
 
 def evaluate(controllers: list[Controller], episodes: int, seed: int, env_kwargs: dict[str, Any] | None = None,
-             progress: bool = True) -> dict[str, list[EpisodeResult]]:
+             progress: bool = True, video_dir: str | Path | None = None) -> dict[str, list[EpisodeResult]]:
     """Run every controller for ``episodes`` episodes on seeds ``seed, seed + 1, ...``.
 
-    All envs are built and checked (:func:`controller_env`) before the first episode.
+    All envs are built and checked (:func:`controller_env`) before the first episode. With
+    ``video_dir``, every episode is also written there as ``<controller>_seed<seed>.mp4``
+    (rendering offscreen: ``MUJOCO_GL=egl``); rendering does not change the simulation, so
+    the results are the same as without.
     """
+    if video_dir is not None:
+        from tulip_gym.viz.video import record_video
+
+        video_dir = Path(video_dir)
+        video_dir.mkdir(parents=True, exist_ok=True)
     from tqdm.auto import tqdm
 
     if episodes < 1:
@@ -106,14 +116,18 @@ def evaluate(controllers: list[Controller], episodes: int, seed: int, env_kwargs
     envs: list[gym.Env] = []
     try:
         for c in controllers:
-            envs.append(controller_env(c, env_kwargs))
+            envs.append(controller_env(c, env_kwargs, None if video_dir is None else "rgb_array"))
         results: dict[str, list[EpisodeResult]] = {}
         bar = tqdm(total=episodes * len(controllers), desc="episodes", unit="ep", disable=not progress)
         for c, env in zip(controllers, envs):
             results[c.name] = []
             for k in range(episodes):
                 bar.set_postfix_str(c.name)
-                results[c.name].append(run_episode(env, c.policy, seed + k))
+                if video_dir is None:
+                    results[c.name].append(run_episode(env, c.policy, seed + k))
+                else:
+                    path = video_dir / f"{c.name}_seed{seed + k}.mp4"
+                    results[c.name].append(record_video(env, c.policy, path, seed + k))
                 bar.update()
         bar.close()
     finally:
@@ -249,11 +263,14 @@ def default_out(env_id: str, policy: str | Path | None = None, scratch: str | Pa
     return DEFAULT_OUT_ROOT / "__".join([env_id, *names])
 
 
-def check_free(out: Path, rerun: str | None, force: bool) -> None:
-    """Refuse to replace earlier results (the folder ``out``, the recording ``rerun``)
-    silently: a :class:`ConfigError` unless ``force`` (``--force``)."""
+def check_free(out: Path, rerun: str | None, force: bool, video_dir: str | Path | None = None) -> None:
+    """Refuse to replace earlier results (the folder ``out``, the recording ``rerun``, the
+    videos in ``video_dir``) silently: a :class:`ConfigError` unless ``force`` (``--force``)."""
     if force:
         return
+    if video_dir is not None and Path(video_dir).is_dir() and any(Path(video_dir).glob("*.mp4")):
+        raise ConfigError(f"video folder {video_dir} already holds videos; pass --force to replace "
+                          f"them or name another folder")
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         held = sorted(p.name for p in out.iterdir())[:6] if out.is_dir() else [out.name]
         raise ConfigError(f"output folder {out} already holds results ({', '.join(held)}); pass --force "
