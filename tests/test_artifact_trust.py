@@ -29,6 +29,8 @@ from tulip_gym.rl.kwargs_syntax import format_kwargs_string, parse_kwargs_string
 from tulip_gym.rl.runs import RunArtifacts
 from tulip_gym.rl.stats import NormStats
 
+pytestmark = pytest.mark.slow  # integration tier: tiny trainings, scripts, evaluations
+
 ENV = "TulipStand-v0"
 SHIPPED = Path(__file__).resolve().parents[1] / "policies"
 

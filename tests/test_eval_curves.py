@@ -5,6 +5,8 @@ import pytest
 from ppo_helpers import trained_run
 from scripts import load_script
 
+pytestmark = pytest.mark.slow  # integration tier: tiny trainings, scripts, evaluations
+
 learning_curves = load_script("eval/learning_curves.py")
 
 

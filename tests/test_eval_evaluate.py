@@ -14,6 +14,8 @@ from tulip_gym.policy import run_episode
 from tulip_gym.rl.cli import eval_main, export_main
 from tulip_gym.rl.runs import load_run
 
+pytestmark = pytest.mark.slow  # integration tier: tiny trainings, scripts, evaluations
+
 
 def ppo_env_kwargs(run) -> dict:
     return {**load_run(run).env_kwargs, "residual": True}

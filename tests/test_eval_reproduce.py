@@ -5,6 +5,8 @@ import csv
 import pytest
 from scripts import load_script
 
+pytestmark = pytest.mark.slow  # integration tier: tiny trainings, scripts, evaluations
+
 reproduce = load_script("eval/reproduce.py")
 
 

@@ -12,6 +12,8 @@ from tulip_gym.policy import OnnxPolicy, PolicyMismatchError, check_interface, e
 from tulip_gym.rl import evaluation
 from tulip_gym.rl.cli import eval_main, export_main
 
+pytestmark = pytest.mark.slow  # integration tier: tiny trainings, scripts, evaluations
+
 reproduce = load_script("eval/reproduce.py")
 SHIPPED = reproduce.POLICIES
 

@@ -17,6 +17,8 @@ from tulip_gym.rl.cli import export_main
 from tulip_gym.rl.runs import load_run
 from tulip_gym.robot import params as P
 
+pytestmark = pytest.mark.slow  # integration tier: tiny trainings, scripts, evaluations
+
 PARITY_TOL = 1e-5
 
 

@@ -7,6 +7,8 @@ from scripts import load_script
 
 from tulip_gym.robot import params as P
 
+pytestmark = pytest.mark.slow  # integration tier: tiny trainings, scripts, evaluations
+
 getup_baseline = load_script("eval/getup_baseline.py")
 getup_figures = load_script("eval/getup_figures.py")
 

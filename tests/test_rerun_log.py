@@ -91,6 +91,7 @@ def test_contact_forces_carry_the_weight() -> None:
     assert abs(force[:, :2].sum(0)).max() < 0.05 * weight
 
 
+@pytest.mark.slow
 def test_evaluate_writes_a_recording_of_the_policy(tmp_path_factory, tmp_path) -> None:
     env_id = tulip_gym.ENV_IDS[0]
     run = trained_run(env_id, tmp_path_factory)

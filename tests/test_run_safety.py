@@ -22,6 +22,8 @@ from tulip_gym.rl.errors import ArtifactError, DamagedArtifactError
 from tulip_gym.rl.runs import RunArtifacts, RunLock
 from tulip_gym.rl.stats import NormStats
 
+pytestmark = pytest.mark.slow  # integration tier: tiny trainings, scripts, evaluations
+
 ENV = "TulipStand-v0"
 
 

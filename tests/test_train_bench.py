@@ -7,6 +7,8 @@ import re
 import pytest
 from scripts import load_script
 
+pytestmark = pytest.mark.slow  # integration tier: tiny trainings, scripts, evaluations
+
 ppo_throughput = load_script("bench/ppo_throughput.py")
 
 

@@ -26,6 +26,8 @@ from tulip_gym.rl.errors import ConfigError
 from tulip_gym.rl.kwargs_syntax import format_kwargs_string, parse_kwargs_string
 from tulip_gym.rl.stats import NormStats
 
+pytestmark = pytest.mark.slow  # integration tier: tiny trainings, scripts, evaluations
+
 
 def _stats(path) -> NormStats:
     return NormStats.from_bytes(path.read_bytes(), path)

@@ -131,6 +131,7 @@ def test_composition_helpers():
     assert fit_frame(np.zeros((100, 200, 3), np.uint8), zoom=2.0).shape == (50, 100, 3)
 
 
+@pytest.mark.slow
 def test_evaluate_writes_one_video_per_episode_and_the_same_results(tmp_path):
     """``eval/evaluate.py --video DIR``: one mp4 per controller and episode, with a frame per
     step (plus the reset frame), and the metrics of a run without videos."""
