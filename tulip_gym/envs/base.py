@@ -18,6 +18,13 @@ routine's pace), each neutral at 0.
 
 The setpoints go to MuJoCo's native PID servos (:mod:`tulip_gym.control.pid`), which run at
 every physics step; the policy and baseline run every ``control_dt``.
+
+The per-step math that does not depend on the task (setpoints, pushes, energy accounting,
+observation, fall test, info) is :class:`~tulip_gym.envs.kernels.TulipKernel`'s, array
+functions over a leading batch axis that this env calls with a batch of one (its ``MjData``
+seen through :class:`~tulip_gym.envs.kernels.MjDataFrame`, its state in an
+:class:`~tulip_gym.envs.kernels.EnvCore` of one row) and the vector env
+(:mod:`tulip_gym.vector`) with a batch of N: one implementation for both.
 """
 
 from __future__ import annotations
@@ -35,10 +42,11 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from tulip_gym.control.pid import PidGains
 from tulip_gym.envs.config import TaskConfig
+from tulip_gym.envs.kernels import BatchedTask, EnvCore, MjDataFrame, TulipKernel, row_to_python
 from tulip_gym.envs.servos import ServoBank
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import SCENE_XML, TulipModel
-from tulip_gym.robot.physics import PhysicsStepper, StepResult
+from tulip_gym.robot.physics import PhysicsStepper
 
 __all__ = ["TulipEnv", "ObsLayout"]
 
@@ -125,10 +133,6 @@ class TulipEnv(MujocoEnv):
         self.push_force = float(push_force)
         self.push_interval = (float(push_interval[0]), float(push_interval[1]))
         self.push_duration = float(push_duration)
-        self._next_push = math.inf
-        self._push_vec = np.zeros(3)
-        self._push_base: np.ndarray | None = None  # xfrc_applied[torso, :3] before our push
-        self._pushes = 0
         self._timestep = float(timestep)
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / control_dt))}
         self._obs_layout: ObsLayout | None = None
@@ -156,36 +160,26 @@ class TulipEnv(MujocoEnv):
         self._stepper = PhysicsStepper(self.model, self.data, self.robot.actuator_ids,
                                        self.robot.torque_limit, self.frame_skip)
         self.servos = ServoBank(self.robot, self._default_gains())
-        lo = self.robot.joint_range[:N_DRIVEN, 0].copy()
-        hi = self.robot.joint_range[:N_DRIVEN, 1].copy()
-        for i, name in enumerate(P.DRIVEN_JOINTS):
-            if name.endswith("shoulder"):
-                lo[i], hi[i] = P.ABSOLUTE_SHOULDER_RANGE.value
-        self._abs_center, self._abs_half = (hi + lo) / 2, (hi - lo) / 2
         self._action_names = list(P.DRIVEN_JOINTS) + list(self._task_action_names())
         self._n_action = len(self._action_names)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self._n_action,), dtype=np.float32)
-        self._last_action = np.zeros(self._n_action)
-        self._q_set = np.zeros(N_DRIVEN)
-        self._qd_set = np.zeros(N_DRIVEN)
-        self._q_ref = np.zeros(N_DRIVEN)
-        self._qd_ref = np.zeros(N_DRIVEN)
-        self._push_until = -1.0
-        self._power = 0.0
-        self._diverged = False
-        self._t_step_start = 0.0
-        self._episode: dict[str, float] = {"energy": 0.0, "peak_torque_ratio": 0.0, "steps": 0}
-        sl = self.robot.sensor_slice
-        self._obs_sensor_idx = np.concatenate(
-            [np.arange(sl(n).start, sl(n).stop) for n in ("torso_vel", "torso_gyro")]
-            + [[sl(f"{side}_foot_touch").start] for side in P.SIDES]
-        )
+        #: the task-independent per-step math, shared with the vector env (see module doc)
+        self.kernel = TulipKernel(self.robot, n_action=self._n_action, residual=residual,
+                                  action_scale=self.action_scale, push_force=self.push_force,
+                                  push_interval=self.push_interval, push_duration=self.push_duration,
+                                  dt=self.dt)
+        self._core = EnvCore.zeros(1, self._n_action)  # this env's state: a batch of one
+        self._frame = MjDataFrame(self.data)
         self._on_model_loaded()
+        #: the task's math over a batch (shared with the vector env), or None for a task
+        #: written with per-step hooks and ``_reward_<name>`` methods
+        self.task: BatchedTask | None = self.make_task()
         scales = self.config.reward_scales
-        missing = [n for n in self._reward_term_names() if not hasattr(self, f"_reward_{n}")]
+        names = [] if self.task is not None else self._reward_term_names()
+        missing = [n for n in names if not hasattr(self, f"_reward_{n}")]
         if missing:
             raise NotImplementedError(f"{type(self).__name__} has no method for reward terms {missing}")
-        self._reward_fns = [(n, scales[n], getattr(self, f"_reward_{n}")) for n in self._reward_term_names()]
+        self._reward_fns = [(n, scales[n], getattr(self, f"_reward_{n}")) for n in names]
         obs = self._get_obs_dict()
         self._obs_layout = [(k, int(np.size(v))) for k, v in obs.items()]
         size = sum(n for _, n in self._obs_layout)
@@ -219,12 +213,22 @@ class TulipEnv(MujocoEnv):
         """Called once the model and ``self.robot`` exist, before the first observation: look
         up what the task reads every step (sensor addresses, site and geom ids)."""
 
+    def make_task(self, batch: int = 1) -> BatchedTask | None:
+        """The task's :class:`~tulip_gym.envs.kernels.BatchedTask` for ``batch`` envs of this
+        env's settings (this env uses one of one; the vector env builds one of N), or None
+        for a task written with the per-step hooks below. With a batched task the hooks
+        (reference, task observation, task state, reward terms, termination, info, metrics)
+        all go to it."""
+        return None
+
     def _task_action_names(self) -> tuple[str, ...]:
         """Names of task-level action entries that follow the 12 joint entries (default none)."""
         return ()
 
     def _apply_task_action(self, task_action: np.ndarray) -> None:
         """Use the task-level action entries; called before ``_reference`` each step."""
+        if self.task is not None:
+            self.task.apply_task_action(task_action[None])
 
     def _initial_qpos(self) -> np.ndarray:
         """The 14 joint angles of the start pose (thesis order): those of ``START_KEYFRAME``
@@ -239,13 +243,22 @@ class TulipEnv(MujocoEnv):
     def _reference(self) -> tuple[np.ndarray, np.ndarray]:
         """Baseline setpoints (q_ref, qd_ref) for the coming control step. Default: hold the
         start pose."""
+        if self.task is not None:
+            q_ref, qd_ref = self.task.reference(self._frame, self._core)
+            return q_ref[0], qd_ref[0]
         return self._initial_qpos()[:N_DRIVEN], np.zeros(N_DRIVEN)
 
     def _task_obs(self) -> dict[str, np.ndarray]:
+        if self.task is not None and self.task.obs_layout:
+            vec = self._task_obs_vector()
+            cuts = np.cumsum([n for _, n in self.task.obs_layout])[:-1]
+            return dict(zip([k for k, _ in self.task.obs_layout], np.split(vec, cuts)))
         return {}
 
     def _task_obs_vector(self) -> np.ndarray:
         """``_task_obs()`` flattened in order (a task may build it directly: it runs per step)."""
+        if self.task is not None:
+            return self.task.task_obs(self._frame, self._core)[0]
         parts = [np.ravel(v) for v in self._task_obs().values()]
         return np.concatenate(parts) if parts else np.zeros(0)
 
@@ -253,6 +266,8 @@ class TulipEnv(MujocoEnv):
         """Update the task's own state from the new physics state (e.g. a success timer):
         called once per step, after the physics and the fall test, before the reward and
         the termination, which only read it."""
+        if self.task is not None:
+            self.task.update(self._frame, self._core, np.ones(1, dtype=bool))
 
     def _reward_term_names(self) -> list[str]:
         """The reward terms this env pays (default: every scale of its config)."""
@@ -262,10 +277,24 @@ class TulipEnv(MujocoEnv):
         """The step's reward terms, ``scale * _reward_<name>()`` (their sum is the reward)."""
         return {name: scale * term() for name, scale, term in self._reward_fns}
 
+    def _evaluate(self) -> tuple[dict[str, float], bool, dict[str, Any]]:
+        """The step's scaled reward terms, termination and info (after ``_update_task_state``):
+        one call of a batched task, else the per-term methods and hooks."""
+        if self.task is not None:
+            terms_b, terminated_b, info_b = self.task.evaluate(self._frame, self._core)
+            return row_to_python(terms_b), bool(terminated_b[0]), row_to_python(info_b)
+        terms = self._reward_terms()
+        terminated = bool(self._terminated())
+        info: dict[str, Any] = {f"reward_{k}": float(v) for k, v in terms.items()}
+        info.update(self._step_info())
+        return terms, terminated, info
+
     def _terminated(self) -> bool:
         return self.fallen()
 
     def _episode_metrics(self) -> dict[str, float]:
+        if self.task is not None:
+            return row_to_python(self.task.episode_metrics(self._frame, self._core))
         return {}
 
     def _on_reset(self) -> None:
@@ -275,6 +304,42 @@ class TulipEnv(MujocoEnv):
     @property
     def time(self) -> float:
         return float(self.data.time)
+
+    # this env's row of its EnvCore, under the names the tasks and tests read
+    @property
+    def _q_ref(self) -> np.ndarray:
+        return self._core.q_ref[0]
+
+    @property
+    def _qd_ref(self) -> np.ndarray:
+        return self._core.qd_ref[0]
+
+    @property
+    def _q_set(self) -> np.ndarray:
+        return self._core.q_set[0]
+
+    @property
+    def _last_action(self) -> np.ndarray:
+        return self._core.last_action[0]
+
+    @property
+    def _pushes(self) -> int:
+        return int(self._core.push.count[0])
+
+    @property
+    def _push_until(self) -> float:
+        return float(self._core.push.until[0])
+
+    @property
+    def _diverged(self) -> bool:
+        return bool(self._core.diverged[0])
+
+    @property
+    def _episode(self) -> dict[str, Any]:
+        """The episode's sums so far: energy [J], peak torque ratio, steps."""
+        c = self._core
+        return {"energy": float(c.energy[0]), "peak_torque_ratio": float(c.peak_torque_ratio[0]),
+                "steps": int(c.steps[0])}
 
     @property
     def observation_layout(self) -> ObsLayout:
@@ -297,26 +362,27 @@ class TulipEnv(MujocoEnv):
         tilted past ``fall_tilt`` from vertical, or the simulation diverged (its state is
         MuJoCo's reset, not the robot's). Always read from the state as it is (no cache), so
         the reward, the termination and the info of a step, and any caller, get one answer."""
-        return self._diverged or bool(self.robot.torso_height(self.data) < P.FALL_HEIGHT.value
-                                      or self.tilt() > P.FALL_TILT.value)
+        return bool(self.kernel.fallen(self._frame, self._core)[0])
 
     def tilt(self) -> float:
-        """Angle between the torso's z axis and the vertical [rad]."""
+        """Angle between the torso's z axis and the vertical [rad]. The scalar form, which the
+        tasks not yet batched (get-up, walk) read; batched tasks and the fall test use
+        ``kernel.tilt`` (the same formula over a batch, within one rounding of ``acos``)."""
         cos_tilt = float(self.data.site_xmat[self.robot.imu_site, 8])  # R[2, 2]
         return math.acos(min(1.0, max(-1.0, cos_tilt)))
 
     def action_to_setpoints(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Map a validated action to (q_set, qd_set) on top of the current reference."""
-        if self.residual:
-            return self._q_ref + self.action_scale * action, self._qd_ref.copy()
-        return self._abs_center + self._abs_half * action, np.zeros(N_DRIVEN)
+        q_set, qd_set = self.kernel.setpoints(self._core, np.asarray(action)[None, :N_DRIVEN])
+        return q_set[0], qd_set[0]
 
     def baseline_action(self) -> np.ndarray:
         """The action that makes the servos track the baseline (zero in residual mode; task
         entries zero, their neutral value)."""
         a = np.zeros(self._n_action, dtype=np.float32)
         if not self.residual:
-            a[:N_DRIVEN] = np.clip((self._q_ref - self._abs_center) / self._abs_half, -1.0, 1.0)
+            k = self.kernel
+            a[:N_DRIVEN] = np.clip((self._q_ref - k.abs_center) / k.abs_half, -1.0, 1.0)
         return a
 
     def _validate_action(self, action: Any) -> np.ndarray:
@@ -355,21 +421,8 @@ class TulipEnv(MujocoEnv):
         return obs
 
     def _get_obs(self) -> np.ndarray:
-        """Same vector as concatenating ``_get_obs_dict()``, built with few array ops (hot path)."""
-        r, d = self.robot, self.data
-        sens = d.sensordata[self._obs_sensor_idx]
-        parts = [
-            d.site_xpos[r.imu_site, 2:3],
-            -d.site_xmat[r.imu_site, 6:9],
-            sens[:6],
-            d.qpos[r.qpos_adr],
-            d.qvel[r.dof_adr],
-            self._q_ref,
-            sens[6:],
-            self._last_action,
-        ]
-        parts.append(self._task_obs_vector())
-        return np.concatenate(parts)
+        """Same vector as concatenating ``_get_obs_dict()``, built by the kernel (hot path)."""
+        return self.kernel.observation(self._frame, self._core, self._task_obs_vector()[None])[0]
 
     # ------------------------------------------------------------------ gym API
     def reset_model(self) -> np.ndarray:
@@ -385,42 +438,43 @@ class TulipEnv(MujocoEnv):
         self.data.qvel[:] = qvel
         self.robot.place_on_floor(self.data)
         self.servos.reset(self.data)
-        self._last_action = np.zeros(self._n_action)
-        self._push_until = -1.0
-        self._push_base = None  # mj_resetData cleared xfrc_applied, our push with it
-        self._pushes = 0
-        self._diverged = False
-        self._t_step_start = 0.0
-        self._next_push = self._draw_push_time() if self.push_force > 0 else math.inf
-        self._episode = {"energy": 0.0, "peak_torque_ratio": 0.0, "steps": 0}
-        self._power = 0.0
-        self._on_reset()
-        self._q_ref, self._qd_ref = self._reference()
-        self._q_set, self._qd_set = self._q_ref.copy(), self._qd_ref.copy()
-        self.robot.set_setpoints(self.data, self._q_set, self._qd_set)
+        # mj_resetData cleared xfrc_applied, a push of ours with it
+        one = np.ones(1, dtype=bool)
+        self.kernel.reset_rows(self._core, one, self.kernel.first_push([self.np_random], np.zeros(1, dtype=int)))
+        if self.task is not None:
+            q_ref, qd_ref = self.task.reset(self._frame, self._core, one, [self.np_random])
+            self._set_reference(q_ref[0], qd_ref[0])
+        else:
+            self._on_reset()
+            self._set_reference(*self._reference())
+        c = self._core
+        c.q_set, c.qd_set = c.q_ref.copy(), c.qd_ref.copy()
+        self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
         mujoco.mj_forward(self.model, self.data)
         return self._get_obs()
+
+    def _set_reference(self, q_ref: np.ndarray, qd_ref: np.ndarray) -> None:
+        c = self._core
+        c.q_ref, c.qd_ref = np.reshape(q_ref, (1, N_DRIVEN)), np.reshape(qd_ref, (1, N_DRIVEN))
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = self._validate_action(action)
         if self._n_action > N_DRIVEN:
             self._apply_task_action(a[N_DRIVEN:])
-        self._q_ref, self._qd_ref = self._reference()
-        self._q_set, self._qd_set = self.action_to_setpoints(a[:N_DRIVEN])
-        self.robot.set_setpoints(self.data, self._q_set, self._qd_set)
+        c, k = self._core, self.kernel
+        self._set_reference(*self._reference())
+        c.q_set, c.qd_set = k.setpoints(c, a[None, :N_DRIVEN])
+        self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
         self._apply_disturbance()
         physics = self._stepper.step()
-        self._last_action = a
-        self._account(physics)
-        truncated = self._episode["steps"] >= self.max_episode_steps
-        if physics.diverged:
-            return self._diverged_step(physics.divergence, truncated)
+        c.last_action = a[None]
+        k.account(c, physics)
+        truncated = bool(c.steps[0] >= self.max_episode_steps)
+        if physics.divergence[0] is not None:
+            return self._diverged_step(physics.divergence[0], truncated)
         self._update_task_state()
-        terms = self._reward_terms()
+        terms, terminated, info = self._evaluate()
         reward = float(sum(terms.values()))
-        terminated = bool(self._terminated())
-        info: dict[str, Any] = {f"reward_{k}": float(v) for k, v in terms.items()}
-        info.update(self._step_info())
         if terminated or truncated:
             info["episode_metrics"] = self.episode_metrics()
         if self.render_mode == "human":
@@ -431,74 +485,38 @@ class TulipEnv(MujocoEnv):
                                                                            dict[str, Any]]:
         """End the episode of a diverged simulation: MuJoCo has reset the state to the model's
         default, which must not be taken for the robot's. Reward 0, ``info["diverged"]``."""
-        warnings.warn(f"{type(self).__name__}: the simulation diverged at t = {self._t_step_start:.3f} s "
+        t0 = float(self._core.t_step_start[0])
+        warnings.warn(f"{type(self).__name__}: the simulation diverged at t = {t0:.3f} s "
                       f"({cause}); the episode is terminated (info['diverged'] = True)",
                       RuntimeWarning, stacklevel=3)
-        self._diverged = True
-        info = {"diverged": True, "divergence": cause, "time": self._t_step_start, "fallen": True,
-                "energy": self._episode["energy"], "peak_torque_ratio": self._episode["peak_torque_ratio"]}
+        self._core.diverged = np.ones(1, dtype=bool)
+        info = row_to_python(self.kernel.diverged_info(self._core))
+        info["divergence"] = cause
         info["episode_metrics"] = self.episode_metrics()
         return self._get_obs(), 0.0, True, truncated, info
 
     def _step_info(self) -> dict[str, Any]:
-        return {
-            "time": self.time,
-            "torso_height": self.robot.torso_height(self.data),
-            "fallen": self.fallen(),
-            "diverged": False,
-            "energy": self._episode["energy"],
-            "peak_torque_ratio": self._episode["peak_torque_ratio"],
-        }
+        fallen = self.kernel.fallen(self._frame, self._core)
+        return row_to_python(self.kernel.step_info(self._frame, self._core, fallen))
 
     def episode_metrics(self) -> dict[str, float]:
         """Metrics of the episode so far (tasks add theirs); evaluation reads these.
 
         ``energy`` is the integral of sum |tau qd| over the driven joints at the physics rate
         [J]; ``diverged`` is 1 when the episode ended because the simulation diverged."""
-        out = {"energy": self._episode["energy"], "peak_torque_ratio": self._episode["peak_torque_ratio"],
-               "duration": self._episode["steps"] * self.dt, "diverged": float(self._diverged)}
+        out = row_to_python(self.kernel.episode_metrics(self._core))
         out.update(self._episode_metrics())
         return out
 
-    def _account(self, physics: StepResult) -> None:
-        """Episode energy (the work integrated at the physics rate), peak torque ratio, steps;
-        ``power()`` is the step's mean absolute power."""
-        ep = self._episode
-        self._t_step_start = ep["steps"] * self.dt
-        self._power = physics.work / self.dt
-        ep["energy"] += physics.work
-        if physics.peak_torque_ratio > ep["peak_torque_ratio"]:
-            ep["peak_torque_ratio"] = physics.peak_torque_ratio
-        ep["steps"] += 1
-
-    def _draw_push_time(self) -> float:
-        return self.time + float(self.np_random.uniform(*self.push_interval))
-
     def _apply_disturbance(self) -> None:
-        """Random pushes: ``push_force`` N on the torso COM, horizontal in a uniformly random
-        direction, for ``push_duration`` s, every ``push_interval`` = (min, max) s (0 N = off).
-
-        The push is added to whatever ``data.xfrc_applied`` holds for the torso and, when it
-        ends, exactly that value is restored (or, if the user changed it meanwhile, the push
-        alone is subtracted), so a force the user applies from outside the env stays."""
+        """Random pushes (:meth:`TulipKernel.push <tulip_gym.envs.kernels.TulipKernel.push>`):
+        ``push_force`` N on the torso COM, horizontal in a uniformly random direction, for
+        ``push_duration`` s, every ``push_interval`` = (min, max) s (0 N = off), added to
+        whatever ``data.xfrc_applied`` holds for the torso (a force the user applies stays)."""
         xfrc = self.data.xfrc_applied[self.robot.torso_id, :3]
-        starts = self.time >= self._next_push
-        if self._push_base is not None and (starts or self.time >= self._push_until):
-            if np.array_equal(xfrc, self._push_base + self._push_vec):
-                xfrc[:] = self._push_base
-            else:  # the user changed the force during the push: take ours out of it
-                xfrc -= self._push_vec
-            self._push_base = None
-        if starts:
-            angle = self.np_random.uniform(0, 2 * np.pi)
-            self._push_vec = self.push_force * np.array([np.cos(angle), np.sin(angle), 0.0])
-            self._push_until = self.time + self.push_duration
-            self._next_push = self._draw_push_time()
-            self._pushes += 1
-            self._push_base = xfrc.copy()
-            xfrc += self._push_vec
+        xfrc[:] = self.kernel.push(self._core, self._frame.time, xfrc[None], [self.np_random])[0]
 
     def power(self) -> float:
         """Mean absolute mechanical power sum |tau qd| of the driven joints over the last
         control step [W] (its work, integrated at the physics rate, over ``dt``)."""
-        return self._power
+        return float(self._core.power[0])

@@ -3,6 +3,12 @@
 Every term maps a physical quantity to [0, 1] (1 inside the target band, decaying outside
 with a chosen width), so a task's reward is a weighted sum of bounded pieces whose weights
 are constructor arguments and whose values are reported one by one in ``info``.
+
+Arrays go through :func:`tolerance_array`, written in array operations only (``where``,
+``exp``, arithmetic: they mean the same in torch or JAX), which the batched tasks
+(:mod:`tulip_gym.envs.kernels`) call over their leading batch axis; a Python float goes
+through the scalar path, which the tasks not yet batched (get-up, walk) still call per step.
+The two agree within one rounding of ``exp`` (NumPy's vector ``exp`` is not libm's).
 """
 
 from __future__ import annotations
@@ -11,7 +17,7 @@ import math
 
 import numpy as np
 
-__all__ = ["tolerance", "SIGMOIDS"]
+__all__ = ["tolerance", "tolerance_array", "Tolerance", "SIGMOIDS"]
 
 SIGMOIDS = ("gaussian", "quadratic", "linear")
 
@@ -31,6 +37,52 @@ def tolerance(
     the distance to the nearer bound. ``margin = 0`` gives the indicator of the band.
     """
     lo, hi = bounds
+    _check(lo, hi, margin, sigmoid, value_at_margin)
+    if isinstance(x, (float, int)) or np.ndim(x) == 0:  # per-step rewards: plain floats
+        return _tolerance_scalar(float(x), lo, hi, margin, sigmoid, value_at_margin)
+    return tolerance_array(np.asarray(x, dtype=float), bounds, margin, sigmoid, value_at_margin)
+
+
+def tolerance_array(
+    x: np.ndarray,
+    bounds: tuple[float, float] = (0.0, 0.0),
+    margin: float = 0.0,
+    sigmoid: str = "gaussian",
+    value_at_margin: float = 0.1,
+) -> np.ndarray:
+    """:func:`tolerance` of a float array, elementwise, in array operations only."""
+    return Tolerance(bounds, margin, sigmoid, value_at_margin)(x)
+
+
+class Tolerance:
+    """:func:`tolerance_array` with its arguments checked once: a per-step reward term."""
+
+    def __init__(self, bounds: tuple[float, float] = (0.0, 0.0), margin: float = 0.0,
+                 sigmoid: str = "gaussian", value_at_margin: float = 0.1) -> None:
+        self.lo, self.hi = float(bounds[0]), float(bounds[1])
+        _check(self.lo, self.hi, margin, sigmoid, value_at_margin)
+        self.margin, self.sigmoid, self.value_at_margin = float(margin), sigmoid, float(value_at_margin)
+        self._neg_log_inv = -math.log(1.0 / value_at_margin)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        lo, hi, v = self.lo, self.hi, self.value_at_margin
+        if hi == math.inf:  # one-sided bands skip the comparison that is always false
+            d = np.where(x < lo, lo - x, 0.0)
+        elif lo == -math.inf:
+            d = np.where(x > hi, x - hi, 0.0)
+        else:
+            d = np.where(x < lo, lo - x, np.where(x > hi, x - hi, 0.0))
+        if self.margin == 0:
+            return np.where(d == 0, 1.0, 0.0)
+        z = d / self.margin
+        if self.sigmoid == "gaussian":
+            return np.exp((z * z) * self._neg_log_inv)  # -(z^2) ln(1/v), the same rounding
+        if self.sigmoid == "quadratic":
+            return np.maximum(0.0, 1.0 - (1.0 - v) * z * z)
+        return np.maximum(0.0, 1.0 - (1.0 - v) * z)
+
+
+def _check(lo: float, hi: float, margin: float, sigmoid: str, value_at_margin: float) -> None:
     if lo > hi:
         raise ValueError(f"tolerance: lower bound {lo} above upper bound {hi}")
     if margin < 0:
@@ -39,10 +91,6 @@ def tolerance(
         raise ValueError(f"tolerance: value_at_margin must be in (0, 1), got {value_at_margin}")
     if sigmoid not in SIGMOIDS:
         raise ValueError(f"tolerance: unknown sigmoid {sigmoid!r}; choose from {SIGMOIDS}")
-    if isinstance(x, (float, int)) or np.ndim(x) == 0:  # per-step rewards: plain floats
-        return _tolerance_scalar(float(x), lo, hi, margin, sigmoid, value_at_margin)
-    return np.vectorize(_tolerance_scalar, otypes=[float])(np.asarray(x, dtype=float), lo, hi, margin,
-                                                           sigmoid, value_at_margin)
 
 
 def _tolerance_scalar(x: float, lo: float, hi: float, margin: float, sigmoid: str,

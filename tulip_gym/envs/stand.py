@@ -25,10 +25,11 @@ import numpy as np
 
 from tulip_gym.envs.base import N_DRIVEN, TulipEnv
 from tulip_gym.envs.config import TaskConfig, split_config
-from tulip_gym.envs.rewards import tolerance
+from tulip_gym.envs.kernels import BatchedTask, EnvCore, Frame, TulipKernel
+from tulip_gym.envs.rewards import Tolerance
 from tulip_gym.robot import params as P
 
-__all__ = ["TulipStandEnv", "StandConfig"]
+__all__ = ["TulipStandEnv", "StandConfig", "StandTask"]
 
 
 @dataclass(frozen=True)
@@ -43,17 +44,90 @@ class StandConfig(TaskConfig):
     height_fraction: float = 0.95  #: the band starts at this fraction of the standing height
 
 
+class StandTask(BatchedTask):
+    """TulipStand-v0's task as array functions over a leading batch axis: the single env
+    calls them with a batch of one, the vector env (:mod:`tulip_gym.vector`) with N.
+
+    Stand keeps no task state of its own (the base :class:`~tulip_gym.envs.kernels.EnvCore`
+    holds all it reads): :class:`~tulip_gym.envs.kernels.BatchedTask`'s defaults serve its
+    reset, task action, state update and observation parts (none)."""
+
+    def __init__(self, config: StandConfig, kernel: TulipKernel, stand_q: np.ndarray, stand_height: float) -> None:
+        self.config = config
+        self.kernel = kernel
+        self.stand_q = np.asarray(stand_q, dtype=float)  # (12,) the standing pose's setpoints
+        self.stand_height = float(stand_height)
+        self.term_names = list(config.reward_scales)
+        self._height = Tolerance((config.height_fraction * self.stand_height, math.inf), margin=config.height_margin)
+        self._upright = Tolerance((0.0, 0.0), margin=config.upright_margin)
+        missing = [n for n in self.term_names if not hasattr(self, f"_term_{n}")]
+        if missing:
+            raise NotImplementedError(f"StandTask has no reward term {missing}")
+
+    def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
+        """(q_ref, qd_ref), (B, 12): hold the standing pose."""
+        batch = core.q_ref.shape[0]
+        return np.tile(self.stand_q, (batch, 1)), np.zeros((batch, N_DRIVEN))
+
+    def evaluate(self, frame: Frame, core: EnvCore) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, np.ndarray]]:
+        """The step's scaled reward terms, termination and info (reward terms first, then the
+        base entries, then ``survived`` and ``pushes``), each (B,)."""
+        k = self.kernel
+        tilt = k.tilt(frame)
+        fallen = k.fallen(frame, core, tilt)
+        scales = self.config.reward_scales
+        terms = {n: scales[n] * getattr(self, f"_term_{n}")(frame, core, fallen, tilt) for n in self.term_names}
+        info = {f"reward_{n}": v for n, v in terms.items()}
+        info.update(k.step_info(frame, core, fallen))
+        info["survived"] = ~fallen
+        info["pushes"] = core.push.count
+        return terms, fallen, info
+
+    def episode_metrics(self, frame: Frame, core: EnvCore) -> dict[str, np.ndarray]:
+        """The task's episode metrics, (B,) each: ``survived`` and ``pushes``."""
+        fallen = self.kernel.fallen(frame, core)
+        return {"survived": np.where(fallen, 0.0, 1.0), "pushes": 1.0 * core.push.count}
+
+    # ------------------------------------------------------------------ reward terms (unscaled)
+    # each (frame, core, fallen, tilt) -> (B,); fallen and tilt are the step's, computed once
+    def _term_alive(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+        return np.where(fallen, 0.0, 1.0)
+
+    def _term_height(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+        return self._height(self.kernel.torso_height(frame))
+
+    def _term_upright(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+        return self._upright(tilt)
+
+    def _term_posture(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+        offset = core.q_set - self.stand_q
+        return -np.vecdot(offset, offset) / N_DRIVEN
+
+    def _term_energy(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+        return -core.power
+
+    def _term_action(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray) -> np.ndarray:
+        a = core.last_action
+        return -np.vecdot(a, a) / N_DRIVEN
+
+
 class TulipStandEnv(TulipEnv):
     """Stand still, optionally against the base env's random pushes (``push_force`` > 0).
 
     ``config``: a :class:`StandConfig`; keywords ``w_<term>`` and config field names override
-    it, the rest go to :class:`~tulip_gym.envs.base.TulipEnv`."""
+    it, the rest go to :class:`~tulip_gym.envs.base.TulipEnv`. The task's math is
+    :class:`StandTask` (``self.task``), over this env as a batch of one."""
 
     def __init__(self, *, config: StandConfig | None = None, **kwargs: Any) -> None:
         self.config, kwargs = split_config(StandConfig(), config, kwargs)
         super().__init__(**kwargs)
+
+    def _on_model_loaded(self) -> None:
         self.stand_height = self._standing_height()
         self._stand_q = self._initial_qpos()[:N_DRIVEN]
+
+    def make_task(self, batch: int = 1) -> StandTask:
+        return StandTask(self.config, self.kernel, self._stand_q, self.stand_height)
 
     def _standing_height(self) -> float:
         """Torso height at the stand pose on the floor (no noise) [m]."""
@@ -64,35 +138,3 @@ class TulipStandEnv(TulipEnv):
         h = self.robot.torso_height(data)
         data.qpos[:], data.qvel[:] = qpos, qvel
         return h
-
-    # ------------------------------------------------------------------ reward terms
-    def _reward_alive(self) -> float:
-        return float(not self.fallen())
-
-    def _reward_height(self) -> float:
-        c = self.config
-        return tolerance(self.robot.torso_height(self.data), (c.height_fraction * self.stand_height, math.inf),
-                         margin=c.height_margin)
-
-    def _reward_upright(self) -> float:
-        return tolerance(self.tilt(), (0.0, 0.0), margin=self.config.upright_margin)
-
-    def _reward_posture(self) -> float:
-        offset = self._q_set - self._stand_q
-        return -float(offset @ offset) / N_DRIVEN
-
-    def _reward_energy(self) -> float:
-        return -self.power()
-
-    def _reward_action(self) -> float:
-        a = self._last_action
-        return -float(a @ a) / N_DRIVEN
-
-    def _step_info(self) -> dict[str, Any]:
-        info = super()._step_info()
-        info["survived"] = not self.fallen()
-        info["pushes"] = self._pushes
-        return info
-
-    def _episode_metrics(self) -> dict[str, float]:
-        return {"survived": float(not self.fallen()), "pushes": float(self._pushes)}

@@ -86,6 +86,18 @@ class TulipModel:
         self.collision_geoms = np.array(
             [g for g in range(model.ngeom) if model.geom_contype[g] and g != self.floor_geom]
         )
+        kinds = tuple(int(k) for k in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_BOX,
+                                       mujoco.mjtGeom.mjGEOM_ELLIPSOID))
+        bad = [int(model.geom_type[g]) for g in self.collision_geoms if int(model.geom_type[g]) not in kinds]
+        if bad:
+            raise ValueError(f"lowest_point: unsupported collision geom types {sorted(set(bad))}")
+        #: collision geoms by type: (type, geom ids, their sizes), for lowest_points
+        self._collision_groups = [
+            (kind, ids, model.geom_size[ids].copy())
+            for kind in kinds
+            for ids in [self.collision_geoms[model.geom_type[self.collision_geoms] == kind]]
+            if ids.size
+        ]
         # Joint ranges in thesis order; unlimited joints get (-inf, inf).
         lim = model.jnt_limited[self.joint_ids].astype(bool)
         rng = model.jnt_range[self.joint_ids].copy()
@@ -163,22 +175,23 @@ class TulipModel:
 
     def lowest_point(self, data: mujoco.MjData) -> float:
         """Lowest z of any collision geom (sphere, box, ellipsoid) at the current pose [m]."""
-        m = self.model
-        low = np.inf
-        for g in self.collision_geoms:
-            size = m.geom_size[g]
-            R = data.geom_xmat[g].reshape(3, 3)
-            z = data.geom_xpos[g, 2]
-            kind = m.geom_type[g]
+        return float(self.lowest_points(data.geom_xpos[None], data.geom_xmat[None])[0])
+
+    def lowest_points(self, geom_xpos: np.ndarray, geom_xmat: np.ndarray) -> np.ndarray:
+        """:meth:`lowest_point` of a batch of poses: ``geom_xpos`` (B, ngeom, 3) and
+        ``geom_xmat`` (B, ngeom, 9) in, (B,) out (array operations only)."""
+        low = np.full(geom_xpos.shape[0], np.inf)
+        for kind, ids, size in self._collision_groups:
+            z = np.take(geom_xpos[:, :, 2], ids, axis=1)  # (B, k)
+            r2 = np.take(geom_xmat, ids, axis=1)[:, :, 6:9]  # row 2 of each geom's rotation
             if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
-                low = min(low, z - size[0])
+                reach = size[:, 0]
             elif kind == mujoco.mjtGeom.mjGEOM_BOX:
-                low = min(low, z - float(np.abs(R[2]) @ size))
-            elif kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
-                low = min(low, z - float(np.sqrt(((R[2] * size) ** 2).sum())))
-            else:
-                raise ValueError(f"lowest_point: unsupported collision geom type {kind}")
-        return float(low)
+                reach = np.vecdot(np.abs(r2), size)
+            else:  # ellipsoid
+                reach = np.sqrt(((r2 * size) ** 2).sum(-1))
+            low = np.minimum(low, (z - reach).min(-1))
+        return low
 
     def place_on_floor(self, data: mujoco.MjData, clearance: float = 0.0) -> None:
         """Shift the root vertically so the lowest collision point is ``clearance`` above z=0."""

@@ -1,7 +1,9 @@
 """Physics stepping for one control step: substeps, mechanical work and divergence checks.
 
 Every simulation loop of the package (the environments and the scripted get-up run) steps
-MuJoCo through :class:`PhysicsStepper`, so that three things are done the same way:
+MuJoCo through :class:`PhysicsStepper` (one ``MjData``) or, for many simulations at once,
+:class:`tulip_gym.vector.physics.BatchPhysics` (a ``mujoco.batch.Batch``), so that three
+things are done the same way:
 
 * **Work at the physics rate.** After each ``mj_step`` the driven actuators' force and
   velocity of that step's state (``data.actuator_force``, ``data.actuator_velocity``, both
@@ -18,17 +20,21 @@ MuJoCo through :class:`PhysicsStepper`, so that three things are done the same w
   model's default (time back to 0, the robot in ``qpos0``). Continuing from that silently
   teleports the robot; the stepper stops at the first such substep and reports the cause,
   so that the caller ends the episode.
+
+Both steppers record the substeps into ``(B, nstep, n)`` arrays (B simulations; 1 for the
+``MjData`` one) and reduce them with :func:`step_totals`, one implementation of the work and
+peak for both, and both report a :class:`StepResult` of ``(B,)`` arrays.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
-__all__ = ["PhysicsStepper", "StepResult", "DIVERGENCE_WARNINGS"]
+__all__ = ["PhysicsStepper", "StepResult", "DIVERGENCE_WARNINGS", "step_totals", "divergence_cause",
+           "check_actuators"]
 
 #: MuJoCo warnings that mean the simulation diverged (it auto-resets after each of them).
 DIVERGENCE_WARNINGS: tuple[mujoco.mjtWarning, ...] = (
@@ -41,16 +47,60 @@ _WARN_IDX = np.array([int(w) for w in DIVERGENCE_WARNINGS])
 
 @dataclass(frozen=True)
 class StepResult:
-    """What one control step of physics did."""
+    """What one control step of physics did, per simulation (arrays over a leading batch axis)."""
 
-    work: float  #: integral of sum |tau qd| over the step [J]
-    peak_torque_ratio: float  #: max over substeps and joints of |tau| / torque limit
-    substeps: int  #: physics steps actually taken (fewer than asked after a divergence)
-    divergence: str | None  #: None, or what diverged (the MuJoCo warning, or "non-finite state")
+    work: np.ndarray  #: (B,) integral of sum |tau qd| over the step [J]
+    peak_torque_ratio: np.ndarray  #: (B,) max over substeps and joints of |tau| / torque limit
+    substeps: np.ndarray  #: (B,) physics steps actually taken (fewer than asked after a divergence)
+    #: (B,) None, or what diverged (the MuJoCo warning, or "non-finite state")
+    divergence: tuple[str | None, ...]
 
     @property
-    def diverged(self) -> bool:
-        return self.divergence is not None
+    def diverged(self) -> np.ndarray:
+        """(B,) bool: which simulations diverged in this step."""
+        return np.array([c is not None for c in self.divergence], dtype=bool)
+
+
+def check_actuators(actuator_ids: np.ndarray, torque_limit: np.ndarray, nstep: int) -> tuple[slice | np.ndarray,
+                                                                                             np.ndarray]:
+    """Validate the driven actuators, their torque limits [N m] and the substep count; return
+    the selection of the driven actuators (a slice when contiguous, the generated model's
+    case) and the inverse limits."""
+    ids = np.asarray(actuator_ids, dtype=int)
+    limit = np.asarray(torque_limit, dtype=float)
+    if ids.ndim != 1 or limit.shape != ids.shape:
+        raise ValueError(f"need one torque limit per actuator, got {limit.shape} for {ids.shape}")
+    if not np.all(limit > 0):
+        raise ValueError(f"torque limits must be positive, got {limit}")
+    if int(nstep) < 1:
+        raise ValueError(f"nstep must be >= 1, got {nstep}")
+    if ids.size and np.array_equal(ids, np.arange(ids[0], ids[0] + ids.size)):
+        return slice(int(ids[0]), int(ids[0]) + ids.size), 1.0 / limit
+    return ids, 1.0 / limit
+
+
+def step_totals(force: np.ndarray, vel: np.ndarray, timestep: float, inv_limit: np.ndarray,
+                short: dict[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Work [J] and peak torque ratio of each simulation's control step, ``(B,)`` each.
+
+    ``force``, ``vel``: ``(B, nstep, n)`` C-contiguous records of the driven actuators' force
+    and velocity after each substep. ``short`` maps the rows that took fewer substeps (a
+    diverged simulation stops early) to their count; they, rare, are reduced one by one."""
+    nsim = force.shape[0]
+    work = np.abs(force * vel).reshape(nsim, -1).sum(-1) * timestep
+    peak = (np.abs(force).max(axis=1) * inv_limit).max(-1)
+    for b, n in (short or {}).items():  # diverged: only the substeps taken
+        f = force[b, :n]
+        work[b] = float(np.abs(f * vel[b, :n]).sum()) * timestep
+        peak[b] = float((np.abs(f).max(axis=0) * inv_limit).max()) if n else 0.0
+    return work, peak
+
+
+def divergence_cause(now: np.ndarray, before: np.ndarray) -> str:
+    """Name the divergence warnings whose counters differ between ``before`` and ``now``
+    (the counters of :data:`DIVERGENCE_WARNINGS`, in order)."""
+    names = [w.name for w, a, b in zip(DIVERGENCE_WARNINGS, now, before) if a != b]
+    return ", ".join(names) if names else "state reset by MuJoCo (time went back)"
 
 
 class PhysicsStepper:
@@ -59,35 +109,22 @@ class PhysicsStepper:
     ``actuator_ids`` are the driven actuators (their joint transmissions make actuator force
     x actuator velocity the joint's mechanical power), ``torque_limit`` their limits [N m].
     The data's arrays are read through views bound once, so the per-substep cost is two
-    small copies.
+    small copies. Results are batches of one (:class:`StepResult`).
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, actuator_ids: np.ndarray,
                  torque_limit: np.ndarray, nstep: int) -> None:
-        ids = np.asarray(actuator_ids, dtype=int)
-        limit = np.asarray(torque_limit, dtype=float)
-        if ids.ndim != 1 or limit.shape != ids.shape:
-            raise ValueError(f"need one torque limit per actuator, got {limit.shape} for {ids.shape}")
-        if not np.all(limit > 0):
-            raise ValueError(f"torque limits must be positive, got {limit}")
-        if int(nstep) < 1:
-            raise ValueError(f"nstep must be >= 1, got {nstep}")
+        self._sel, self._inv_limit = check_actuators(actuator_ids, torque_limit, nstep)
         self.model, self.data = model, data
         self.nstep = int(nstep)
-        self._inv_limit = 1.0 / limit
-        # contiguous actuators (the generated model's case) are read as a slice view
-        if ids.size and np.array_equal(ids, np.arange(ids[0], ids[0] + ids.size)):
-            sel: slice | np.ndarray = slice(int(ids[0]), int(ids[0]) + ids.size)
-        else:
-            sel = ids
-        self._sel = sel
-        self._force = np.zeros((self.nstep, ids.size))
-        self._vel = np.zeros((self.nstep, ids.size))
+        n = np.asarray(actuator_ids).size
+        self._force = np.zeros((1, self.nstep, n))
+        self._vel = np.zeros((1, self.nstep, n))
 
     def step(self) -> StepResult:
         """Take ``nstep`` physics steps (fewer if the simulation diverges)."""
         m, d, sel = self.model, self.data, self._sel
-        force, vel = self._force, self._vel
+        force, vel = self._force[0], self._vel[0]
         warn0 = d.warning.number[_WARN_IDX].copy()
         af, av = d.actuator_force, d.actuator_velocity
         n = 0
@@ -96,22 +133,16 @@ class PhysicsStepper:
         for k in range(self.nstep):
             mujoco.mj_step(m, d)
             if not d.time > t_prev:  # MuJoCo reset the state after a bad-state warning
-                divergence = self._cause(warn0)
+                divergence = divergence_cause(d.warning.number[_WARN_IDX], warn0)
                 break
             t_prev = d.time
             force[k] = af[sel]
             vel[k] = av[sel]
             n = k + 1
-        if divergence is None and not math.isfinite(float(d.qpos.sum() + d.qvel.sum() + d.act.sum())):
+        if divergence is None and not np.isfinite(d.qpos.sum() + d.qvel.sum() + d.act.sum()):
             divergence = "non-finite state"
         if divergence is None and np.any(d.warning.number[_WARN_IDX] != warn0):
-            divergence = self._cause(warn0)
-        f = force[:n]
-        work = float(np.abs(f * vel[:n]).sum()) * m.opt.timestep
-        peak = float((np.abs(f).max(axis=0) * self._inv_limit).max()) if n else 0.0
-        return StepResult(work, peak, n, divergence)
-
-    def _cause(self, warn0: np.ndarray) -> str:
-        now = self.data.warning.number[_WARN_IDX]
-        names = [w.name for w, a, b in zip(DIVERGENCE_WARNINGS, now, warn0) if a != b]
-        return ", ".join(names) if names else "state reset by MuJoCo (time went back)"
+            divergence = divergence_cause(d.warning.number[_WARN_IDX], warn0)
+        work, peak = step_totals(self._force, self._vel, m.opt.timestep, self._inv_limit,
+                                 {0: n} if n < self.nstep else None)
+        return StepResult(work, peak, np.array([n]), (divergence,))

@@ -1,0 +1,33 @@
+"""Vector envs: N Tulip envs of one task stepped together on ``mujoco.batch.Batch``.
+
+* :mod:`tulip_gym.vector.physics`: the batched physics (substeps, work, divergence, resets);
+* :mod:`tulip_gym.vector.env`: :class:`TulipVectorEnv`, a ``gymnasium.vector.VectorEnv``
+  running the single env's kernels over the batch (autoreset SAME_STEP);
+* :mod:`tulip_gym.vector.sb3`: :class:`SB3VecEnv`, the adapter to Stable-Baselines3's ``VecEnv``.
+
+The tasks with a batched kernel are registered with Gymnasium's vector entry point::
+
+    envs = gym.make_vec("TulipStand-v0", num_envs=64, vectorization_mode="vector_entry_point",
+                        nthread=2, push_force=20.0)
+
+See ``docs/vector.md`` for the design and how the other tasks plug in.
+"""
+
+from tulip_gym.envs.stand import TulipStandEnv
+from tulip_gym.vector.env import TulipVectorEnv
+
+__all__ = ["TulipVectorEnv", "TulipStandVectorEnv", "SB3VecEnv"]
+
+
+class TulipStandVectorEnv(TulipVectorEnv):
+    """TulipStand-v0 as a vector env (``gym.make_vec("TulipStand-v0", ...)``)."""
+
+    env_class = TulipStandEnv
+
+
+def __getattr__(name: str):
+    if name == "SB3VecEnv":  # imports stable_baselines3 only when asked for
+        from tulip_gym.vector.sb3 import SB3VecEnv
+
+        return SB3VecEnv
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,179 @@
+"""N Tulip simulations on one ``mujoco.batch.Batch``: control steps, resets, the frame.
+
+:class:`BatchPhysics` does for N simulations what
+:class:`~tulip_gym.robot.physics.PhysicsStepper` does for one ``MjData``, with the same
+results bit for bit (``mujoco.batch`` steps each row as ``mj_step`` steps an ``MjData``, the
+solver's warm start included, at any thread count):
+
+* **Substeps and work.** A control step is one ``Batch.rollout(nstep)`` that records the
+  actuators' force and velocity after every substep (``Batch.step(nstep=k)`` keeps only the
+  last substep's derived fields); the work and peak torque come from those records through
+  :func:`~tulip_gym.robot.physics.step_totals`, as for the single env. One rollout call is
+  about 10 % faster than ``nstep`` calls of ``step(nstep=1)`` at N = 64 on 2 threads (the
+  threads meet once per control step instead of once per substep) and as fast as a bare
+  ``step(nstep=k)``.
+* **Divergence.** The rollout stops a simulation whose warning counters rise, at that
+  substep (any warning, also one that is not a divergence). The single env's rule is
+  finer: it stops only where MuJoCo reset the state (time went back). So the rows whose
+  counters rose, rare, are put back to the state they had before the step (the state rows
+  are saved before each rollout) and stepped again substep by substep under the single
+  env's rule (:meth:`BatchPhysics._substeps`), which gives their exact records, substep
+  counts and causes. Non-finite states and divergence warnings without a reset are caught
+  at the end of the step, as for the single env.
+* **Resets** (:meth:`BatchPhysics.reset`): ``Batch.reset`` of the rows (MuJoCo's defaults),
+  the start pose written into their state, the robot placed on the floor from the rows'
+  kinematics (``forward(stage=mjSTAGE_POS)``, then
+  :meth:`~tulip_gym.robot.model.TulipModel.lowest_points`), as ``reset_model`` does for one.
+
+The batch is not persistent (an ``MjData`` per thread): every field the envs read is one
+that each call computes (state, kinematics, sensors, actuator force and velocity).
+"""
+
+from __future__ import annotations
+
+import os
+
+import mujoco
+import numpy as np
+from mujoco.batch import Batch
+
+from tulip_gym.envs.kernels import FRAME_FIELDS, Frame
+from tulip_gym.robot.model import TulipModel
+from tulip_gym.robot.physics import (DIVERGENCE_WARNINGS, StepResult, check_actuators, divergence_cause,
+                                     step_totals)
+
+__all__ = ["BatchPhysics", "BatchFrame", "default_threads"]
+
+_WARN_IDX = np.array([int(w) for w in DIVERGENCE_WARNINGS])
+_RECORD = ("actuator_force", "actuator_velocity")
+
+
+def default_threads() -> int:
+    """The CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+class BatchFrame(Frame):
+    """The batch's rows as a :class:`~tulip_gym.envs.kernels.Frame`: live ``(N, ...)`` views
+    (state fields writable, derived fields read-only and refreshed by every call)."""
+
+    def __init__(self, batch: Batch) -> None:
+        for name in FRAME_FIELDS:
+            setattr(self, name, batch.bind(name))
+        self._time = batch.bind("time")
+
+    @property
+    def time(self) -> np.ndarray:
+        return self._time
+
+
+class BatchPhysics:
+    """``nsim`` simulations of ``model`` stepped ``nstep`` substeps per control step.
+
+    ``robot`` names the driven actuators (their torque limits) and the bodies the resets
+    need; ``nthread`` threads step the rows (the caller's thread among them)."""
+
+    def __init__(self, model: mujoco.MjModel, nsim: int, nthread: int, robot: TulipModel, nstep: int) -> None:
+        if int(nsim) < 1:
+            raise ValueError(f"need at least one simulation, got {nsim}")
+        if int(nthread) < 1:
+            raise ValueError(f"nthread must be >= 1, got {nthread}")
+        self._sel, self._inv_limit = check_actuators(robot.actuator_ids, robot.torque_limit, nstep)
+        self.model = model
+        self.robot = robot
+        self.nsim, self.nstep = int(nsim), int(nstep)
+        self.batch = Batch(model, self.nsim, nthread=int(nthread))
+        self.frame = BatchFrame(self.batch)
+        b = self.batch
+        self._af, self._av = b.bind("actuator_force"), b.bind("actuator_velocity")
+        nact = self._af.shape[1]
+        self._rec = {name: np.empty((self.nsim, self.nstep, nact)) for name in _RECORD}
+        self._all = isinstance(self._sel, slice) and self._sel == slice(0, nact)
+        self._saved = np.empty_like(b.state)
+        self._timestep = float(model.opt.timestep)
+
+    @property
+    def nthread(self) -> int:
+        return self.batch.nthread
+
+    # ------------------------------------------------------------------ control steps
+    def step(self) -> StepResult:
+        """Take ``nstep`` substeps in every simulation (fewer in one that diverges)."""
+        b = self.batch
+        warn0 = b.warning[:, :, 1].copy()  # the counters (mjWarningStat: lastinfo, number)
+        np.copyto(self._saved, b.state)
+        rec = b.rollout(self.nstep, record=_RECORD, out=self._rec)
+        force, vel = rec["actuator_force"], rec["actuator_velocity"]
+        if not self._all:
+            force, vel = np.ascontiguousarray(force[:, :, self._sel]), np.ascontiguousarray(vel[:, :, self._sel])
+        divergence: list[str | None] = [None] * self.nsim
+        short: dict[int, int] = {}
+        rose = np.flatnonzero((b.warning[:, :, 1] != warn0).any(-1))
+        if rose.size:  # rare: redo those rows under the single env's rule
+            b.state[rose] = self._saved[rose]
+            b.warning[rose, :, 1] = warn0[rose]
+            short, divergence = self._substeps(rose, force, vel, warn0[:, _WARN_IDX])
+        st = self.frame
+        finite = np.isfinite(st.qpos.sum(-1) + st.qvel.sum(-1) + st.act.sum(-1))
+        for i in np.flatnonzero(~finite):
+            if divergence[i] is None:
+                divergence[i] = "non-finite state"
+        for i in rose:  # a divergence warning without MuJoCo's reset
+            now = b.warning[i, _WARN_IDX, 1]
+            if divergence[i] is None and np.any(now != warn0[i, _WARN_IDX]):
+                divergence[i] = divergence_cause(now, warn0[i, _WARN_IDX])
+        substeps = np.full(self.nsim, self.nstep)
+        for i, n in short.items():
+            substeps[i] = n
+        work, peak = step_totals(force, vel, self._timestep, self._inv_limit, short)
+        return StepResult(work, peak, substeps, tuple(divergence))
+
+    def _substeps(self, ids: np.ndarray, force: np.ndarray, vel: np.ndarray,
+                  warn0: np.ndarray) -> tuple[dict[int, int], list[str | None]]:
+        """Step rows ``ids`` one substep at a time under the single env's rule (stop a row
+        where its time does not advance: MuJoCo reset it), writing their records into
+        ``force``/``vel``; returns the rows that stopped early with their substep counts,
+        and every row's divergence cause (None for the rows that ran through)."""
+        b, sel = self.batch, self._sel
+        time = self.frame.time
+        divergence: list[str | None] = [None] * self.nsim
+        short: dict[int, int] = {}
+        active = np.asarray(ids, dtype=np.int64)
+        t_prev = time[active].copy()
+        for k in range(self.nstep):
+            b.step(active, nstep=1)
+            t = time[active]
+            ok = t > t_prev
+            for i in active[~ok]:
+                short[int(i)] = k
+                divergence[int(i)] = divergence_cause(b.warning[i, _WARN_IDX, 1], warn0[i])
+            active, t_prev = active[ok], t[ok]
+            force[active, k] = self._af[active][:, sel]
+            vel[active, k] = self._av[active][:, sel]
+            if not active.size:
+                break
+        return short, divergence
+
+    # ------------------------------------------------------------------ resets
+    def reset(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Start rows ``ids`` (sorted) from MuJoCo's defaults with joint state ``qpos``
+        (len(ids), nq) and ``qvel`` (len(ids), nv), the PID integrals zeroed, then shift
+        each root vertically so that its lowest collision point touches the floor (as
+        :meth:`~tulip_gym.robot.model.TulipModel.place_on_floor`). The controls are the
+        caller's to write; :meth:`forward` then computes the rows' derived fields."""
+        b, f, r = self.batch, self.frame, self.robot
+        b.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        f.qpos[ids] = qpos
+        f.qvel[ids] = qvel
+        b.forward(ids, stage=mujoco.mjtStage.mjSTAGE_POS)  # kinematics, as mj_kinematics
+        low = r.lowest_points(f.geom_xpos[ids], f.geom_xmat[ids])
+        z = r.root_qpos_adr + 2
+        f.qpos[ids, z] = f.qpos[ids, z] - (low - 0.0)  # clearance 0, as place_on_floor
+        f.act[ids] = 0.0  # the servos' integral states (ServoBank.reset)
+
+    def forward(self, ids: np.ndarray | None = None) -> None:
+        """``mj_forward`` of rows ``ids`` (all if None)."""
+        self.batch.forward(ids)
