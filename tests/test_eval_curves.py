@@ -1,5 +1,7 @@
 """eval/learning_curves.py on real (tiny) run folders."""
 
+import matplotlib.colors as mcolors
+import matplotlib.image as mpimg
 import numpy as np
 import pytest
 from ppo_helpers import trained_run
@@ -20,7 +22,10 @@ def test_curves_from_run_folders(tmp_path_factory, tmp_path, capsys):
     out = tmp_path / "curves.png"
     assert learning_curves.main(["--residual", str(res), "--scratch", str(scr), "--out", str(out),
                                  "--title", "TulipStand-v0"]) == 0
-    assert out.stat().st_size > 1000
+    img = mpimg.imread(out)[..., :3]
+    for color in ("#1f77b4", "#ff7f0e"):  # matplotlib's C0 and C1: both groups' curves are drawn
+        rgb = np.array(mcolors.to_rgb(color))
+        assert (np.abs(img - rgb).max(axis=2) < 0.05).sum() > 50, color
     assert "from scratch" in capsys.readouterr().out
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 
 import gymnasium as gym
+import matplotlib.image as mpimg
 import numpy as np
 import pytest
 from ppo_helpers import trained_run
@@ -46,17 +47,27 @@ def test_baseline_only_evaluation(env_id: str, tmp_path) -> None:
         assert float(summary["baseline", key]["std"]) == pytest.approx(np.std(values))
     table = (out / "metrics.md").read_text()
     assert all(f"| {k} |" in table for k in metric_keys) and "baseline" in table
-    for png in ("metrics_box.png", "metrics_bar.png"):
-        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for png in ("metrics_box.png", "metrics_bar.png"):  # a figure with something drawn in it
+        img = mpimg.imread(out / png)[..., :3]
+        assert np.any(img < 0.9, axis=2).mean() > 0.01 and img.std() > 0.05, png
 
 
-def test_baseline_is_the_zero_residual_action() -> None:
-    env_id = tulip_gym.ENV_IDS[0]
-    env = gym.make(env_id, push_force=15.0) if env_id == "TulipStand-v0" else gym.make(env_id)
-    a = run_episode(env, None, seed=3)
-    b = run_episode(env, lambda obs: np.zeros(env.action_space.shape, dtype=np.float32), seed=3)
-    env.close()
-    assert a.episode_return == b.episode_return and a.metrics == b.metrics and a.length == b.length
+def test_absolute_mode_baseline_action_holds_the_baseline() -> None:
+    """From scratch (absolute setpoints), ``baseline_action()`` maps the baseline's setpoints
+    back onto the joint ranges: run as the policy, it holds the stand as the residual env's
+    zero action does, torso height and joint angles to 1e-6 over the whole episode (they
+    differ only by the rounding of the range mapping)."""
+    heights = {}
+    for residual in (True, False):
+        env = gym.make("TulipStand-v0", residual=residual)
+        trace: list[np.ndarray] = []
+        run_episode(env, None, seed=3, on_step=lambda e, a, r, i: trace.append(
+            np.concatenate([[e.unwrapped.robot.torso_height(e.unwrapped.data)],
+                            e.unwrapped.robot.qpos(e.unwrapped.data)])))
+        env.close()
+        heights[residual] = np.array(trace)
+    assert heights[True].shape == heights[False].shape == (500, 15)
+    np.testing.assert_allclose(heights[False], heights[True], atol=1e-6)
 
 
 @pytest.mark.parametrize("env_id", tulip_gym.ENV_IDS)
