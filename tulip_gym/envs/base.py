@@ -282,7 +282,8 @@ class TulipEnv(MujocoEnv):
         one call of a batched task, else the per-term methods and hooks."""
         if self.task is not None:
             terms_b, terminated_b, info_b = self.task.evaluate(self._frame, self._core)
-            return row_to_python(terms_b), bool(terminated_b[0]), row_to_python(info_b)
+            info = row_to_python(info_b)  # holds the terms as reward_<name>
+            return {n: info[f"reward_{n}"] for n in terms_b}, bool(terminated_b[0]), info
         terms = self._reward_terms()
         terminated = bool(self._terminated())
         info: dict[str, Any] = {f"reward_{k}": float(v) for k, v in terms.items()}

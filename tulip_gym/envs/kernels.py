@@ -16,8 +16,8 @@ What a kernel reads:
 Rules that keep the kernels portable and the two envs bitwise equal:
 
 * only array operations that mean the same in NumPy, torch and JAX (``where``, arithmetic,
-  comparisons, ``exp``/``acos``/``sin``/``cos``, ``concat``, ``vecdot``, ``take``, reductions
-  along an axis); no Python loop over envs and no NumPy-only tricks. State is updated by
+  comparisons, ``exp``/``acos``/``sin``/``cos``, ``concat``, ``vecdot``, integer-array
+  indexing, reductions along an axis); no Python loop over envs and no NumPy-only tricks. State is updated by
   assigning new arrays to :class:`EnvCore`'s fields, never by writing into them, so that the
   same code could run on immutable arrays; the only writes go to the physics inputs (``ctrl``,
   ``xfrc_applied``), which the env shell does;
@@ -259,9 +259,11 @@ class TulipKernel:
         outside the env stays."""
         p = core.push
         starts = time >= p.next_time
-        ending = p.active & (starts | (time >= p.until))
+        if not (starts | p.active).any():  # the common case: no push now, none starts
+            return xfrc
         any_start = starts.any()
-        if not (any_start or ending.any()):  # the common case: nothing starts or ends
+        ending = p.active & (starts | (time >= p.until))
+        if not (any_start or ending.any()):
             return xfrc
         unchanged = (xfrc == p.base + p.vec).all(-1)
         xfrc = _mask_rows(ending, _mask_rows(unchanged, p.base, xfrc - p.vec), xfrc)
@@ -328,13 +330,13 @@ class TulipKernel:
         gyro, joint angles and speeds, the reference, the foot forces, the last action, then
         the task's parts ``task_obs`` (B, k) (``TulipEnv.observation_layout`` names them)."""
         r = self.robot
-        sens = np.take(frame.sensordata, self.obs_sensor_idx, axis=1)
+        sens = frame.sensordata[:, self.obs_sensor_idx]
         return np.concatenate([
             frame.site_xpos[:, self.imu, 2:3],
             -frame.site_xmat[:, self.imu, 6:9],  # R^T (0, 0, -1) = -(row 2 of R)
             sens[:, :6],
-            np.take(frame.qpos, r.qpos_adr, axis=1),
-            np.take(frame.qvel, r.dof_adr, axis=1),
+            frame.qpos[:, r.qpos_adr],
+            frame.qvel[:, r.dof_adr],
             core.q_ref,
             sens[:, 6:],
             core.last_action,

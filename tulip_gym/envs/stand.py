@@ -59,15 +59,22 @@ class StandTask(BatchedTask):
         self.stand_height = float(stand_height)
         self.term_names = list(config.reward_scales)
         self._height = Tolerance((config.height_fraction * self.stand_height, math.inf), margin=config.height_margin)
-        self._upright = Tolerance((0.0, 0.0), margin=config.upright_margin)
+        # tolerance(tilt, [0, 0]); a tilt is >= 0, so the band's lower side never acts
+        self._upright = Tolerance((-math.inf, 0.0), margin=config.upright_margin)
+        self._ref: tuple[np.ndarray, np.ndarray] | None = None
         missing = [n for n in self.term_names if not hasattr(self, f"_term_{n}")]
         if missing:
             raise NotImplementedError(f"StandTask has no reward term {missing}")
 
     def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
-        """(q_ref, qd_ref), (B, 12): hold the standing pose."""
+        """(q_ref, qd_ref), (B, 12): hold the standing pose (the same read-only arrays every
+        step: the kernels never write into their inputs)."""
         batch = core.q_ref.shape[0]
-        return np.tile(self.stand_q, (batch, 1)), np.zeros((batch, N_DRIVEN))
+        if self._ref is None or self._ref[0].shape[0] != batch:
+            q, qd = np.broadcast_to(self.stand_q, (batch, N_DRIVEN)), np.zeros((batch, N_DRIVEN))
+            qd.flags.writeable = False
+            self._ref = (q, qd)
+        return self._ref
 
     def evaluate(self, frame: Frame, core: EnvCore) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, np.ndarray]]:
         """The step's scaled reward terms, termination and info (reward terms first, then the

@@ -281,8 +281,9 @@ def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if not mask.any():
         return out
+    every = mask.all()
     for key, value in values.items():
-        value = np.asarray(value)
-        out[key] = np.where(mask, value, np.zeros((), dtype=value.dtype))
+        value = np.asarray(value)  # copied either way: some are live views of the batch
+        out[key] = value.copy() if every else np.where(mask, value, np.zeros((), dtype=value.dtype))
         out[f"_{key}"] = mask.copy()
     return out
