@@ -17,10 +17,10 @@ Rules that keep the kernels portable and the two envs bitwise equal:
 
 * only array operations that mean the same in NumPy, torch and JAX (``where``, arithmetic,
   comparisons, ``exp``/``acos``/``sin``/``cos``, ``concat``, ``vecdot``, integer-array
-  indexing, reductions along an axis); no Python loop over envs and no NumPy-only tricks. State is updated by
-  assigning new arrays to :class:`EnvCore`'s fields, never by writing into them, so that the
-  same code could run on immutable arrays; the only writes go to the physics inputs (``ctrl``,
-  ``xfrc_applied``), which the env shell does;
+  indexing, reductions along an axis); no Python loop over envs and no NumPy-only tricks.
+  State is updated by assigning new arrays to :class:`EnvCore`'s fields, never by writing
+  into them, so that the same code could run on immutable arrays; the only writes go to the
+  physics inputs (``ctrl``, ``xfrc_applied``), which the env shell does;
 * per-row results must not depend on the batch size: reductions run along the last axis of
   C-contiguous arrays, dot products as ``vecdot`` (bitwise NumPy's ``dot``);
 * the one thing that loops over envs is random numbers: Gymnasium's seeding gives env i its
@@ -32,7 +32,8 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -82,6 +83,9 @@ class MjDataFrame(Frame):
         for name in FRAME_FIELDS:
             setattr(self, name, getattr(data, name)[None])
 
+    def __reduce__(self) -> tuple[Any, ...]:  # a copy views its own (copied) MjData
+        return (MjDataFrame, (self.data,))
+
     @property
     def time(self) -> np.ndarray:
         return np.array([self.data.time])
@@ -117,7 +121,7 @@ class EnvCore:
     push: PushState
 
     @classmethod
-    def zeros(cls, batch: int, n_action: int) -> "EnvCore":
+    def zeros(cls, batch: int, n_action: int) -> EnvCore:
         z = np.zeros
         push = PushState(np.full(batch, np.inf), np.full(batch, -1.0), z((batch, 3)), z((batch, 3)),
                          z(batch, dtype=bool), z(batch, dtype=np.int64))

@@ -13,6 +13,10 @@ down); a zero action keeps it. Reward per step, ``scale x term`` (:class:`StandC
 
 A fall (torso below ``fall_height`` or tilted past ``fall_tilt``) terminates; the episode is
 truncated after ``episode_time`` (10 s). ``info["survived"]`` says whether the robot is still up.
+
+The task's math is :class:`StandTask`, array functions over a leading batch axis, shared by
+this single env (a batch of one) and the vector env (``gym.make_vec("TulipStand-v0", ...)``,
+:mod:`tulip_gym.vector`).
 """
 
 from __future__ import annotations

@@ -29,7 +29,8 @@ nothing at the top level, which holds the reset info: none for Tulip).
 from __future__ import annotations
 
 import warnings
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
