@@ -66,7 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--n-envs", type=int, default=2)
     p.add_argument("--rollouts", type=int, default=2, help="rollouts (+ updates) per measurement")
     p.add_argument("--repeats", type=int, default=2)
-    p.add_argument("--vec-envs", nargs="+", default=list(VEC_ENVS), choices=VEC_ENVS)
+    p.add_argument("--vec-envs", nargs="+", default=["dummy", "subproc"], choices=VEC_ENVS,
+                   help="batch: the Tulip env's vector env (where it has one); Humanoid-v5 then runs "
+                        "on dummy, its fastest here")
     p.add_argument("-p", "--param", action="append", default=[], help="PPO override, as in train/ppo.py")
     p.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (train/ppo.py's default)")
     args = p.parse_args(argv)
@@ -92,7 +94,9 @@ def main(argv: list[str] | None = None) -> int:
     for vec in args.vec_envs:
         for _ in range(args.repeats):
             rates.setdefault((env_id, vec), []).append(measure(env_id, cfg, args.n_envs, vec, timesteps))
-            rates.setdefault((REFERENCE_ENV, vec), []).append(measure(REFERENCE_ENV, ref_cfg, args.n_envs, vec, timesteps))
+            ref_vec = "dummy" if vec == "batch" else vec  # Humanoid-v5 has no batched vector env
+            rates.setdefault((REFERENCE_ENV, vec), []).append(measure(REFERENCE_ENV, ref_cfg, args.n_envs, ref_vec,
+                                                                      timesteps))
     best = {k: max(v) for k, v in rates.items()}
     print(f"\n| vec env | {env_id} steps/s | {REFERENCE_ENV} steps/s | ratio |")
     print("|---|---|---|---|")

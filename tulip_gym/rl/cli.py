@@ -52,7 +52,9 @@ checkpoint (exit code 130); --resume continues from the newest checkpoint or fin
     p.add_argument("--trust", action="store_true", help=f"with --resume: {_TRUST_HELP}")
     p.add_argument("-p", "--param", action="append", default=[], metavar="KEY=VALUE",
                    help="hyperparameter override (YAML value), repeatable")
-    p.add_argument("--vec-env", choices=VEC_ENVS, default=DEFAULT_VEC_ENV)
+    p.add_argument("--vec-env", choices=VEC_ENVS, default=DEFAULT_VEC_ENV,
+                   help="dummy / subproc: SB3's VecEnvs over single envs; batch: the env's vector env "
+                        "on mujoco.batch.Batch (TulipStand-v0 so far; the same transitions)")
     p.add_argument("--device", default="cpu", help="torch device (MLP PPO is fastest on cpu)")
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch CPU threads (default 1: with the small MLPs one thread is as fast, "

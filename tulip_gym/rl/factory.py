@@ -22,22 +22,43 @@ __all__ = ["DEFAULT_VEC_ENV", "VEC_ENVS", "make_vec_env", "check_env_kwargs", "t
 #: Which VecEnv runs the environments by default: measured with bench/ppo_throughput.py on
 #: 2 cores (see docs/training.md); "dummy" (same process) beat "subproc".
 DEFAULT_VEC_ENV = "dummy"
-VEC_ENVS = ("dummy", "subproc")
+#: "batch": the env's vector env on mujoco.batch.Batch (tulip_gym.vector), for the ids in
+#: tulip_gym.envs.VECTOR_ENV_IDS; the same transitions as "dummy", N envs per call
+VEC_ENVS = ("dummy", "subproc", "batch")
 
 
 def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any], vec_env: str = DEFAULT_VEC_ENV):
-    """``n_envs`` Monitor-wrapped copies of ``env_id`` in a Dummy- or SubprocVecEnv."""
+    """``n_envs`` copies of ``env_id`` (env i seeded ``seed + i``) as an SB3 VecEnv: Monitor-wrapped
+    envs in a Dummy- or SubprocVecEnv, or (``"batch"``) the batched vector env behind
+    :class:`~tulip_gym.vector.sb3.SB3VecEnv` with a VecMonitor."""
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     classes = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}
-    if vec_env not in classes:
-        raise ConfigError(f"unknown vec env {vec_env!r}; choose from {sorted(classes)}")
+    if vec_env not in VEC_ENVS:
+        raise ConfigError(f"unknown vec env {vec_env!r}; choose from {sorted(VEC_ENVS)}")
     if n_envs < 1:
         raise ConfigError(f"n_envs must be >= 1, got {n_envs}")
+    if vec_env == "batch":
+        return _batch_vec_env(env_id, n_envs, seed, env_kwargs)
     kwargs = {"start_method": "forkserver"} if vec_env == "subproc" else None
     return sb3_make_vec_env(functools.partial(_make_registered, env_id), n_envs=n_envs, seed=seed,
                             env_kwargs=env_kwargs, vec_env_cls=classes[vec_env], vec_env_kwargs=kwargs)
+
+
+def _batch_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any]):
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from tulip_gym.envs import VECTOR_ENV_IDS
+    from tulip_gym.vector.sb3 import SB3VecEnv
+
+    if env_id not in VECTOR_ENV_IDS:
+        raise ConfigError(f"--vec-env batch: {env_id} has no vector env yet (those that have one: "
+                          f"{VECTOR_ENV_IDS}); use --vec-env dummy")
+    venv = VecMonitor(SB3VecEnv(gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
+                                             **env_kwargs)))
+    venv.seed(seed)
+    return venv
 
 
 def _make_registered(env_id: str, **kwargs: Any) -> gym.Env:
