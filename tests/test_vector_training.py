@@ -32,3 +32,27 @@ def test_ppo_on_batch_equals_ppo_on_dummy() -> None:
 def test_batch_needs_a_vector_env() -> None:
     with pytest.raises(ConfigError, match=r"TulipWalk-v0 has no vector env yet.*TulipStand-v0"):
         make_vec_env("TulipWalk-v0", 2, 0, {}, "batch")
+
+
+def test_train_script_on_batch_equals_dummy(tmp_path) -> None:
+    """train/ppo.py --vec-env batch, with the config's VecNormalize and a periodic evaluation
+    (SB3 syncs the normalization of training and evaluation envs through their wrappers):
+    the final model and every evaluation as with --vec-env dummy."""
+    import numpy as np
+    from stable_baselines3 import PPO
+
+    from tulip_gym.rl.cli import train_main
+
+    runs = {}
+    for kind in ("dummy", "batch"):
+        runs[kind] = tmp_path / kind
+        assert train_main(["--env", "TulipStand", "--vec-env", kind, "--n-envs", "4", "--total-timesteps", "2048",
+                           "-p", "n_steps=128", "-p", "batch_size=128", "-p", "eval_freq=1024",
+                           "-p", "n_eval_episodes=2", "-p", "env_kwargs.episode_time=1.0",
+                           "--run-dir", str(runs[kind]), "--no-progress"]) == 0
+    models = {k: PPO.load(p / "model.zip", device="cpu") for k, p in runs.items()}
+    for key, value in models["dummy"].policy.state_dict().items():
+        assert torch.equal(value, models["batch"].policy.state_dict()[key]), key
+    evals = {k: np.load(p / "eval" / "evaluations.npz") for k, p in runs.items()}
+    for key in ("timesteps", "results", "ep_lengths"):
+        np.testing.assert_array_equal(evals["dummy"][key], evals["batch"][key])

@@ -30,7 +30,7 @@ VEC_ENVS = ("dummy", "subproc", "batch")
 def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any], vec_env: str = DEFAULT_VEC_ENV):
     """``n_envs`` copies of ``env_id`` (env i seeded ``seed + i``) as an SB3 VecEnv: Monitor-wrapped
     envs in a Dummy- or SubprocVecEnv, or (``"batch"``) the batched vector env behind
-    :class:`~tulip_gym.vector.sb3.SB3VecEnv` with a VecMonitor."""
+    :class:`~tulip_gym.vector.sb3.SB3VecEnv` (which keeps Monitor's episode statistics)."""
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
@@ -47,16 +47,16 @@ def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any]
 
 
 def _batch_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any]):
-    from stable_baselines3.common.vec_env import VecMonitor
-
     from tulip_gym.envs import VECTOR_ENV_IDS
     from tulip_gym.vector.sb3 import SB3VecEnv
 
     if env_id not in VECTOR_ENV_IDS:
         raise ConfigError(f"--vec-env batch: {env_id} has no vector env yet (those that have one: "
                           f"{VECTOR_ENV_IDS}); use --vec-env dummy")
-    venv = VecMonitor(SB3VecEnv(gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
-                                             **env_kwargs)))
+    # monitor=True: the episode statistics as Monitor gives them to DummyVecEnv's envs, and the
+    # same wrapper stack as "dummy" (SB3 syncs the normalization of training and eval envs by it)
+    venv = SB3VecEnv(gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **env_kwargs),
+                     monitor=True)
     venv.seed(seed)
     return venv
 

@@ -6,11 +6,15 @@ env, with ``terminal_observation`` (the last observation of an episode that ende
 step; the returned one is already the next episode's) and ``TimeLimit.truncated``
 (``truncated and not terminated``), the single env's info entries as Python scalars, and
 ``episode_metrics`` at an episode's end. Seeds (``seed(s)``: env i gets ``s + i``) apply at
-the next ``reset()``, as in SB3. Episode returns and lengths for SB3's logger come from
-``VecMonitor`` on top (``DummyVecEnv`` gets them from a ``Monitor`` around each env)::
+the next ``reset()``, as in SB3. Episode returns and lengths for SB3's logger: with
+``monitor=True`` the adapter adds ``info["episode"]`` at each episode's end exactly as SB3's
+``Monitor`` around each env of a ``DummyVecEnv`` does (``r`` rounded to 6 decimals, ``l``,
+``t``), so the wrapper stack is the one training builds for ``DummyVecEnv``
+(``VecNormalize(SB3VecEnv(...))``, matching the evaluation env's for SB3's normalization
+sync); ``VecMonitor`` on top also works::
 
-    venv = VecNormalize(VecMonitor(SB3VecEnv(gym.make_vec("TulipStand-v0", num_envs=64,
-                                                          vectorization_mode="vector_entry_point"))))
+    venv = VecNormalize(SB3VecEnv(gym.make_vec("TulipStand-v0", num_envs=64,
+                                               vectorization_mode="vector_entry_point"), monitor=True))
 
 ``get_attr`` answers from the vector env, else from its template single env (settings such as
 ``action_names``, ``dt``, ``observation_layout``: the same for every env). Per-env state lives
@@ -20,6 +24,7 @@ in the batch's arrays, not in env objects, so ``set_attr`` and ``env_method`` (b
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -34,10 +39,14 @@ __all__ = ["SB3VecEnv"]
 class SB3VecEnv(VecEnv):
     """SB3 ``VecEnv`` adapter of a Tulip vector env (``gym.make_vec(..., "vector_entry_point")``)."""
 
-    def __init__(self, venv: gym.vector.VectorEnv) -> None:
+    def __init__(self, venv: gym.vector.VectorEnv, monitor: bool = False) -> None:
         self.venv = venv
+        self.monitor = bool(monitor)
         self._actions: np.ndarray | None = None
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+        self._returns = np.zeros(self.num_envs)
+        self._lengths = np.zeros(self.num_envs, dtype=int)
+        self._t_start = time.time()
 
     # ------------------------------------------------------------------ VecEnv API
     def reset(self) -> np.ndarray:
@@ -45,6 +54,8 @@ class SB3VecEnv(VecEnv):
             raise ValueError(f"the Tulip vector env takes no per-env reset options, got {self._options}")
         seeds = None if all(s is None for s in self._seeds) else list(self._seeds)
         obs, _ = self.venv.reset(seed=seeds)
+        self._returns[:] = 0.0
+        self._lengths[:] = 0
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
@@ -66,6 +77,14 @@ class SB3VecEnv(VecEnv):
         limit = (truncated & ~terminated).tolist()
         for row, cut in zip(infos, limit):
             row["TimeLimit.truncated"] = cut
+        if self.monitor:
+            self._returns += rewards
+            self._lengths += 1
+            for i in np.flatnonzero(dones):  # as stable_baselines3.common.monitor.Monitor
+                infos[i]["episode"] = {"r": round(float(self._returns[i]), 6), "l": int(self._lengths[i]),
+                                       "t": round(time.time() - self._t_start, 6)}
+            self._returns[dones] = 0.0
+            self._lengths[dones] = 0
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
@@ -91,7 +110,11 @@ class SB3VecEnv(VecEnv):
                                   f"to call (only 'render' is answered, per env)")
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
+        """True for SB3's ``Monitor`` with ``monitor=True`` (the adapter does its job), else False."""
+        from stable_baselines3.common.monitor import Monitor
+
+        wrapped = self.monitor and issubclass(wrapper_class, Monitor)
+        return [wrapped for _ in self._get_indices(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         if self.render_mode != "rgb_array":
