@@ -366,11 +366,9 @@ class TulipEnv(MujocoEnv):
         return bool(self.kernel.fallen(self._frame, self._core)[0])
 
     def tilt(self) -> float:
-        """Angle between the torso's z axis and the vertical [rad]. The scalar form, which the
-        tasks not yet batched (get-up, walk) read; batched tasks and the fall test use
-        ``kernel.tilt`` (the same formula over a batch, within one rounding of ``acos``)."""
-        cos_tilt = float(self.data.site_xmat[self.robot.imu_site, 8])  # R[2, 2]
-        return math.acos(min(1.0, max(-1.0, cos_tilt)))
+        """Angle between the torso's z axis and the vertical [rad]: ``kernel.tilt`` for this
+        env's row (one formula for the fall test, the batched tasks and the scalar ones)."""
+        return float(self.kernel.tilt(self._frame)[0])
 
     def action_to_setpoints(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Map a validated action to (q_set, qd_set) on top of the current reference."""
