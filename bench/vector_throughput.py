@@ -26,6 +26,7 @@ as 2 threads no faster than 1.
 from __future__ import annotations
 
 import argparse
+import gc
 import time
 from typing import Any
 
@@ -133,6 +134,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     args = parser.parse_args(argv)
     modes = ("zero", "random")
+    gc.collect()  # the start reading without whatever dead objects the process still holds
     rss = {"start": rss_mib()}
     single = {m: time_single(args.env, m, min(args.env_steps, 5000)) for m in modes}
     vector: dict[tuple[str, int, int], float] = {}
