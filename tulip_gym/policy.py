@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PolicySpec", "OnnxPolicy", "EpisodeResult", "run_episode", "SPEC_FILE", "ONNX_FILE",
+__all__ = ["PolicySpec", "OnnxPolicy", "EpisodeResult", "run_episode", "run_episodes", "SPEC_FILE", "ONNX_FILE",
            "PolicyMismatchError", "env_interface", "check_interface"]
 
 SPEC_FILE = "policy.json"
@@ -248,3 +248,51 @@ def run_episode(env: Any, policy: Policy | None, seed: int, max_steps: int | Non
             break
     metrics = {k: float(v) for k, v in env.unwrapped.episode_metrics().items()}
     return EpisodeResult(seed, total, steps, bool(terminated), metrics, terms)
+
+
+def run_episodes(envs: Any, policy: Policy | None, seeds: list[int]) -> list[EpisodeResult]:
+    """One episode in each env of a Gymnasium vector env, env ``i`` from seed ``seeds[i]``;
+    ``policy=None`` runs the baseline alone (``envs.baseline_action()``).
+
+    The batched form of :func:`run_episode`: env ``i``'s :class:`EpisodeResult` is the one
+    ``run_episode(single_env, policy, seeds[i])`` gives when env ``i`` of ``envs`` is the single
+    env (the Tulip vector envs are, bit for bit) and ``policy`` maps a batch of observations
+    row by row as it maps each alone (true of the ONNX export; a torch MLP's float32 products
+    depend on the batch size, by about 1e-7). ``envs`` must autoreset in the same step
+    (``metadata["autoreset_mode"]`` SAME_STEP, the Tulip vector envs' mode): an env whose episode
+    has ended runs on into its next one until the last env is done, and only its first episode
+    counts. Returns, per step, sums and the final info's ``episode_metrics`` per env."""
+    from gymnasium.vector import AutoresetMode
+
+    n = envs.num_envs
+    if len(seeds) != n:
+        raise ValueError(f"need one seed per env ({n}), got {len(seeds)}")
+    mode = envs.metadata.get("autoreset_mode")
+    if mode != AutoresetMode.SAME_STEP:
+        raise ValueError(f"run_episodes needs a vector env that autoresets in the same step "
+                         f"(AutoresetMode.SAME_STEP), this one's mode is {mode!r}")
+    obs, _ = envs.reset(seed=[int(s) for s in seeds])
+    done = np.zeros(n, dtype=bool)
+    terminated = np.zeros(n, dtype=bool)
+    totals, lengths = np.zeros(n), np.zeros(n, dtype=np.int64)
+    terms: dict[str, np.ndarray] = {}
+    metrics: list[dict[str, float]] = [{} for _ in range(n)]
+    while not done.all():
+        actions = envs.baseline_action() if policy is None else np.asarray(policy(obs))
+        obs, reward, term, trunc, info = envs.step(actions)
+        live = ~done
+        totals = np.where(live, totals + reward, totals)  # per row in step order, as run_episode sums
+        lengths = lengths + live
+        ended = live & (term | trunc)
+        final = info.get("final_info", {})
+        for key in {k for k in (*info, *final) if k.startswith("reward_")}:
+            name = key[7:]
+            value = np.where(ended, final.get(key, 0.0), info.get(key, 0.0))
+            terms[name] = np.where(live, terms.get(name, 0.0) + value, terms.get(name, 0.0))
+        for i in np.flatnonzero(ended):
+            em = final["episode_metrics"]
+            metrics[i] = {k: float(v[i]) for k, v in em.items() if not k.startswith("_")}
+        terminated = np.where(ended, term, terminated)
+        done = done | ended
+    return [EpisodeResult(int(seeds[i]), float(totals[i]), int(lengths[i]), bool(terminated[i]), metrics[i],
+                          {k: float(v[i]) for k, v in terms.items()}) for i in range(n)]

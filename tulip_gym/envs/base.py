@@ -377,12 +377,8 @@ class TulipEnv(MujocoEnv):
 
     def baseline_action(self) -> np.ndarray:
         """The action that makes the servos track the baseline (zero in residual mode; task
-        entries zero, their neutral value)."""
-        a = np.zeros(self._n_action, dtype=np.float32)
-        if not self.residual:
-            k = self.kernel
-            a[:N_DRIVEN] = np.clip((self._q_ref - k.abs_center) / k.abs_half, -1.0, 1.0)
-        return a
+        entries zero, their neutral value): :meth:`TulipKernel.baseline_action` of this env's row."""
+        return self.kernel.baseline_action(self._core)[0]
 
     def _validate_action(self, action: Any) -> np.ndarray:
         a = np.asarray(action, dtype=float)

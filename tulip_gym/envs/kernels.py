@@ -250,6 +250,15 @@ class TulipKernel:
             return core.q_ref + self.action_scale * joint_action, np.asarray(core.qd_ref, copy=True)
         return self.abs_center + self.abs_half * joint_action, np.zeros(core.qd_ref.shape)
 
+    def baseline_action(self, core: EnvCore) -> np.ndarray:
+        """(B, n_action) float32: the action that makes the servos track the baseline, zero in
+        residual mode; in absolute mode the reference mapped onto the joint ranges (clipped to
+        [-1, 1], as an absolute action cannot leave them); task entries zero, their neutral value."""
+        a = np.zeros(core.last_action.shape, dtype=np.float32)
+        if not self.residual:
+            a[:, :N_DRIVEN] = np.clip((core.q_ref - self.abs_center) / self.abs_half, -1.0, 1.0)
+        return a
+
     # ------------------------------------------------------------------ pushes
     def push(self, core: EnvCore, time: np.ndarray, xfrc: np.ndarray,
              rngs: Sequence[np.random.Generator]) -> np.ndarray:

@@ -54,7 +54,8 @@ checkpoint (exit code 130); --resume continues from the newest checkpoint or fin
                    help="hyperparameter override (YAML value), repeatable")
     p.add_argument("--vec-env", choices=VEC_ENVS, default=DEFAULT_VEC_ENV,
                    help="dummy / subproc: SB3's VecEnvs over single envs; batch: the env's vector env "
-                        "on mujoco.batch.Batch (TulipStand-v0 so far; the same transitions)")
+                        "on mujoco.batch.Batch (the same transitions, N envs per call); auto (default): "
+                        "batch where the env has a vector env, else dummy")
     p.add_argument("--device", default="cpu", help="torch device (MLP PPO is fastest on cpu)")
     p.add_argument("--torch-threads", type=int, default=1,
                    help="torch CPU threads (default 1: with the small MLPs one thread is as fast, "
@@ -81,7 +82,7 @@ def train_main(argv: list[str] | None = None) -> int:
 # ---------------------------------------------------------------------------------- evaluate
 def eval_parser() -> argparse.ArgumentParser:
     """The arguments of ``eval/evaluate.py`` / ``tulip-eval``."""
-    from tulip_gym.rl.evaluation import DEFAULT_OUT_ROOT
+    from tulip_gym.rl.evaluation import DEFAULT_OUT_ROOT, EVAL_MODES, MAX_EVAL_BATCH
 
     p = argparse.ArgumentParser(
         description="Evaluate the scripted baseline and learned policies on the same seeds; table, CSV, plots.",
@@ -110,6 +111,10 @@ residual. Writes metrics.md, summary.csv, episodes.csv, metrics_box.png, metrics
     p.add_argument("--env-kwargs", default="{}", help='JSON env kwargs for all controllers, e.g. {"push_force": 30}')
     p.add_argument("--video", metavar="DIR", help="also write every episode as DIR/<controller>_seed<seed>.mp4 "
                    "(baseline and policies; offscreen rendering: MUJOCO_GL=egl)")
+    p.add_argument("--mode", choices=EVAL_MODES, default="auto",
+                   help="batch: up to %d episodes at once in the env's vector env (the same results as "
+                        "single for ONNX policies and the baseline); single: one env, episode after episode; "
+                        "auto (default): batch where the env has a vector env and no --video" % MAX_EVAL_BATCH)
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -147,7 +152,7 @@ def eval_main(argv: list[str] | None = None) -> int:
         # evaluate() builds and checks every env before the first episode, so a rejected or
         # contradicting env kwarg stops here too, before anything is written
         results = ev.evaluate(controllers, args.episodes, args.seed, env_kwargs, progress=not args.no_progress,
-                              video_dir=args.video)
+                              video_dir=args.video, mode=args.mode)
     except (ConfigError, ArtifactError, PolicyMismatchError, FileNotFoundError, json.JSONDecodeError) as exc:
         parser.error(str(exc))
     title = f"{env_id}" + (f" {env_kwargs}" if env_kwargs else "")

@@ -34,12 +34,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from tulip_gym.policy import SPEC_FILE, EpisodeResult, OnnxPolicy, Policy, PolicyMismatchError, run_episode
+from tulip_gym.policy import (SPEC_FILE, EpisodeResult, OnnxPolicy, Policy, PolicyMismatchError, run_episode,
+                              run_episodes)
 from tulip_gym.rl.errors import ConfigError
 from tulip_gym.rl.runs import load_run
 
 __all__ = ["Controller", "load_controller", "baseline_for", "controller_env", "evaluate", "summarize",
-           "metric_names", "markdown_table", "write_outputs", "default_out", "check_free", "DEFAULT_OUT_ROOT"]
+           "metric_names", "markdown_table", "write_outputs", "default_out", "check_free", "DEFAULT_OUT_ROOT",
+           "EVAL_MODES", "MAX_EVAL_BATCH"]
 
 DEFAULT_OUT_ROOT = Path("out/eval")
 
@@ -74,20 +76,27 @@ def baseline_for(env_id: str, env_kwargs: dict[str, Any]) -> Controller:
 
 
 def controller_env(c: Controller, env_kwargs: dict[str, Any] | None = None,
-                   render_mode: str | None = None) -> gym.Env:
+                   render_mode: str | None = None, num_envs: int | None = None) -> Any:
     """The env ``c`` runs in (its kwargs, then ``env_kwargs`` on top), checked against the
     policy: raises :class:`ConfigError` for kwargs the env rejects and
-    :class:`PolicyMismatchError` for ones that contradict the policy, naming the key."""
+    :class:`PolicyMismatchError` for ones that contradict the policy, naming the key.
+
+    ``num_envs``: the env's vector env with that many envs (``gym.make_vec``'s vector entry
+    point, :mod:`tulip_gym.vector`) instead of one env."""
     overrides = dict(env_kwargs or {})
     extra = {} if render_mode is None else {"render_mode": render_mode}
+    kwargs = {**c.env_kwargs, **overrides, **extra}
     try:
-        env = gym.make(c.env_id, **{**c.env_kwargs, **overrides}, **extra)
+        if num_envs is None:
+            env = gym.make(c.env_id, **kwargs)
+        else:
+            env = gym.make_vec(c.env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"env kwargs {overrides} rejected by {c.env_id} ({c.name}): {exc}") from None
     check = getattr(c.policy, "check_env", None)
     try:
         if check is not None:
-            check(env)
+            check(env if num_envs is None else env.template)
     except PolicyMismatchError as exc:
         env.close()
         given = f" (env kwargs given: {overrides})" if overrides else ""
@@ -95,15 +104,72 @@ def controller_env(c: Controller, env_kwargs: dict[str, Any] | None = None,
     return env
 
 
+#: How :func:`evaluate` runs the episodes: "batch" (many episodes per call in the env's vector
+#: env), "single" (one env, one episode after the other), "auto" (batch where the env has a
+#: vector env and no video is recorded).
+EVAL_MODES = ("auto", "batch", "single")
+#: The most episodes one vector env runs side by side (more are run in further batches).
+MAX_EVAL_BATCH = 64
+
+
 def evaluate(controllers: list[Controller], episodes: int, seed: int, env_kwargs: dict[str, Any] | None = None,
-             progress: bool = True, video_dir: str | Path | None = None) -> dict[str, list[EpisodeResult]]:
+             progress: bool = True, video_dir: str | Path | None = None,
+             mode: str = "auto") -> dict[str, list[EpisodeResult]]:
     """Run every controller for ``episodes`` episodes on seeds ``seed, seed + 1, ...``.
 
     All envs are built and checked (:func:`controller_env`) before the first episode. With
     ``video_dir``, every episode is also written there as ``<controller>_seed<seed>.mp4``
     (rendering offscreen: ``MUJOCO_GL=egl``); rendering does not change the simulation, so
-    the results are the same as without.
+    the results are the same as without. ``mode`` (:data:`EVAL_MODES`): "batch" runs up to
+    :data:`MAX_EVAL_BATCH` episodes at once in the env's vector env
+    (:func:`tulip_gym.policy.run_episodes`: the same results as "single" for an ONNX policy
+    and the baseline, bit for bit; a torch policy's batched actions differ by ~1e-7).
     """
+    from tulip_gym.envs import VECTOR_ENV_IDS
+
+    if mode not in EVAL_MODES:
+        raise ConfigError(f"unknown evaluation mode {mode!r}; choose from {list(EVAL_MODES)}")
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    batched = {c.env_id for c in controllers} <= set(VECTOR_ENV_IDS) and video_dir is None
+    if mode == "batch" and not batched:
+        why = "--video renders one env at a time" if video_dir is not None else (
+            f"{sorted({c.env_id for c in controllers} - set(VECTOR_ENV_IDS))} has no vector env")
+        raise ConfigError(f"batch evaluation is not possible here: {why}; use mode 'single'")
+    if mode == "single" or not batched:
+        return _evaluate_single(controllers, episodes, seed, env_kwargs, progress, video_dir)
+    return _evaluate_batched(controllers, episodes, seed, env_kwargs, progress)
+
+
+def _evaluate_batched(controllers: list[Controller], episodes: int, seed: int, env_kwargs: dict[str, Any] | None,
+                      progress: bool) -> dict[str, list[EpisodeResult]]:
+    from tqdm.auto import tqdm
+
+    sizes = [min(MAX_EVAL_BATCH, episodes - k) for k in range(0, episodes, MAX_EVAL_BATCH)]
+    envs = []
+    try:
+        for c in controllers:
+            envs.append({n: controller_env(c, env_kwargs, num_envs=n) for n in sorted(set(sizes))})
+        results: dict[str, list[EpisodeResult]] = {}
+        bar = tqdm(total=episodes * len(controllers), desc="episodes", unit="ep", disable=not progress)
+        for c, by_size in zip(controllers, envs):
+            results[c.name] = []
+            first = seed
+            for n in sizes:
+                bar.set_postfix_str(c.name)
+                results[c.name] += run_episodes(by_size[n], c.policy, list(range(first, first + n)))
+                first += n
+                bar.update(n)
+        bar.close()
+    finally:
+        for by_size in envs:
+            for env in by_size.values():
+                env.close()
+    return results
+
+
+def _evaluate_single(controllers: list[Controller], episodes: int, seed: int, env_kwargs: dict[str, Any] | None,
+                     progress: bool, video_dir: str | Path | None) -> dict[str, list[EpisodeResult]]:
     if video_dir is not None:
         from tulip_gym.viz.video import record_video
 
@@ -111,8 +177,6 @@ def evaluate(controllers: list[Controller], episodes: int, seed: int, env_kwargs
         video_dir.mkdir(parents=True, exist_ok=True)
     from tqdm.auto import tqdm
 
-    if episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {episodes}")
     envs: list[gym.Env] = []
     try:
         for c in controllers:

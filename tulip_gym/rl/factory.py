@@ -16,27 +16,38 @@ from tulip_gym.rl.errors import ConfigError
 from tulip_gym.rl.kwargs_syntax import parse_kwargs_string
 from tulip_gym.rl.stats import NormStats
 
-__all__ = ["DEFAULT_VEC_ENV", "VEC_ENVS", "make_vec_env", "check_env_kwargs", "training_env", "evaluation_env",
+__all__ = ["DEFAULT_VEC_ENV", "VEC_ENVS", "resolve_vec_env", "make_vec_env", "check_env_kwargs", "training_env", "evaluation_env",
            "ppo_kwargs", "new_model"]
 
-#: Which VecEnv runs the environments by default: measured with bench/ppo_throughput.py on
-#: 2 cores (see docs/training.md); "dummy" (same process) beat "subproc".
-DEFAULT_VEC_ENV = "dummy"
-#: "batch": the env's vector env on mujoco.batch.Batch (tulip_gym.vector), for the ids in
-#: tulip_gym.envs.VECTOR_ENV_IDS; the same transitions as "dummy", N envs per call
-VEC_ENVS = ("dummy", "subproc", "batch")
+#: How the environments run: "dummy" / "subproc", SB3's Dummy- / SubprocVecEnv over single
+#: envs; "batch", the env's vector env on mujoco.batch.Batch (tulip_gym.vector, for the ids in
+#: tulip_gym.envs.VECTOR_ENV_IDS: the same transitions as "dummy", N envs per call); "auto",
+#: batch where the env has a vector env, else dummy (bench/ppo_throughput.py on 2 cores:
+#: batch beat dummy, dummy beat subproc; docs/training.md).
+VEC_ENVS = ("auto", "dummy", "subproc", "batch")
+DEFAULT_VEC_ENV = "auto"
+
+
+def resolve_vec_env(env_id: str, vec_env: str) -> str:
+    """The VecEnv kind ``vec_env`` (one of :data:`VEC_ENVS`) stands for with ``env_id``."""
+    from tulip_gym.envs import VECTOR_ENV_IDS
+
+    if vec_env not in VEC_ENVS:
+        raise ConfigError(f"unknown vec env {vec_env!r}; choose from {list(VEC_ENVS)}")
+    if vec_env == "auto":
+        return "batch" if env_id in VECTOR_ENV_IDS else "dummy"
+    return vec_env
 
 
 def make_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict[str, Any], vec_env: str = DEFAULT_VEC_ENV):
-    """``n_envs`` copies of ``env_id`` (env i seeded ``seed + i``) as an SB3 VecEnv: Monitor-wrapped
-    envs in a Dummy- or SubprocVecEnv, or (``"batch"``) the batched vector env behind
+    """``n_envs`` copies of ``env_id`` (env i seeded ``seed + i``) as an SB3 VecEnv (``vec_env``, see
+    :data:`VEC_ENVS`): Monitor-wrapped envs in a Dummy- or SubprocVecEnv, or (``"batch"``) the batched vector env behind
     :class:`~tulip_gym.vector.sb3.SB3VecEnv` (which keeps Monitor's episode statistics)."""
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     classes = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}
-    if vec_env not in VEC_ENVS:
-        raise ConfigError(f"unknown vec env {vec_env!r}; choose from {sorted(VEC_ENVS)}")
+    vec_env = resolve_vec_env(env_id, vec_env)
     if n_envs < 1:
         raise ConfigError(f"n_envs must be >= 1, got {n_envs}")
     if vec_env == "batch":

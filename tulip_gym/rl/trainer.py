@@ -42,7 +42,7 @@ from tulip_gym.rl.config import (
     validate_entry,
 )
 from tulip_gym.rl.errors import ArtifactError, ConfigError
-from tulip_gym.rl.factory import check_env_kwargs, new_model, training_env
+from tulip_gym.rl.factory import check_env_kwargs, new_model, resolve_vec_env, training_env
 from tulip_gym.rl.kwargs_syntax import format_kwargs_string, parse_kwargs_string
 from tulip_gym.rl.runs import RunArtifacts, RunLock, stats_or_legacy
 
@@ -186,7 +186,8 @@ def _prepare_new(args: argparse.Namespace, argv: list[str]) -> Start:
         run_folder.config.write_text(yaml.safe_dump({env_id: cfg}, sort_keys=False))
         run_folder.args.write_text(json.dumps({**vars(args), "env_id": env_id, "versions": _versions()}, indent=2))
         run_folder.command.write_text(_command_line(argv) + "\n")
-        print(f"run folder: {root}")
+        print(f"run folder: {root} ({cfg.get('n_envs', 1)} envs, vec env "
+              f"{resolve_vec_env(env_id, args.vec_env)})")
 
     return Start(run_folder, lock, env_id, cfg, model, cfg["n_timesteps"], True, record)
 

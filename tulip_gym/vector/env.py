@@ -183,6 +183,11 @@ class TulipVectorEnv(gym.vector.VectorEnv):
             self._obs = obs
         return obs.copy(), reward, terminated, truncated, infos
 
+    def baseline_action(self) -> np.ndarray:
+        """(num_envs, n_action): the actions that make every env's servos track its baseline
+        (the single env's ``baseline_action`` per row; zero in residual mode)."""
+        return self.kernel.baseline_action(self.core)
+
     def render(self) -> tuple[np.ndarray, ...] | None:
         """Every env's frame (``render_mode="rgb_array"``), as SyncVectorEnv renders."""
         if self.render_mode is None:
