@@ -45,3 +45,26 @@ def test_budget_crops_both_groups_and_names_short_runs(tmp_path_factory, tmp_pat
     with pytest.raises(SystemExit):
         learning_curves.main(["--residual", str(res), "--budget", "1e9", "--out", str(out)])
     assert "stop before the budget" in capsys.readouterr().err
+
+
+def test_wall_time_axis_groups_and_target(tmp_path_factory, tmp_path, capsys):
+    """Runs record the wall time of every evaluation (increasing, one per evaluation); curves
+    against it, a labelled group and the first time a target return is reached."""
+    res = trained_run("TulipStand-v0", tmp_path_factory)
+    data = np.load(res / "eval" / "evaluations.npz")
+    wall = data["walltime"]
+    assert wall.shape == data["timesteps"].shape and np.all(np.diff(wall) > 0) and wall[0] > 0
+    _, returns = learning_curves.load_curve(res, "walltime")
+    target = float(returns.max())
+    out = tmp_path / "wall.png"
+    assert learning_curves.main(["--group", "tiny", str(res), "--x", "walltime", "--target", str(target),
+                                 "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    reach = wall[np.flatnonzero(returns >= target)[0]]
+    assert f"tiny: walltime" in printed and f"reaches {target:g} at {reach:.0f} s" in printed
+    assert learning_curves.main(["--group", "tiny", str(res), "--target", str(target + 1e6),
+                                 "--out", str(out)]) == 0
+    assert "does not reach" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        learning_curves.main(["--group", "lonely", "--out", str(out)])
+    assert "needs a label and at least one run folder" in capsys.readouterr().err

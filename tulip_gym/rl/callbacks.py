@@ -9,6 +9,7 @@ those entries' initial log std when training starts; ``train/ppo.py`` reads the 
 
 from __future__ import annotations
 
+import time
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -124,13 +125,41 @@ def training_callbacks(run: RunArtifacts, cfg: dict[str, Any], env_id: str, n_en
         out.append(_Checkpoint(run, max(save_freq // n_envs, 1)))
     eval_freq = int(cfg.get("eval_freq", 0) or 0)
     if eval_freq > 0:
-        cb = EvalCallback(evaluation_env(env_id, cfg, seed + EVAL_SEED_OFFSET), callback_on_new_best=_SaveBest(run),
-                          n_eval_episodes=int(cfg.get("n_eval_episodes", 5)),
-                          eval_freq=max(eval_freq // n_envs, 1), log_path=str(run.eval),
-                          best_model_save_path=None, deterministic=True, verbose=0)
+        episodes = int(cfg.get("n_eval_episodes", 5))
+        cb = _TimedEval(evaluation_env(env_id, cfg, seed + EVAL_SEED_OFFSET, episodes),
+                        callback_on_new_best=_SaveBest(run), n_eval_episodes=episodes,
+                        eval_freq=max(eval_freq // n_envs, 1), log_path=str(run.eval),
+                        best_model_save_path=None, deterministic=True, verbose=0)
         _restore_eval_history(cb, run, done_steps)
         out.append(cb)
     return out
+
+
+class _TimedEval(EvalCallback):
+    """SB3's EvalCallback that also records, per evaluation, the run's wall-clock time
+    (``walltime`` in ``evaluations.npz``, seconds of training including the evaluations, since
+    the run started; a resumed run continues from the last evaluation it kept), so that
+    learning curves can be drawn against wall time (``eval/learning_curves.py --x walltime``)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.walltimes: list[float] = []
+        self._t0 = 0.0
+        self._offset = 0.0
+
+    def _on_training_start(self) -> None:
+        super()._on_training_start()
+        self._t0 = time.perf_counter()
+        self._offset = self.walltimes[-1] if self.walltimes else 0.0
+
+    def _on_step(self) -> bool:
+        before = len(self.evaluations_timesteps)
+        go_on = super()._on_step()
+        if len(self.evaluations_timesteps) > before:
+            self.walltimes.append(self._offset + time.perf_counter() - self._t0)
+            np.savez(self.log_path, timesteps=self.evaluations_timesteps, results=self.evaluations_results,
+                     ep_lengths=self.evaluations_length, walltime=self.walltimes)
+        return go_on
 
 
 def _restore_eval_history(cb: EvalCallback, run: RunArtifacts, done_steps: int) -> None:
@@ -144,11 +173,14 @@ def _restore_eval_history(cb: EvalCallback, run: RunArtifacts, done_steps: int) 
         with np.load(path, allow_pickle=False) as old:
             keep = np.asarray(old["timesteps"]) <= done_steps
             timesteps, results, lengths = old["timesteps"][keep], old["results"][keep], old["ep_lengths"][keep]
+            walltimes = old["walltime"][keep] if "walltime" in old else []
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         print(f"cannot read the evaluation history {path} ({exc}); it starts afresh")
         return
     cb.evaluations_timesteps = list(timesteps)
     cb.evaluations_results = [list(r) for r in results]
     cb.evaluations_length = [list(r) for r in lengths]
+    if isinstance(cb, _TimedEval) and len(walltimes) == len(timesteps):
+        cb.walltimes = [float(t) for t in walltimes]
     if cb.evaluations_results:
         cb.best_mean_reward = float(max(np.mean(r) for r in cb.evaluations_results))

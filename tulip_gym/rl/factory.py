@@ -112,10 +112,12 @@ def training_env(env_id: str, cfg: dict[str, Any], seed: int, vec_env: str = DEF
     return venv
 
 
-def evaluation_env(env_id: str, cfg: dict[str, Any], seed: int):
-    """One env for periodic evaluation: VecNormalize without training or reward normalization
-    when ``cfg`` normalizes (SB3's EvalCallback copies the training statistics into it)."""
-    venv = make_vec_env(env_id, 1, seed, dict(cfg.get("env_kwargs") or {}), "dummy")
+def evaluation_env(env_id: str, cfg: dict[str, Any], seed: int, n_envs: int = 1, vec_env: str = DEFAULT_VEC_ENV):
+    """``n_envs`` envs for periodic evaluation (SB3's evaluation spreads its episodes over them:
+    one each when ``n_envs`` is the episode count, run side by side in a batched vector env),
+    wrapped in VecNormalize without training or reward normalization when ``cfg`` normalizes
+    (SB3's EvalCallback copies the training statistics into it)."""
+    venv = make_vec_env(env_id, n_envs, seed, dict(cfg.get("env_kwargs") or {}), vec_env)
     norm = normalize_config(cfg)
     if norm is None:
         return venv
