@@ -44,7 +44,7 @@ def test_zero_residual_is_the_routine_and_stands_up():
     for k in range(env.max_episode_steps):
         _, _, term, _, info = env.step(np.zeros(12))
         trace(env)
-        np.testing.assert_array_equal(trace.q_set[-1], env._cmd.q_set)
+        np.testing.assert_array_equal(trace.q_set[-1], env.task.routine_state.q_set[0])
         if term:
             break
     assert info["is_success"] and term
@@ -54,11 +54,14 @@ def test_zero_residual_is_the_routine_and_stands_up():
     assert np.all(a["height"][held] > 0.9 * P.GETUP_STAND_HEIGHT.value)  # ... tall
     assert np.all(np.degrees(a["tilt"][held]) < 15.0)  # ... and upright
     assert np.sum(a["power"]) * env.dt == pytest.approx(info["energy"], rel=1e-12)
-    for key in ("success", "time_to_stand", "energy", "peak_torque_ratio"):
-        assert key in info
-    assert info["success"] == 1.0
-    assert 0 < info["time_to_stand"] < P.GETUP_EPISODE_TIME.value - P.GETUP_HOLD_TIME.value
-    assert 0 < info["peak_torque_ratio"] <= 1.0 + 1e-9  # torques clipped at the limits
+    metrics = info["episode_metrics"]
+    assert metrics["success"] == 1.0 and metrics["final_state"] == len(P.GETUP_POSTURES.value) - 1
+    assert 0 < metrics["time_to_stand"] < P.GETUP_EPISODE_TIME.value - P.GETUP_HOLD_TIME.value
+    # the hold began when the standing stretch that ended the episode began
+    stretch = np.flatnonzero(~a["standing"])[-1] + 1
+    assert metrics["time_to_stand"] == pytest.approx(a["t"][stretch], abs=1e-9)
+    assert metrics["energy"] == info["energy"]
+    assert 0 < metrics["peak_torque_ratio"] <= 1.0 + 1e-9  # torques clipped at the limits
     assert info["reward_success"] > 0
     env.close()
 
@@ -97,7 +100,7 @@ def test_observation_parts_and_progress_potential_telescopes():
     layout = dict(env.observation_layout)
     assert layout["routine_state"] == len(P.GETUP_POSTURES.value)
     assert layout["routine_progress"] == 1
-    phi0 = env._potential()
+    phi0 = env.task.phi[0]
     total, rng = 0.0, np.random.default_rng(0)
     for _ in range(150):
         _, r, _, _, info = env.step(rng.uniform(-1, 1, 12))
@@ -105,7 +108,7 @@ def test_observation_parts_and_progress_potential_telescopes():
         terms = sum(v for k, v in info.items() if k.startswith("reward_"))
         assert r == pytest.approx(terms)
     # with gamma = 1 the shaping sums to w (Phi_T - Phi_0): no net gain from going back and forth
-    assert total == pytest.approx(env.config.reward_scales["progress"] * (env._potential() - phi0))
+    assert total == pytest.approx(env.config.reward_scales["progress"] * (env.task.phi[0] - phi0))
     obs_parts = np.split(obs, np.cumsum([n for _, n in env.observation_layout])[:-1])
     onehot = obs_parts[[n for n, _ in env.observation_layout].index("routine_state")]
     assert onehot.sum() == 1.0
@@ -160,8 +163,8 @@ def test_routine_pace_action():
             _, _, term, trunc, info = paced.step(a)
             if term or trunc:
                 break
-        assert info["success"] == 1.0
-        times[p] = info["time_to_stand"]
+        assert info["episode_metrics"]["success"] == 1.0
+        times[p] = info["episode_metrics"]["time_to_stand"]
     assert times[1.0] < 0.85 * times[0.0]  # the scripted durations leave slack
     paced.close()
 

@@ -44,10 +44,11 @@ def assert_same(a, b, path: str = "") -> None:
         assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), f"{path}: {a} vs {b}"
 
 
-def make_pair(n: int, nthread: int = 2, **kwargs):
-    vec = gym.make_vec("TulipStand-v0", num_envs=n, vectorization_mode="vector_entry_point", nthread=nthread,
+def make_pair(n: int, nthread: int = 2, env_id: str = "TulipStand-v0", **kwargs):
+    """The vector env of ``env_id`` and Gymnasium's SyncVectorEnv (SAME_STEP) over its single envs."""
+    vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", nthread=nthread,
                        **kwargs)
-    ref = gym.make_vec("TulipStand-v0", num_envs=n, vectorization_mode="sync",
+    ref = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync",
                        vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP}, **kwargs)
     return vec, ref
 

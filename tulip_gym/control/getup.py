@@ -2,7 +2,7 @@
 
 The routine holds a sequence of target postures (12 driven joint angles each). In state k it
 moves the setpoints from where they were to posture k along a jerk-sine profile
-(:class:`~tulip_gym.control.profile.JerkSineProfile`) and sets the state's PID gains. It goes
+(:func:`~tulip_gym.control.profile.jerk_sine`) and sets the state's PID gains. It goes
 to state k+1 when (app. F, ``stateMachine``)::
 
     sum_i |posture_k,i - q_i| < epsilon      (the 12 driven joints, measured angles)
@@ -37,12 +37,13 @@ from typing import Sequence
 import numpy as np
 
 from tulip_gym.control.pid import PidGains, gains_from_bandwidth
-from tulip_gym.control.profile import JerkSineProfile, duration_for_acceleration
+from tulip_gym.control.profile import duration_for_acceleration, elapsed_fraction, jerk_sine
 from tulip_gym.robot import params as P
 
 __all__ = [
-    "GetUpCommand",
+    "RoutineState",
     "GetUpRoutine",
+    "StandTimer",
     "StandCriterion",
     "posture_vector",
     "thesis_postures",
@@ -89,21 +90,44 @@ def getup_gains(bandwidth: dict[str, float], integral_ratio: float | None = None
     return gains_from_bandwidth(inertia_vec, w, zeta=zeta, integral_ratio=ratio)
 
 
-@dataclass(frozen=True)
-class GetUpCommand:
-    """What the routine asks of the servos for the coming control step."""
+@dataclass
+class RoutineState:
+    """The routine's state in B envs, ``(B, ...)`` arrays, updated by assigning new arrays
+    (never by writing into them; see :mod:`tulip_gym.envs.kernels` for why).
 
-    q_set: np.ndarray  #: 12 position setpoints [rad]
-    qd_set: np.ndarray  #: 12 velocity setpoints [rad/s]
-    gains: PidGains  #: the state's PID gains
-    state: int  #: index of the posture being moved to / held
-    progress: float  #: fraction of the current profile elapsed, in [0, 1]
-    error: float  #: sum of |posture - q| over the 12 driven joints [rad]
-    changed: bool  #: True on the step the state advanced
+    The current profile of row b moves from ``q0[b]`` at ``t0[b]`` to the posture of
+    ``state[b]`` in ``duration[b]``; with ``impulse[b]`` the impulse joints follow a profile
+    of their own from ``impulse_q0[b]`` at ``impulse_t0[b]`` to the same posture."""
+
+    state: np.ndarray  #: (B,) int: index of the posture being moved to / held
+    t0: np.ndarray  #: (B,) start of the current profile [s] (routine clock)
+    duration: np.ndarray  #: (B,) its duration [s]
+    q0: np.ndarray  #: (B, 12) its start setpoints [rad]
+    impulse: np.ndarray  #: (B,) bool: the impulse joints follow the impulse profile
+    impulse_t0: np.ndarray  #: (B,) start of the impulse profile [s]
+    impulse_q0: np.ndarray  #: (B, 12) its start setpoints [rad] (its impulse joints' entries act)
+    q_set: np.ndarray  #: (B, 12) the last command's position setpoints [rad]
+    qd_set: np.ndarray  #: (B, 12) the last command's velocity setpoints [rad/s]
+    progress: np.ndarray  #: (B,) fraction of the current profile elapsed at the last command, [0, 1]
+    #: (B,) bool: the last call started the row or changed its state, so its PID gains
+    #: (the state's) are due before the coming physics step
+    changed: np.ndarray
+
+    @classmethod
+    def zeros(cls, batch: int) -> RoutineState:
+        """B rows not started yet (state 0, setpoints 0; :meth:`GetUpRoutine.reset` starts them)."""
+        z = np.zeros
+        return cls(z(batch, dtype=np.int64), z(batch), np.ones(batch), z((batch, N_DRIVEN)), z(batch, dtype=bool),
+                   z(batch), z((batch, N_DRIVEN)), z((batch, N_DRIVEN)), z((batch, N_DRIVEN)), z(batch),
+                   z(batch, dtype=bool))
 
 
 class GetUpRoutine:
-    """Posture state machine of app. F (see module doc).
+    """Posture state machine of app. F (see module doc), over a batch of envs.
+
+    The routine object holds the settings (postures, gains, durations); the state of B envs
+    is a :class:`RoutineState` that :meth:`reset` and :meth:`step` update in the rows of a
+    mask, in array operations only (one implementation for one env, B = 1, and for many).
 
     Args:
         postures: (n_states, 12) target angles [rad], thesis joint order.
@@ -178,89 +202,98 @@ class GetUpRoutine:
         self.impulse_mask = np.array([n in impulse_joints for n in P.DRIVEN_JOINTS])
         self.timeout = timeout
         self.first_duration = float(first_duration)
-        self._state = 0
-        self._profile: JerkSineProfile | None = None
-        self._impulse: JerkSineProfile | None = None
-        self._q_set = np.zeros(N_DRIVEN)
+        self.gain_table = {name: np.stack([getattr(g, name) for g in self.gains]) for name in ("kp", "ki", "kv")}
 
-    # ------------------------------------------------------------------ state
-    @property
-    def state(self) -> int:
-        return self._state
-
+    # ------------------------------------------------------------------ settings
     @property
     def final_state(self) -> int:
         return self.n_states - 1
 
-    @property
-    def profile(self) -> JerkSineProfile:
-        if self._profile is None:
-            raise RuntimeError("call reset() before using the routine")
-        return self._profile
+    def gains_of(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(kp, ki, kv), (B, 12) each: the PID gains of each row's state (B,)."""
+        t = self.gain_table
+        return t["kp"][state], t["ki"][state], t["kv"][state]
 
-    def reset(self, t: float, q: np.ndarray) -> GetUpCommand:
-        """Start at state 0, moving from the measured angles ``q`` (12) to posture 0."""
+    def error(self, rs: RoutineState, q: np.ndarray) -> np.ndarray:
+        """(B,) summed absolute error of the 12 driven joints ``q`` (B, 12) to each row's
+        current posture [rad]."""
+        return np.abs(self.postures[rs.state] - q).sum(axis=-1)
+
+    # ------------------------------------------------------------------ the state machine
+    def reset(self, rs: RoutineState, mask: np.ndarray, t: np.ndarray, q: np.ndarray) -> None:
+        """Start the rows of ``mask`` at state 0, moving from the measured angles ``q``
+        (B, 12) at their time ``t`` (B,) to posture 0 in ``first_duration``."""
         q = self._check_q(q)
-        self._state = 0
-        self._impulse = None
-        self._profile = JerkSineProfile(q, self.postures[0], t, self.first_duration)
-        return self._command(t, q, changed=False)
+        rs.state = np.where(mask, 0, rs.state)
+        rs.impulse = rs.impulse & ~mask
+        rs.t0 = np.where(mask, t, rs.t0)
+        rs.duration = np.where(mask, self.first_duration, rs.duration)
+        rs.q0 = _rows(mask, q, rs.q0)
+        self._command(rs, mask, t, changed=np.asarray(mask, dtype=bool))
 
-    def _move_duration(self, state: int, q0: np.ndarray, q1: np.ndarray) -> float:
+    def step(self, rs: RoutineState, mask: np.ndarray, t: np.ndarray, q: np.ndarray) -> None:
+        """One control step of the rows of ``mask``: check each row's transition with its
+        measured angles ``q`` (B, 12) at its time ``t`` (B,), then set the setpoints for the
+        coming step (``rs.q_set``, ``rs.qd_set``); the other rows keep theirs."""
+        q = self._check_q(q)
+        reached = (self.error(rs, q) < self.epsilon) & (t > rs.t0 + 0.5 * rs.duration)
+        if self.timeout is not None:
+            reached = reached | (t > (rs.t0 + rs.duration) + self.timeout)
+        advance = mask & (rs.state < self.final_state) & reached
+        if advance.any():
+            self._advance(rs, advance, t)
+        self._command(rs, mask, t, changed=advance)
+
+    def _advance(self, rs: RoutineState, rows: np.ndarray, t: np.ndarray) -> None:
+        """Go to the next state in ``rows``; its profile starts from the current setpoints
+        (app. F), and leaving ``impulse_state`` starts the impulse joints' own profile."""
+        leaving = rs.state
+        state = np.where(rows, np.minimum(leaving + 1, self.final_state), leaving)
+        q0 = rs.q_set
         if self.duration is not None:
-            return float(self.duration[state])
-        assert self.a_max is not None
-        return max(duration_for_acceleration(q1 - q0, self.a_max), self.min_duration)
+            duration = self.duration[state]
+        else:
+            assert self.a_max is not None
+            duration = np.maximum(duration_for_acceleration(self.postures[state] - q0, self.a_max),
+                                  self.min_duration)
+        rs.state = state
+        rs.t0 = np.where(rows, t, rs.t0)
+        rs.duration = np.where(rows, duration, rs.duration)
+        rs.q0 = _rows(rows, q0, rs.q0)
+        impulse = (leaving == self.impulse_state if self.impulse_state is not None
+                   else np.zeros(leaving.shape, dtype=bool))
+        rs.impulse = np.where(rows, impulse, rs.impulse)
+        rs.impulse_t0 = np.where(rows, t, rs.impulse_t0)
+        rs.impulse_q0 = _rows(rows, q0, rs.impulse_q0)
 
-    def _advance(self, t: float) -> None:
-        """Go to the next state; its profile starts from the current setpoints (app. F)."""
-        leaving = self._state
-        self._state = min(self._state + 1, self.final_state)
-        q0 = self._q_set.copy()
-        q1 = self.postures[self._state]
-        self._profile = JerkSineProfile(q0, q1, t, self._move_duration(self._state, q0, q1))
-        self._impulse = None
-        if leaving == self.impulse_state:
-            self._impulse = JerkSineProfile(q0[self.impulse_mask], q1[self.impulse_mask], t,
-                                            self.impulse_duration)
-
-    def error(self, q: np.ndarray) -> float:
-        """Summed absolute error of the 12 driven joints to the current posture [rad]."""
-        return float(np.abs(self.postures[self._state] - q).sum())
-
-    def step(self, t: float, q: np.ndarray) -> GetUpCommand:
-        """One control step: check the transition with the measured angles ``q`` (12) at
-        time ``t``, then return the setpoints for the coming step."""
-        q = self._check_q(q)
-        prof = self.profile
-        changed = False
-        if self._state < self.final_state:
-            reached = self.error(q) < self.epsilon and t > prof.t_mid
-            timed_out = self.timeout is not None and t > prof.t1 + self.timeout
-            if reached or timed_out:
-                self._advance(t)
-                changed = True
-        return self._command(t, q, changed)
-
-    def _command(self, t: float, q: np.ndarray, changed: bool) -> GetUpCommand:
-        q_set, qd_set, _ = self.profile(t)
-        if self._impulse is not None:
-            qi, qdi, _ = self._impulse(t)
-            q_set[self.impulse_mask] = qi
-            qd_set[self.impulse_mask] = qdi
-        self._q_set = q_set.copy()
-        return GetUpCommand(q_set=q_set, qd_set=qd_set, gains=self.gains[self._state],
-                            state=self._state, progress=self.profile.progress(t),
-                            error=self.error(q), changed=changed)
+    def _command(self, rs: RoutineState, mask: np.ndarray, t: np.ndarray, changed: np.ndarray) -> None:
+        """The setpoints at ``t`` in the rows of ``mask``: the profile, its impulse joints
+        replaced by the impulse profile where that runs."""
+        q1 = self.postures[rs.state]
+        q, qd, _ = jerk_sine(rs.q0, q1, rs.t0, rs.duration, t)
+        if rs.impulse.any():
+            qi, qdi, _ = jerk_sine(rs.impulse_q0, q1, rs.impulse_t0, np.full(t.shape, self.impulse_duration), t)
+            over = rs.impulse[:, None] & self.impulse_mask
+            q, qd = np.where(over, qi, q), np.where(over, qdi, qd)
+        rs.q_set = _rows(mask, q, rs.q_set)
+        rs.qd_set = _rows(mask, qd, rs.qd_set)
+        rs.progress = np.where(mask, elapsed_fraction(rs.t0, rs.duration, t), rs.progress)
+        rs.changed = changed
 
     @staticmethod
     def _check_q(q: np.ndarray) -> np.ndarray:
         q = np.asarray(q, dtype=float)
-        if q.shape != (N_DRIVEN,):
-            raise ValueError(f"q must hold the {N_DRIVEN} driven joint angles, got shape {q.shape}")
+        if q.ndim != 2 or q.shape[1] != N_DRIVEN:
+            raise ValueError(f"q must hold the {N_DRIVEN} driven joint angles per row, (B, {N_DRIVEN}), "
+                             f"got shape {q.shape}")
         if not np.all(np.isfinite(q)):
             raise ValueError(f"q must be finite, got {q}")
         return q
+
+
+def _rows(mask: np.ndarray, new: np.ndarray, old: np.ndarray) -> np.ndarray:
+    """``new`` in the rows of ``mask`` (B,), ``old`` elsewhere (B, n)."""
+    return np.where(mask[:, None], new, old)
 
 
 @dataclass(frozen=True)
@@ -287,36 +320,38 @@ class StandCriterion:
         if self.min_sole_force < 0:
             raise ValueError(f"min_sole_force must be >= 0, got {self.min_sole_force}")
 
-    def standing(self, tilt: float, height: float, sole_tilts: Sequence[float],
-                 sole_forces: Sequence[float]) -> bool:
-        """Whether the robot stands now (tilt, sole tilts [rad], height [m], forces [N])."""
-        return bool(
-            tilt < self.max_tilt
-            and height >= self.height_fraction * self.stand_height
-            and all(a < self.max_sole_tilt for a in sole_tilts)
-            and all(f >= self.min_sole_force for f in sole_forces)
-        )
+    def standing(self, tilt: np.ndarray, height: np.ndarray, sole_tilts: np.ndarray,
+                 sole_forces: np.ndarray) -> np.ndarray:
+        """(B,) bool: whether each row stands now, from its torso tilt [rad] and height [m]
+        (B,), and its soles' tilts [rad] and touch forces [N] (B, 2) (left, right)."""
+        return ((tilt < self.max_tilt) & (height >= self.height_fraction * self.stand_height)
+                & np.all(sole_tilts < self.max_sole_tilt, axis=-1)
+                & np.all(sole_forces >= self.min_sole_force, axis=-1))
 
 
 class StandTimer:
-    """Tracks how long the robot has stood without a break (for :class:`StandCriterion`)."""
+    """How long each of B rows has stood without a break (for :class:`StandCriterion`):
+    ``(B,)`` arrays, NaN where there is no time yet."""
 
-    def __init__(self, criterion: StandCriterion) -> None:
+    #: [s] slack on the hold time, so that a hold of exactly ``hold_time`` control steps
+    #: counts despite the rounding of the sampled times
+    TIME_SLACK = 1e-9
+
+    def __init__(self, criterion: StandCriterion, batch: int) -> None:
         self.criterion = criterion
-        self.reset()
+        self.since = np.full(batch, np.nan)  #: time the current standing stretch began
+        self.first_success = np.full(batch, np.nan)  #: time the hold was first completed
 
-    def reset(self) -> None:
-        self.since: float | None = None  #: time the current standing stretch began
-        self.first_success: float | None = None  #: time the hold was first completed
+    def reset(self, mask: np.ndarray) -> None:
+        """Forget the rows of ``mask`` (start of an episode)."""
+        self.since = np.where(mask, np.nan, self.since)
+        self.first_success = np.where(mask, np.nan, self.first_success)
 
-    def update(self, t: float, standing: bool) -> bool:
-        """Feed one sample; returns True once the hold time has been completed."""
-        if not standing:
-            self.since = None
-        elif self.since is None:
-            self.since = t
-        if self.since is not None and t - self.since >= self.criterion.hold_time - 1e-9:
-            if self.first_success is None:
-                self.first_success = t
-            return True
-        return False
+    def update(self, mask: np.ndarray, t: np.ndarray, standing: np.ndarray) -> np.ndarray:
+        """Feed the rows of ``mask`` one sample (time ``t``, ``standing``, (B,)); returns (B,)
+        bool: True in the rows of ``mask`` whose hold time has been completed."""
+        since = np.where(standing, np.where(np.isnan(self.since), t, self.since), np.nan)
+        held = mask & standing & (t - since >= self.criterion.hold_time - self.TIME_SLACK)
+        self.since = np.where(mask, since, self.since)
+        self.first_success = np.where(held & np.isnan(self.first_success), t, self.first_success)
+        return held

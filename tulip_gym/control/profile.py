@@ -29,6 +29,10 @@ would jump by ``3 dq`` at the midpoint. The C code of app. F has ``4*pow(pi,2)``
 The acceleration peaks at ``s = T/4`` (and ``3T/4``) with ``|qdd| = 2A = 8 |dq| / T^2``, so
 choosing ``T = sqrt(8 |dq| / a_max)`` (eq. 3.3) caps the acceleration at ``a_max``. The
 velocity peaks at the midpoint with ``qd = 2 dq / T`` (twice the mean speed).
+
+:func:`jerk_sine` evaluates the profile for a batch of moves, one per row (the get-up
+routine's over a batch of envs), in array operations only (``where`` selects the branch);
+:class:`JerkSineProfile` is one move, a batch of one.
 """
 
 from __future__ import annotations
@@ -37,21 +41,58 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["JerkSineProfile", "duration_for_acceleration"]
+__all__ = ["JerkSineProfile", "duration_for_acceleration", "jerk_sine", "elapsed_fraction"]
+
+#: the second branch's constant 4 pi^2 (module doc: why not (4 pi)^2)
+_MID_CONSTANT = 4.0 * np.pi**2
 
 
-def duration_for_acceleration(dq: np.ndarray | float, a_max: float) -> float:
+def duration_for_acceleration(dq: np.ndarray | float, a_max: float) -> np.ndarray | float:
     """Shortest duration whose profile keeps every joint's acceleration below ``a_max``.
 
     Eq. 3.3 per joint, T_i = sqrt(8 |dq_i| / a_max); one duration for all joints is the largest
-    of them, so that all joints start and arrive together (as in the app. F code).
+    of them, so that all joints start and arrive together (as in the app. F code). ``dq``:
+    (n,) joints (a float result) or (B, n), one move per row ((B,) results).
     """
     if not np.isfinite(a_max) or a_max <= 0:
         raise ValueError(f"a_max must be positive and finite, got {a_max}")
-    dq = np.asarray(dq, dtype=float)
+    dq = np.atleast_1d(np.asarray(dq, dtype=float))
     if not np.all(np.isfinite(dq)):
         raise ValueError(f"dq must be finite, got {dq}")
-    return float(np.sqrt(8.0 * np.max(np.abs(dq), initial=0.0) / a_max))
+    out = np.sqrt(8.0 * np.max(np.abs(dq), axis=-1, initial=0.0) / a_max)
+    return float(out) if out.ndim == 0 else out
+
+
+def jerk_sine(q0: np.ndarray, q1: np.ndarray, t0: np.ndarray, duration: np.ndarray,
+              t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity and acceleration setpoints (B, n) of B moves at times ``t`` (B,):
+    row b moves from ``q0[b]`` (B, n) at ``t0[b]`` to ``q1[b]`` in ``duration[b]`` (> 0)
+    (eq. 3.1-3.2, module doc). Both halves are evaluated and ``where`` picks each row's
+    branch: before ``t0`` the start, after ``t0 + duration`` the end (velocity and
+    acceleration zero)."""
+    T = np.asarray(duration, dtype=float)[:, None]
+    s = (np.asarray(t, dtype=float) - np.asarray(t0, dtype=float))[:, None]
+    dq = q1 - q0
+    a = 4.0 * dq / (T * T)
+    w = 4.0 * np.pi / T
+    c = T / (4.0 * np.pi)
+    c = c * c
+    cos_ws = np.cos(w * s)
+    sin_ws_w = np.sin(w * s) / w
+    first = s <= 0.5 * T
+    q = np.where(first, q0 + a * (c * (cos_ws - 1.0) + 0.5 * s * s),
+                 q0 - a * (c * (cos_ws - 1.0 + _MID_CONSTANT) + 0.5 * s * s - T * s))
+    qd = np.where(first, a * (s - sin_ws_w), -a * (s - T - sin_ws_w))
+    qdd = np.where(first, a * (1.0 - cos_ws), -a * (1.0 - cos_ws))
+    before, after = s <= 0.0, s >= T
+    q = np.where(before, q0, np.where(after, q1, q))
+    moving = ~(before | after)
+    return q, np.where(moving, qd, 0.0), np.where(moving, qdd, 0.0)
+
+
+def elapsed_fraction(t0: np.ndarray, duration: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(B,) fraction of each move's duration elapsed at ``t``, clipped to [0, 1]."""
+    return np.minimum(np.maximum((t - t0) / duration, 0.0), 1.0)
 
 
 @dataclass(frozen=True)
@@ -109,29 +150,13 @@ class JerkSineProfile:
 
     def progress(self, t: float) -> float:
         """Fraction of the duration elapsed at ``t``, clipped to [0, 1]."""
-        return float(np.clip((t - self.t0) / self.duration, 0.0, 1.0))
+        return float(elapsed_fraction(np.array([self.t0]), np.array([self.duration]), np.array([float(t)]))[0])
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Position, velocity and acceleration setpoints at time ``t``."""
+        """Position, velocity and acceleration setpoints at time ``t`` (:func:`jerk_sine`
+        for a batch of one)."""
         if not np.isfinite(t):
             raise ValueError(f"t must be finite, got {t}")
-        T = self.duration
-        dq = self.q1 - self.q0
-        zero = np.zeros_like(dq)
-        s = t - self.t0
-        if s <= 0.0:
-            return self.q0.copy(), zero, zero.copy()
-        if s >= T:
-            return self.q1.copy(), zero, zero.copy()
-        a = 4.0 * dq / T**2
-        w = 4.0 * np.pi / T
-        c = (T / (4.0 * np.pi)) ** 2
-        if s <= 0.5 * T:
-            q = self.q0 + a * (c * (np.cos(w * s) - 1.0) + 0.5 * s * s)
-            qd = a * (s - np.sin(w * s) / w)
-            qdd = a * (1.0 - np.cos(w * s))
-        else:
-            q = self.q0 - a * (c * (np.cos(w * s) - 1.0 + 4.0 * np.pi**2) + 0.5 * s * s - T * s)
-            qd = -a * (s - T - np.sin(w * s) / w)
-            qdd = -a * (1.0 - np.cos(w * s))
-        return q, qd, qdd
+        q, qd, qdd = jerk_sine(self.q0[None], self.q1[None], np.array([self.t0]), np.array([self.duration]),
+                               np.array([float(t)]))
+        return q[0], qd[0], qdd[0]

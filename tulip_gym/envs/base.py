@@ -443,6 +443,7 @@ class TulipEnv(MujocoEnv):
         if self.task is not None:
             q_ref, qd_ref = self.task.reset(self._frame, self._core, one, [self.np_random])
             self._set_reference(q_ref[0], qd_ref[0])
+            self._write_task_gains()
         else:
             self._on_reset()
             self._set_reference(*self._reference())
@@ -451,6 +452,13 @@ class TulipEnv(MujocoEnv):
         self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
         mujoco.mj_forward(self.model, self.data)
         return self._get_obs()
+
+    def _write_task_gains(self) -> None:
+        """Give the servos the PID gains the batched task asks for (its ``servo_gains``), if
+        it asks for a change in this env's row."""
+        gains = self.task.servo_gains() if self.task is not None else None
+        if gains is not None and gains.rows[0]:
+            self.servos.set_gains(PidGains(gains.kp[0], gains.ki[0], gains.kv[0]))
 
     def _set_reference(self, q_ref: np.ndarray, qd_ref: np.ndarray) -> None:
         c = self._core
@@ -462,6 +470,7 @@ class TulipEnv(MujocoEnv):
             self._apply_task_action(a[N_DRIVEN:])
         c, k = self._core, self.kernel
         self._set_reference(*self._reference())
+        self._write_task_gains()
         c.q_set, c.qd_set = k.setpoints(c, a[None, :N_DRIVEN])
         self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
         self._apply_disturbance()

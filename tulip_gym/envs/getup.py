@@ -4,7 +4,8 @@ The episode starts prone (the MJCF keyframe ``prone``: ``params.GETUP_PRONE_POSE
 pitched +90 deg about y) and lasts
 ``GETUP_EPISODE_TIME`` = 20 s (1000 control steps at 50 Hz). The scripted routine
 (:class:`~tulip_gym.control.getup.GetUpRoutine`) runs every control step and sets the PID
-gains of its state.
+gains of its state (``servo_gains``: the single env writes its ``MjModel``, the vector env
+the batch's per-simulation gains).
 
 Action (12, [-1, 1]; 13 with ``tempo_range``):
 
@@ -46,27 +47,34 @@ Termination: success only (standing = tilt < 15 deg, torso height >= 90 % of 0.6
 flat and loaded, held 2 s). The base environment's "fallen" test is not used: the robot starts
 on the floor. The episode is truncated after ``episode_time`` (``episode_time / control_dt``
 steps). At the end of an episode (success or the last step) ``info`` carries the episode
-metrics ``success``, ``time_to_stand`` (NaN if it never stood), ``energy`` (integrated at the
-physics rate) and ``peak_torque_ratio``, flat and under ``info["episode_metrics"]``;
-``info["is_success"]`` is in every step's info.
+metrics ``success``, ``time_to_stand`` (NaN if it never stood), ``final_state``, ``energy``
+(integrated at the physics rate) and ``peak_torque_ratio`` under ``info["episode_metrics"]``;
+``info["is_success"]``, ``routine_state`` and ``routine_clock`` are in every step's info.
+
+The task's math is :class:`GetUpTask`, array functions over a leading batch axis, shared by
+this single env (a batch of one) and the vector env (``gym.make_vec("TulipGetUp-v0", ...)``,
+:mod:`tulip_gym.vector`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from tulip_gym.control.getup import GetUpCommand, GetUpRoutine, StandCriterion, StandTimer
+from tulip_gym.control.getup import GetUpRoutine, RoutineState, StandCriterion, StandTimer
 from tulip_gym.control.pid import PidGains
 from tulip_gym.envs.base import N_DRIVEN, TulipEnv
 from tulip_gym.envs.config import TaskConfig, split_config
-from tulip_gym.envs.rewards import tolerance
+from tulip_gym.envs.kernels import BatchedTask, EnvCore, Frame, ServoGains, TulipKernel
+from tulip_gym.envs.rewards import Tolerance
 from tulip_gym.robot import params as P
+from tulip_gym.robot.model import TulipModel
 
-__all__ = ["TulipGetUpEnv", "GetUpConfig", "GetUpMeasure", "GetUpTrace"]
+__all__ = ["TulipGetUpEnv", "GetUpConfig", "GetUpMeasure", "GetUpTask", "GetUpTrace"]
 
 
 @dataclass(frozen=True)
@@ -98,9 +106,10 @@ class GetUpConfig(TaskConfig):
                                  f"got {self.tempo_range}")
             object.__setattr__(self, "tempo_range", (lo, hi))
 
+
 @dataclass(frozen=True)
 class GetUpMeasure:
-    """The quantities of the standing criterion, measured in the simulation."""
+    """The quantities of the standing criterion, measured in the simulation (one env)."""
 
     tilt: float  #: torso axis from vertical [rad]
     height: float  #: torso COM height [m]
@@ -108,8 +117,190 @@ class GetUpMeasure:
     sole_forces: tuple[float, float]  #: touch sensor of each sole [N] (left, right)
 
 
+class GetUpTask(BatchedTask):
+    """TulipGetUp-v0's task as array functions over a leading batch axis: the single env
+    calls them with a batch of one, the vector env (:mod:`tulip_gym.vector`) with N.
+
+    Its state, ``(B, ...)`` arrays: the routine's (:class:`RoutineState`, ``self.routine_state``),
+    the routine clock's rate and offset (the ``routine_pace`` action), the standing timer,
+    this step's measurement (tilt, height, soles), standing and success flags, and the
+    progress potential Phi with this step's shaping ``gamma Phi(s') - Phi(s)``."""
+
+    def __init__(self, config: GetUpConfig, kernel: TulipKernel, routine: GetUpRoutine,
+                 criterion: StandCriterion, *, batch: int, max_episode_steps: int, episode_time: float) -> None:
+        self.config = config
+        self.kernel = kernel
+        self.routine = routine
+        self.criterion = criterion
+        self.max_episode_steps = max_episode_steps
+        self.episode_time = episode_time
+        robot: TulipModel = kernel.robot
+        self._q_adr = robot.qpos_adr[:N_DRIVEN]
+        self._sole_geoms = np.array([robot.sole_geom[s] for s in P.SIDES])
+        self._touch_adr = np.array([robot.sensor_slice(f"{s}_foot_touch").start for s in P.SIDES])
+        self.obs_layout = (("routine_state", routine.n_states), ("routine_progress", 1), ("routine_error", 1),
+                           ("time_left", 1))
+        names = list(config.reward_scales)
+        self.term_names = names if config.tempo_range is not None else [n for n in names if n != "pace"]
+        missing = [n for n in self.term_names if not hasattr(self, f"_term_{n}")]
+        if missing:
+            raise NotImplementedError(f"GetUpTask has no reward term {missing}")
+        c = criterion
+        self._height = Tolerance((c.height_fraction * c.stand_height, math.inf), margin=config.height_margin)
+        # tolerance(tilt, [0, max_tilt]); a tilt is >= 0, so the band's lower side never acts
+        self._upright = Tolerance((-math.inf, c.max_tilt), margin=config.upright_margin)
+        self._states = np.arange(routine.n_states)
+        z = np.zeros
+        self.routine_state = RoutineState.zeros(batch)
+        self.timer = StandTimer(criterion, batch)
+        self.rate = np.ones(batch)  #: (B,) the routine clock's rate this step
+        self.clock_offset = z(batch)  #: (B,) routine clock - sim time [s]; exactly 0 at the scripted pace
+        self.tilt = z(batch)  #: (B,) this step's torso tilt [rad]
+        self.height = z(batch)  #: (B,) this step's torso height [m]
+        self.sole_tilts = z((batch, len(P.SIDES)))  #: (B, 2) [rad]
+        self.sole_forces = z((batch, len(P.SIDES)))  #: (B, 2) [N]
+        self.standing = z(batch, dtype=bool)  #: (B,) this step meets the standing criterion
+        self.success = z(batch, dtype=bool)  #: (B,) the hold has been completed this episode
+        self.done_now = z(batch, dtype=bool)  #: (B,) ... in this step
+        self.phi = z(batch)  #: (B,) the potential Phi of the current state
+        self.shaping = z(batch)  #: (B,) gamma Phi(s') - Phi(s) of this step
+
+    # ------------------------------------------------------------------ routine
+    def _joints(self, frame: Frame) -> np.ndarray:
+        """(B, 12) the measured driven joint angles [rad]."""
+        return frame.qpos[:, self._q_adr]
+
+    def routine_clock(self, frame: Frame) -> np.ndarray:
+        """(B,) the routine's time [s]: the sim time, shifted by the pace the policy chose."""
+        return frame.time + self.clock_offset
+
+    def potential(self, frame: Frame) -> np.ndarray:
+        """(B,) Phi = (k + exp(-e / e_scale)) / (n_states - 1): progress through the postures
+        (k the routine's state, e its summed joint error)."""
+        e = self.routine.error(self.routine_state, self._joints(frame))
+        return (self.routine_state.state + np.exp(-e / self.config.error_scale)) / max(1, self.routine.n_states - 1)
+
+    def reset(self, frame: Frame, core: EnvCore, mask: np.ndarray,
+              rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
+        """Start the routine from the measured pose in the rows of ``mask`` (nothing drawn)."""
+        self.rate = np.where(mask, 1.0, self.rate)
+        self.clock_offset = np.where(mask, 0.0, self.clock_offset)
+        rs = self.routine_state
+        self.routine.reset(rs, mask, self.routine_clock(frame), self._joints(frame))
+        self.timer.reset(mask)
+        self.success = self.success & ~mask
+        self.done_now = self.done_now & ~mask
+        self.standing = self.standing & ~mask
+        self.phi = np.where(mask, self.potential(frame), self.phi)
+        return rs.q_set, rs.qd_set
+
+    def apply_task_action(self, task_action: np.ndarray) -> None:
+        """``routine_pace`` p (B, 1) sets the clock rate: 1 + p (hi - 1) for p >= 0, else
+        1 + p (1 - lo) (``tempo_range`` = (lo, hi))."""
+        lo, hi = self.config.tempo_range  # type: ignore[misc]  (the entry exists only with it)
+        p = task_action[:, 0]
+        self.rate = np.where(p >= 0, 1.0 + p * (hi - 1.0), 1.0 + p * (1.0 - lo))
+
+    def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
+        """The routine's setpoints for the coming step: the clock advances by ``(rate - 1) dt``
+        beyond the sim time, then the routine takes one step with the measured angles (on
+        an episode's first step at the start time, where it cannot change state yet: its
+        setpoints are the reset command's)."""
+        self.clock_offset = np.where(self.rate != 1.0, self.clock_offset + (self.rate - 1.0) * self.kernel.dt,
+                                     self.clock_offset)
+        rs = self.routine_state
+        self.routine.step(rs, np.ones(rs.state.shape, dtype=bool), self.routine_clock(frame), self._joints(frame))
+        return rs.q_set, rs.qd_set
+
+    def servo_gains(self) -> ServoGains:
+        """The gains of each row's state, due in the rows that started or changed state."""
+        rs = self.routine_state
+        return ServoGains(rs.changed, *self.routine.gains_of(rs.state))
+
+    # ------------------------------------------------------------------ state, reward
+    def update(self, frame: Frame, core: EnvCore, live: np.ndarray) -> None:
+        """Measure the standing state, advance the hold timer and the potential (rows of ``live``)."""
+        k = self.kernel
+        xmat = frame.geom_xmat[:, self._sole_geoms, 8]  # R[2, 2] of each sole
+        self.tilt = np.where(live, k.tilt(frame), self.tilt)
+        self.height = np.where(live, k.torso_height(frame), self.height)
+        live2 = live[:, None]
+        self.sole_tilts = np.where(live2, np.arccos(np.minimum(np.maximum(xmat, -1.0), 1.0)), self.sole_tilts)
+        self.sole_forces = np.where(live2, frame.sensordata[:, self._touch_adr], self.sole_forces)
+        standing = self.criterion.standing(self.tilt, self.height, self.sole_tilts, self.sole_forces)
+        self.standing = np.where(live, standing, self.standing)
+        held = self.timer.update(live, frame.time, standing)
+        self.done_now = np.where(live, held & ~self.success, self.done_now)
+        self.success = self.success | self.done_now
+        phi = self.potential(frame)
+        self.shaping = np.where(live, self.config.gamma * phi - self.phi, self.shaping)
+        self.phi = np.where(live, phi, self.phi)
+
+    def evaluate(self, frame: Frame, core: EnvCore) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, np.ndarray]]:
+        """The step's scaled reward terms, termination (success) and info (reward terms, the
+        base entries, then ``is_success``, ``routine_state``, ``routine_clock``), each (B,)."""
+        scales = self.config.reward_scales
+        terms = {n: scales[n] * getattr(self, f"_term_{n}")(core) for n in self.term_names}
+        info = {f"reward_{n}": v for n, v in terms.items()}
+        info.update(self.kernel.step_info(frame, core, self.kernel.fallen(frame, core, self.tilt)))
+        info["is_success"] = self.success
+        info["routine_state"] = self.routine_state.state
+        info["routine_clock"] = self.routine_clock(frame)
+        return terms, self.success, info
+
+    def task_obs(self, frame: Frame, core: EnvCore) -> np.ndarray:
+        """(B, n_states + 3): the one-hot routine state, its progress, its summed joint error
+        and the fraction of the episode left."""
+        rs = self.routine_state
+        onehot = np.where(rs.state[:, None] == self._states, 1.0, 0.0)
+        error = self.routine.error(rs, self._joints(frame))
+        time_left = np.maximum(0.0, 1.0 - frame.time / self.episode_time)
+        return np.concatenate([onehot, rs.progress[:, None], error[:, None], time_left[:, None]], axis=-1)
+
+    def episode_metrics(self, frame: Frame, core: EnvCore) -> dict[str, np.ndarray]:
+        """``success``, ``time_to_stand`` (start of the completed hold; NaN where it never
+        stood) and ``final_state``, (B,) each."""
+        return {"success": np.where(self.success, 1.0, 0.0),
+                "time_to_stand": self.timer.first_success - self.criterion.hold_time,
+                "final_state": 1.0 * self.routine_state.state}
+
+    # ------------------------------------------------------------------ reward terms (unscaled), (core) -> (B,)
+    def _term_progress(self, core: EnvCore) -> np.ndarray:
+        return self.shaping
+
+    def _term_height(self, core: EnvCore) -> np.ndarray:
+        return self._height(self.height)
+
+    def _term_upright(self, core: EnvCore) -> np.ndarray:
+        return self._upright(self.tilt)
+
+    def _term_energy(self, core: EnvCore) -> np.ndarray:
+        return -core.power
+
+    def _term_residual(self, core: EnvCore) -> np.ndarray:
+        a = core.last_action[:, :N_DRIVEN]
+        return -np.mean(a * a, axis=-1)
+
+    def _term_success(self, core: EnvCore) -> np.ndarray:
+        return np.where(self.done_now, 1.0, 0.0)
+
+    def _term_forgone(self, core: EnvCore) -> np.ndarray:
+        """On success, the most the height and upright terms could still pay until the time
+        limit, so that standing up (which ends the episode) is never worth less than staying
+        near-standing without meeting the criterion to farm them."""
+        scales = self.config.reward_scales
+        steps_left = np.maximum(0, self.max_episode_steps - core.steps)
+        return np.where(self.done_now, (scales["height"] + scales["upright"]) * steps_left, 0.0)
+
+    def _term_pace(self, core: EnvCore) -> np.ndarray:
+        return self.rate - 1.0
+
+
 class TulipGetUpEnv(TulipEnv):
-    """Get up from prone with the scripted routine as baseline and shaping (see module doc)."""
+    """Get up from prone with the scripted routine as baseline and shaping (see module doc).
+
+    The task's math is :class:`GetUpTask` (``self.task``), over this env as a batch of one;
+    the properties below read its row."""
 
     #: lying face down: ``getup_prone_pose``, the root pitched +90 deg about y (torso front
     #: down, head forward along +x), as the MJCF keyframe ``prone`` holds it
@@ -127,174 +318,44 @@ class TulipGetUpEnv(TulipEnv):
                              "the routine does not drive the joints")
         self.routine = routine or GetUpRoutine()
         self.criterion = criterion or StandCriterion()
-        self.timer = StandTimer(self.criterion)
         self.tempo_range = self.config.tempo_range
-        self._rate = 1.0
-        self._clock_offset = 0.0  # routine clock - sim time [s]; exactly 0 at the scripted pace
-        self._cmd: GetUpCommand | None = None
-        self._fresh = False
-        self._phi = 0.0
-        self._success = False
-        self._done_now = False  # the standing hold completed in this step
-        self._measured: GetUpMeasure | None = None
-        self._standing = False
-        self._shaping = 0.0
         super().__init__(**kwargs)
 
-    # ------------------------------------------------------------------ task hooks
+    def make_task(self, batch: int = 1) -> GetUpTask:
+        return GetUpTask(self.config, self.kernel, self.routine, self.criterion, batch=batch,
+                         max_episode_steps=self.max_episode_steps, episode_time=self.episode_time)
+
     def _task_action_names(self) -> tuple[str, ...]:
         return () if self.tempo_range is None else ("routine_pace",)
-
-    def _apply_task_action(self, task_action: np.ndarray) -> None:
-        assert self.tempo_range is not None
-        lo, hi = self.tempo_range
-        p = float(task_action[0])
-        self._rate = 1.0 + p * (hi - 1.0) if p >= 0 else 1.0 + p * (1.0 - lo)
-
-    @property
-    def routine_clock(self) -> float:
-        """The routine's time [s]: the sim time, shifted by the pace the policy chose."""
-        return self.time + self._clock_offset
 
     def _default_gains(self) -> PidGains:
         return self.routine.gains[0]
 
-    def _on_reset(self) -> None:
-        q = self.robot.qpos(self.data)[:N_DRIVEN]
-        self._rate, self._clock_offset = 1.0, 0.0
-        self._cmd = self.routine.reset(self.routine_clock, q)
-        self._fresh = True
-        self.timer.reset()
-        self._success = False
-        self._done_now = False
-        self._measured = None
-        self._standing = False
-        self._phi = self._potential()
+    # ------------------------------------------------------------------ this env's row of the task
+    @property
+    def routine_clock(self) -> float:
+        """The routine's time [s]: the sim time, shifted by the pace the policy chose."""
+        return float(self.task.routine_clock(self._frame)[0])
 
-    def _reference(self) -> tuple[np.ndarray, np.ndarray]:
-        """The routine's setpoints; at reset the reset command, afterwards one routine step
-        with the measured angles."""
-        if self._fresh:
-            self._fresh = False
-        else:
-            if self._rate != 1.0:
-                self._clock_offset += (self._rate - 1.0) * self.dt
-            self._cmd = self.routine.step(self.routine_clock, self.robot.qpos(self.data)[:N_DRIVEN])
-        assert self._cmd is not None
-        self.servos.set_gains(self._cmd.gains)
-        return self._cmd.q_set.copy(), self._cmd.qd_set.copy()
-
-    def _task_obs(self) -> dict[str, np.ndarray]:
-        onehot = np.zeros(self.routine.n_states)
-        progress, error = 0.0, 0.0
-        if self._cmd is not None:
-            onehot[self._cmd.state] = 1.0
-            progress = self._cmd.progress
-            error = self.routine.error(self.robot.qpos(self.data)[:N_DRIVEN])
-        return {
-            "routine_state": onehot,
-            "routine_progress": np.array([progress]),
-            "routine_error": np.array([error]),
-            "time_left": np.array([max(0.0, 1.0 - self.time / self.episode_time)]),
-        }
-
-    def _potential(self) -> float:
-        """Phi = (k + exp(-e / e_scale)) / (n_states - 1): progress through the postures."""
-        e = self.routine.error(self.robot.qpos(self.data)[:N_DRIVEN])
-        return (self.routine.state + float(np.exp(-e / self.config.error_scale))) / max(
-            1, self.routine.n_states - 1)
-
-    def measure(self) -> GetUpMeasure:
-        """Tilt, torso height and sole state now (needs kinematics and sensors up to date)."""
-        r, d = self.robot, self.data
-        tilts = tuple(
-            float(np.arccos(np.clip(d.geom_xmat[r.sole_geom[s]].reshape(3, 3)[2, 2], -1, 1)))
-            for s in P.SIDES
-        )
-        forces = tuple(float(r.sensor(d, f"{s}_foot_touch")[0]) for s in P.SIDES)
-        return GetUpMeasure(tilt=self.tilt(), height=r.torso_height(d),
-                            sole_tilts=tilts, sole_forces=forces)  # type: ignore[arg-type]
+    @property
+    def routine_state(self) -> int:
+        """The index of the posture the routine moves to or holds."""
+        return int(self.task.routine_state.state[0])
 
     @property
     def measured(self) -> GetUpMeasure | None:
-        """This step's measurement (None before the first step)."""
-        return self._measured
+        """This step's measurement (None before the first step of an episode)."""
+        if self._core.steps[0] == 0:
+            return None
+        t = self.task
+        return GetUpMeasure(tilt=float(t.tilt[0]), height=float(t.height[0]),
+                            sole_tilts=tuple(t.sole_tilts[0].tolist()),  # type: ignore[arg-type]
+                            sole_forces=tuple(t.sole_forces[0].tolist()))  # type: ignore[arg-type]
 
     @property
     def standing(self) -> bool:
         """Whether this step meets the standing criterion (before it has held ``hold_time``)."""
-        return self._standing
-
-    def _update_task_state(self) -> None:
-        """Measure the standing state once per step and advance the hold timer."""
-        m = self._measured = self.measure()
-        self._standing = self.criterion.standing(m.tilt, m.height, m.sole_tilts, m.sole_forces)
-        self._done_now = self.timer.update(self.time, self._standing) and not self._success
-        self._success = self._success or self._done_now
-        phi = self._potential()
-        self._shaping = self.config.gamma * phi - self._phi
-        self._phi = phi
-
-    # ------------------------------------------------------------------ reward terms
-    def _reward_term_names(self) -> list[str]:
-        names = list(self.config.reward_scales)
-        return names if self.tempo_range is not None else [n for n in names if n != "pace"]
-
-    def _reward_progress(self) -> float:
-        return self._shaping
-
-    def _reward_height(self) -> float:
-        m, c = self._measured, self.criterion
-        assert m is not None
-        return tolerance(m.height, (c.height_fraction * c.stand_height, np.inf), margin=self.config.height_margin)
-
-    def _reward_upright(self) -> float:
-        m = self._measured
-        assert m is not None
-        return tolerance(m.tilt, (0.0, self.criterion.max_tilt), margin=self.config.upright_margin)
-
-    def _reward_energy(self) -> float:
-        return -self.power()
-
-    def _reward_residual(self) -> float:
-        return -float(np.mean(self._last_action[:N_DRIVEN] ** 2))
-
-    def _reward_success(self) -> float:
-        return float(self._done_now)
-
-    def _reward_forgone(self) -> float:
-        """On success, the most the height and upright terms could still pay until the time
-        limit, so that standing up (which ends the episode) is never worth less than staying
-        near-standing without meeting the criterion to farm them."""
-        if not self._done_now:
-            return 0.0
-        steps_left = max(0, self.max_episode_steps - self._episode["steps"])
-        scales = self.config.reward_scales
-        return (scales["height"] + scales["upright"]) * steps_left
-
-    def _reward_pace(self) -> float:
-        return self._rate - 1.0
-
-    def _terminated(self) -> bool:
-        return self._success
-
-    def _step_info(self) -> dict[str, Any]:
-        info = super()._step_info()
-        assert self._cmd is not None
-        info["is_success"] = self._success
-        info["routine_state"] = self._cmd.state
-        info["routine_clock"] = self.routine_clock
-        if self._success or self._episode["steps"] >= self.max_episode_steps:
-            info.update(self.episode_metrics())  # also flat in info, where SB3's Monitor reads them
-        return info
-
-    def _episode_metrics(self) -> dict[str, float]:
-        first = self.timer.first_success
-        return {
-            "success": float(self._success),
-            "time_to_stand": float("nan") if first is None else first - self.criterion.hold_time,
-            "final_state": float(self.routine.state),
-        }
+        return bool(self.task.standing[0])
 
 
 @dataclass
@@ -326,7 +387,7 @@ class GetUpTrace:
         self.q_set.append(base.setpoints)
         self.tau.append(r.actuator_torque(d))
         self.power.append(base.power())
-        self.state.append(base.routine.state)
+        self.state.append(base.routine_state)
         self.height.append(m.height)
         self.tilt.append(m.tilt)
         self.standing.append(base.standing)

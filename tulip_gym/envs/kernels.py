@@ -42,8 +42,8 @@ from tulip_gym.robot import params as P
 from tulip_gym.robot.model import TulipModel
 from tulip_gym.robot.physics import StepResult
 
-__all__ = ["Frame", "MjDataFrame", "EnvCore", "PushState", "TulipKernel", "BatchedTask", "draw_uniform",
-           "row_to_python", "FRAME_FIELDS"]
+__all__ = ["Frame", "MjDataFrame", "EnvCore", "PushState", "TulipKernel", "BatchedTask", "ServoGains",
+           "draw_uniform", "row_to_python", "FRAME_FIELDS"]
 
 N_DRIVEN = len(P.DRIVEN_JOINTS)
 N_JOINTS = len(P.JOINT_NAMES)
@@ -147,13 +147,25 @@ def row_to_python(values: dict[str, Any], row: int = 0) -> dict[str, Any]:
     return {k: row_to_python(v, row) if isinstance(v, dict) else v.item(row) for k, v in values.items()}
 
 
+@dataclass
+class ServoGains:
+    """PID gains a task asks the env to give the servos of some rows before the next physics
+    step (the get-up routine's gains per state): the single env writes them into its
+    ``MjModel``, the vector env into the batch's per-simulation model fields."""
+
+    rows: np.ndarray  #: (B,) bool: the rows whose gains change
+    kp: np.ndarray  #: (B, 12) [Nm/rad] (only the rows of ``rows`` are read)
+    ki: np.ndarray  #: (B, 12) [Nm/(rad s)]
+    kv: np.ndarray  #: (B, 12) [Nm s/rad]
+
+
 class BatchedTask:
     """A task's own math over a batch: what the single env (a batch of one) and the vector env
     call each step, in this order:
 
     ``reset`` (rows starting an episode, after the physics reset) -> per step
     ``apply_task_action`` (task action entries) -> ``reference`` (the baseline's setpoints)
-    -> physics -> ``update`` (task state from the new physics state; rows that diverged are
+    -> (after ``reset`` and ``reference``: ``servo_gains``, written by the env) -> physics -> ``update`` (task state from the new physics state; rows that diverged are
     left as they are) -> ``evaluate`` (reward terms, termination, info) -> ``task_obs``
     (observation parts) and, for rows whose episode ends, ``episode_metrics``.
 
@@ -173,6 +185,11 @@ class BatchedTask:
 
     def apply_task_action(self, task_action: np.ndarray) -> None:
         """Use the task's action entries (B, k), before ``reference``."""
+
+    def servo_gains(self) -> ServoGains | None:
+        """The PID gains due after the last ``reset`` or ``reference`` call, which both envs
+        write before the physics runs (None: the task never changes the servos' gains)."""
+        return None
 
     def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
         """The baseline setpoints (q_ref, qd_ref), (B, 12), for the coming control step."""

@@ -13,16 +13,24 @@ The tasks with a batched kernel are registered with Gymnasium's vector entry poi
 See ``docs/vector.md`` for the design and how the other tasks plug in.
 """
 
+from tulip_gym.envs.getup import TulipGetUpEnv
 from tulip_gym.envs.stand import TulipStandEnv
 from tulip_gym.vector.env import TulipVectorEnv
 
-__all__ = ["TulipVectorEnv", "TulipStandVectorEnv", "SB3VecEnv"]
+__all__ = ["TulipVectorEnv", "TulipStandVectorEnv", "TulipGetUpVectorEnv", "SB3VecEnv"]
 
 
 class TulipStandVectorEnv(TulipVectorEnv):
     """TulipStand-v0 as a vector env (``gym.make_vec("TulipStand-v0", ...)``)."""
 
     env_class = TulipStandEnv
+
+
+class TulipGetUpVectorEnv(TulipVectorEnv):
+    """TulipGetUp-v0 as a vector env (``gym.make_vec("TulipGetUp-v0", ...)``): the routine's
+    state machine per env, its PID gains per simulation."""
+
+    env_class = TulipGetUpEnv
 
 
 def __getattr__(name: str):

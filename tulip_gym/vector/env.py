@@ -150,6 +150,7 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         if a.shape[1] > N_DRIVEN:
             task.apply_task_action(a[:, N_DRIVEN:])
         c.q_ref, c.qd_ref = task.reference(f, c)
+        self._write_task_gains()
         c.q_set, c.qd_set = k.setpoints(c, a[:, :N_DRIVEN])
         f.ctrl[:, self._ctrl_pos] = c.q_set
         f.ctrl[:, self._ctrl_vel] = c.qd_set
@@ -235,6 +236,7 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         first_push[ids] = k.first_push(self._rngs, ids)
         k.reset_rows(c, mask, first_push)
         q_ref, qd_ref = self.task.reset(f, c, mask, self._rngs)
+        self._write_task_gains()
         m = mask[:, None]
         c.q_ref, c.qd_ref = np.where(m, q_ref, c.q_ref), np.where(m, qd_ref, c.qd_ref)
         c.q_set, c.qd_set = np.where(m, c.q_ref, c.q_set), np.where(m, c.qd_ref, c.qd_set)
@@ -242,6 +244,12 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         f.ctrl[np.ix_(ids, self._ctrl_vel)] = c.qd_set[ids]
         self.physics.forward(ids)
         self._obs = k.observation(f, c, self.task.task_obs(f, c))
+
+    def _write_task_gains(self) -> None:
+        """Give the batch's servos the PID gains the task asks for (its ``servo_gains``)."""
+        gains = self.task.servo_gains()
+        if gains is not None:
+            self.physics.set_gains(gains.rows, gains.kp, gains.ki, gains.kv)
 
     def _final(self, obs: np.ndarray, info: dict[str, np.ndarray], done: np.ndarray, diverged: np.ndarray,
                divergence: tuple[str | None, ...]) -> dict[str, Any]:

@@ -25,6 +25,11 @@ solver's warm start included, at any thread count):
   kinematics (``forward(stage=mjSTAGE_POS)``, then
   :meth:`~tulip_gym.robot.model.TulipModel.lowest_points`), as ``reset_model`` does for one.
 
+* **Gains per simulation** (:meth:`BatchPhysics.set_gains`): the PID servos' gains are model
+  fields (``actuator_gainprm``, ``actuator_biasprm``, as :class:`~tulip_gym.envs.servos.ServoBank`
+  writes them for one ``MjModel``); the first call gives them per-simulation values
+  (``Batch.expand``), then each call writes the rows whose gains change.
+
 The batch is not persistent (an ``MjData`` per thread): every field the envs read is one
 that each call computes (state, kinematics, sensors, actuator force and velocity).
 """
@@ -94,6 +99,8 @@ class BatchPhysics:
         self._all = isinstance(self._sel, slice) and self._sel == slice(0, nact)
         self._saved = np.empty_like(b.state)
         self._timestep = float(model.opt.timestep)
+        self._gainprm: np.ndarray | None = None  # per-simulation servo gains, once set_gains expands them
+        self._biasprm: np.ndarray | None = None
 
     @property
     def nthread(self) -> int:
@@ -156,6 +163,25 @@ class BatchPhysics:
             if not active.size:
                 break
         return short, divergence
+
+    # ------------------------------------------------------------------ servo gains
+    def set_gains(self, rows: np.ndarray, kp: np.ndarray, ki: np.ndarray, kv: np.ndarray) -> None:
+        """Give the driven servos of the simulations in ``rows`` ((nsim,) bool) the PID gains
+        kp, ki, kv ((nsim, 12) each, read in those rows), in the model fields
+        :class:`~tulip_gym.envs.servos.ServoBank` writes for one model (``biasprm[1] = -kp``,
+        ``biasprm[2] = -kv``, ``gainprm[0] = ki``); the other simulations keep theirs."""
+        ids = np.flatnonzero(rows)
+        if not ids.size:
+            return
+        if self._gainprm is None:
+            self._gainprm = self.batch.expand("actuator_gainprm")
+            self._biasprm = self.batch.expand("actuator_biasprm")
+        assert self._biasprm is not None
+        act = self.robot.actuator_ids
+        sel = np.ix_(ids, act)
+        self._biasprm[sel + (1,)] = -kp[ids]
+        self._biasprm[sel + (2,)] = -kv[ids]
+        self._gainprm[sel + (0,)] = ki[ids]
 
     # ------------------------------------------------------------------ resets
     def reset(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:

@@ -1,0 +1,101 @@
+"""TulipGetUp-v0's vector env is the single env N times, bit for bit: env i of
+``reset(seed=s)`` equals the single env reset with ``s + i`` (Gymnasium's SyncVectorEnv with
+SAME_STEP autoreset as the reference) over whole episodes with resets, with the routine's
+pace action, pushes and successes; and the routine's PID gains act per simulation."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from test_vector_equivalence import assert_same, assert_step_same, make_pair
+
+from tulip_gym.control.pid import PidGains
+from tulip_gym.robot import params as P
+
+GETUP = "TulipGetUp-v0"
+N_JOINTS = len(P.DRIVEN_JOINTS)
+
+
+def _run(n: int, kwargs: dict, steps: int, actions) -> tuple[int, int]:
+    """Step the pair ``steps`` times with ``actions(rng, k)``; (episodes ended, successes)."""
+    vec, ref = make_pair(n, env_id=GETUP, **kwargs)
+    assert_same(vec.reset(seed=7), ref.reset(seed=7), "reset")
+    rng = np.random.default_rng(7)
+    ended = succeeded = 0
+    for k in range(steps):
+        a = actions(rng, k).astype(np.float32)
+        r1, r2 = vec.step(a), ref.step(a)
+        assert_step_same(r1, r2, k)
+        done = r1[2] | r1[3]
+        ended += int(done.sum())
+        if done.any():
+            succeeded += int(np.nansum(r1[4]["final_info"]["episode_metrics"]["success"][done]))
+    vec.close()
+    ref.close()
+    return ended, succeeded
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_random_actions_with_pace_and_pushes(n: int) -> None:
+    """Random joint and pace actions, the routine's clock running at varying rates, pushes,
+    short episodes (truncations: NaN time_to_stand, several resets per env)."""
+    kwargs = dict(tempo_range=(0.7, 1.5), push_force=30.0, push_interval=(0.3, 0.6), episode_time=2.0,
+                  reset_noise_scale=0.05)
+    ended, _ = _run(n, kwargs, 260, lambda rng, k: rng.uniform(-1, 1, (n, N_JOINTS + 1)) * 0.5)
+    assert ended >= 2 * n
+
+
+def test_absolute_actions_from_scratch() -> None:
+    """residual=False: the routine runs for the observation and the shaping only."""
+    n = 3
+    ended, _ = _run(n, dict(residual=False, episode_time=1.0), 120, lambda rng, k: rng.uniform(-1, 1, (n, N_JOINTS)))
+    assert ended >= 2 * n
+
+
+def test_whole_get_ups_with_successes_and_state_changes() -> None:
+    """The scripted routine at 1.6x pace stands up (termination by success, the routine
+    through all its states and their gains), with small random residuals and pace noise;
+    afterwards the reset envs start over in the same step (SAME_STEP autoreset)."""
+    n = 3
+
+    def actions(rng, k):
+        a = rng.uniform(-1, 1, (n, N_JOINTS + 1)) * 0.02
+        a[:, -1] = 1.0 - rng.uniform(0, 0.1, n)  # nearly the fastest pace
+        return a
+
+    ended, succeeded = _run(n, dict(tempo_range=(0.7, 1.6)), 560, actions)
+    assert succeeded >= 2 and ended >= succeeded, (ended, succeeded)
+
+
+def test_gains_per_row_act_on_that_row_only() -> None:
+    """BatchPhysics.set_gains gives one simulation other PID gains: that row follows a
+    single env whose servos have those gains, bit for bit, the others the unchanged ones."""
+    n, seed = 3, 2
+    vec, ref = make_pair(n, env_id=GETUP)
+    vec.reset(seed=seed)
+    ref.reset(seed=seed)
+    g = ref.envs[1].unwrapped.servos.gains
+    other = PidGains(2.0 * g.kp, 0.5 * g.ki, 3.0 * g.kv)
+    changed = gym.make(GETUP).unwrapped
+    changed.reset(seed=seed + 1)
+    changed.servos.set_gains(other)
+    vec.unwrapped.physics.set_gains(np.array([False, True, False]), *(np.tile(x, (n, 1)) for x in
+                                                                     (other.kp, other.ki, other.kv)))
+    ids = changed.robot.actuator_ids
+    for name in ("actuator_biasprm", "actuator_gainprm"):
+        rows = vec.unwrapped.batch.expanded(name)
+        assert_same(rows[1][ids], getattr(changed.model, name)[ids], f"row 1's {name}")
+        assert_same(rows[[0, 2]][:, ids], np.stack([getattr(e.unwrapped.model, name)[ids] for e in ref.envs[::2]]),
+                    f"rows 0, 2's {name}")
+    zero = np.zeros((n, N_JOINTS), np.float32)
+    for k in range(25):  # 0.5 s: the routine's first move, no state change (no gain write)
+        obs, *_ = vec.step(zero)
+        ref_obs, *_ = ref.step(zero)
+        one, *_ = changed.step(zero[1])
+        assert_same(obs[[0, 2]], ref_obs[[0, 2]], f"step {k}: unchanged rows")
+        assert_same(obs[1], one, f"step {k}: row 1 with its own gains")
+    assert not np.array_equal(obs[1], ref_obs[1])  # the gains act
+    vec.close()
+    ref.close()
+    changed.close()
