@@ -99,3 +99,31 @@ def test_gains_per_row_act_on_that_row_only() -> None:
     vec.close()
     ref.close()
     changed.close()
+
+
+def test_sb3_adapter_gives_what_dummy_vec_env_gives() -> None:
+    """Through the SB3 adapter (infos per env, terminal_observation) as DummyVecEnv over the
+    single envs gives it, with the pace entry."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+    from test_vector_sb3 import _same_info
+
+    from tulip_gym.vector import SB3VecEnv
+
+    n, kwargs = 3, dict(tempo_range=(0.7, 1.4), episode_time=0.6, push_force=20.0, push_interval=(0.2, 0.4))
+    ours = SB3VecEnv(gym.make_vec(GETUP, num_envs=n, vectorization_mode="vector_entry_point", nthread=2, **kwargs))
+    ref = DummyVecEnv([lambda: gym.make(GETUP, **kwargs) for _ in range(n)])
+    ours.seed(4)
+    ref.seed(4)
+    assert np.array_equal(ours.reset(), ref.reset())
+    rng = np.random.default_rng(4)
+    ends = 0
+    for k in range(70):
+        a = rng.uniform(-1, 1, (n, N_JOINTS + 1)).astype(np.float32)
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = ours.step(a), ref.step(a)
+        assert np.array_equal(o1, o2) and np.array_equal(r1, r2) and np.array_equal(d1, d2), f"step {k}"
+        for i in range(n):
+            _same_info(i1[i], i2[i], f"step {k} env {i}")
+        ends += int(d1.sum())
+    assert ends >= 2 * n
+    ours.close()
+    ref.close()

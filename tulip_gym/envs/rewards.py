@@ -7,7 +7,7 @@ are constructor arguments and whose values are reported one by one in ``info``.
 Arrays go through :func:`tolerance_array`, written in array operations only (``where``,
 ``exp``, arithmetic: they mean the same in torch or JAX), which the batched tasks
 (:mod:`tulip_gym.envs.kernels`) call over their leading batch axis; a Python float goes
-through the scalar path, which the tasks not yet batched (get-up, walk) still call per step.
+through the scalar path, which the task not yet batched (walk) still calls per step.
 The two agree within one rounding of ``exp`` (NumPy's vector ``exp`` is not libm's).
 """
 
