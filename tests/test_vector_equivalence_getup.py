@@ -5,6 +5,8 @@ pace action, pushes and successes; and the routine's PID gains act per simulatio
 
 from __future__ import annotations
 
+import contextlib
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -17,23 +19,27 @@ GETUP = "TulipGetUp-v0"
 N_JOINTS = len(P.DRIVEN_JOINTS)
 
 
-def _run(n: int, kwargs: dict, steps: int, actions) -> tuple[int, int]:
-    """Step the pair ``steps`` times with ``actions(rng, k)``; (episodes ended, successes)."""
+def _run(n: int, kwargs: dict, steps: int, actions) -> tuple[int, int, int]:
+    """Step the pair ``steps`` times with ``actions(rng, k)``; (episodes ended, successes,
+    steps in which the envs' routines were in different states)."""
     vec, ref = make_pair(n, env_id=GETUP, **kwargs)
     assert_same(vec.reset(seed=7), ref.reset(seed=7), "reset")
     rng = np.random.default_rng(7)
-    ended = succeeded = 0
+    ended = succeeded = mixed = 0
     for k in range(steps):
         a = actions(rng, k).astype(np.float32)
         r1, r2 = vec.step(a), ref.step(a)
         assert_step_same(r1, r2, k)
         done = r1[2] | r1[3]
         ended += int(done.sum())
+        info = r1[4]
+        if "routine_state" in info:
+            mixed += np.unique(info["routine_state"][info["_routine_state"]]).size > 1
         if done.any():
             succeeded += int(np.nansum(r1[4]["final_info"]["episode_metrics"]["success"][done]))
     vec.close()
     ref.close()
-    return ended, succeeded
+    return ended, succeeded, mixed
 
 
 @pytest.mark.parametrize("n", [1, 3])
@@ -42,30 +48,58 @@ def test_random_actions_with_pace_and_pushes(n: int) -> None:
     short episodes (truncations: NaN time_to_stand, several resets per env)."""
     kwargs = dict(tempo_range=(0.7, 1.5), push_force=30.0, push_interval=(0.3, 0.6), episode_time=2.0,
                   reset_noise_scale=0.05)
-    ended, _ = _run(n, kwargs, 260, lambda rng, k: rng.uniform(-1, 1, (n, N_JOINTS + 1)) * 0.5)
+    ended, _, _ = _run(n, kwargs, 260, lambda rng, k: rng.uniform(-1, 1, (n, N_JOINTS + 1)) * 0.5)
     assert ended >= 2 * n
 
 
 def test_absolute_actions_from_scratch() -> None:
     """residual=False: the routine runs for the observation and the shaping only."""
     n = 3
-    ended, _ = _run(n, dict(residual=False, episode_time=1.0), 120, lambda rng, k: rng.uniform(-1, 1, (n, N_JOINTS)))
+    ended, _, _ = _run(n, dict(residual=False, episode_time=1.0), 120, lambda rng, k: rng.uniform(-1, 1, (n, N_JOINTS)))
     assert ended >= 2 * n
 
 
 def test_whole_get_ups_with_successes_and_state_changes() -> None:
-    """The scripted routine at 1.6x pace stands up (termination by success, the routine
-    through all its states and their gains), with small random residuals and pace noise;
-    afterwards the reset envs start over in the same step (SAME_STEP autoreset)."""
+    """The scripted routine at a fast pace, a different one per env (so the rows change
+    state, and gains, at different steps), with small random residuals and pace noise, stands
+    up (termination by success, the routine through all its states); the envs that stood
+    start over in the same step (SAME_STEP autoreset) while the others go on."""
     n = 3
+    pace = 1.0 - 0.15 * np.arange(n)  # routine clock rates 1.6, 1.51, 1.42
 
     def actions(rng, k):
         a = rng.uniform(-1, 1, (n, N_JOINTS + 1)) * 0.02
-        a[:, -1] = 1.0 - rng.uniform(0, 0.1, n)  # nearly the fastest pace
+        a[:, -1] = pace - rng.uniform(0, 0.05, n)
         return a
 
-    ended, succeeded = _run(n, dict(tempo_range=(0.7, 1.6)), 560, actions)
-    assert succeeded >= 2 and ended >= succeeded, (ended, succeeded)
+    ended, succeeded, mixed = _run(n, dict(tempo_range=(0.7, 1.6)), 680, actions)
+    assert succeeded == n and ended == n, (ended, succeeded)
+    assert mixed >= 50, mixed  # steps in which the rows were in different states
+
+
+def test_divergence_ends_the_same_episode() -> None:
+    """A simulation broken from outside (huge joint speed) diverges in env 1 only: the task
+    state of that row is left as it was (the single env skips its update), the episode ends
+    with the same info and metrics, and the row starts over bitwise the single env."""
+    n = 3
+    vec, ref = make_pair(n, env_id=GETUP, tempo_range=(0.7, 1.4))
+    vec.reset(seed=5)
+    ref.reset(seed=5)
+    rng = np.random.default_rng(5)
+    for k in range(30):
+        if k == 8:
+            vec.unwrapped.batch.bind("qvel")[1, 0] = 1e12
+            ref.envs[1].unwrapped.data.qvel[0] = 1e12
+        a = rng.uniform(-0.3, 0.3, (n, N_JOINTS + 1)).astype(np.float32)
+        with pytest.warns(RuntimeWarning, match="diverged") if k == 8 else contextlib.nullcontext():
+            r1, r2 = vec.step(a), ref.step(a)
+        assert_step_same(r1, r2, k)
+        if k == 8:
+            assert r1[2].tolist() == [False, True, False]
+            assert r1[4]["final_info"]["episode_metrics"]["diverged"][1] == 1.0
+            assert np.isnan(r1[4]["final_info"]["episode_metrics"]["time_to_stand"][1])
+    vec.close()
+    ref.close()
 
 
 def test_gains_per_row_act_on_that_row_only() -> None:

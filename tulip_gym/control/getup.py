@@ -25,8 +25,12 @@ Two additions the thesis describes in ch. 3 but whose code is not in app. F:
   routine stalls.
 
 The routine reads only time and the 12 measured joint angles; it never touches MuJoCo or an
-environment, so the same object drives the plain simulation, the Gymnasium environment (as
-the baseline of residual policies and as the source of its shaping reward) and tests.
+environment, so the same object drives the single Gymnasium env, the vector env (as the
+baseline of residual policies and as the source of their shaping reward) and tests. Its state
+is per env, a :class:`RoutineState` of ``(B, ...)`` arrays that :meth:`GetUpRoutine.reset` and
+:meth:`GetUpRoutine.step` update with array operations only (``where`` for the state
+changes, no loop over envs), as :mod:`tulip_gym.envs.kernels` lays down; the single env is a
+batch of one. :class:`StandCriterion` and :class:`StandTimer` work on ``(B,)`` arrays alike.
 """
 
 from __future__ import annotations
@@ -202,6 +206,7 @@ class GetUpRoutine:
         self.impulse_mask = np.array([n in impulse_joints for n in P.DRIVEN_JOINTS])
         self.timeout = timeout
         self.first_duration = float(first_duration)
+        #: the gains per state, (n_states, 12) each, by name (kp, ki, kv): looked up per row
         self.gain_table = {name: np.stack([getattr(g, name) for g in self.gains]) for name in ("kp", "ki", "kv")}
 
     # ------------------------------------------------------------------ settings
