@@ -202,10 +202,10 @@ class GetUpTask(BatchedTask):
         self.rate = np.where(p >= 0, 1.0 + p * (hi - 1.0), 1.0 + p * (1.0 - lo))
 
     def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
-        """The routine's setpoints for the coming step: the clock advances by ``(rate - 1) dt``
-        beyond the sim time, then the routine takes one step with the measured angles (on
-        an episode's first step at the start time, where it cannot change state yet: its
-        setpoints are the reset command's)."""
+        """The routine's setpoints for the coming step, every row: the clock advances by
+        ``(rate - 1) dt`` beyond the sim time, then the routine takes one step with the
+        measured angles (on an episode's first step too: at the scripted pace the clock is
+        still at the reset time, so the setpoints are the reset command's)."""
         self.clock_offset = np.where(self.rate != 1.0, self.clock_offset + (self.rate - 1.0) * self.kernel.dt,
                                      self.clock_offset)
         rs = self.routine_state
