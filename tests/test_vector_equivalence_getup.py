@@ -59,6 +59,7 @@ def test_absolute_actions_from_scratch() -> None:
     assert ended >= 2 * n
 
 
+@pytest.mark.slow
 def test_whole_get_ups_with_successes_and_state_changes() -> None:
     """The scripted routine at a fast pace, a different one per env (so the rows change
     state, and gains, at different steps), with small random residuals and pace noise, stands
@@ -135,6 +136,7 @@ def test_gains_per_row_act_on_that_row_only() -> None:
     changed.close()
 
 
+@pytest.mark.slow
 def test_sb3_adapter_gives_what_dummy_vec_env_gives() -> None:
     """Through the SB3 adapter (infos per env, terminal_observation) as DummyVecEnv over the
     single envs gives it, with the pace entry."""
