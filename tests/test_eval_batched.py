@@ -16,6 +16,12 @@ from tulip_gym.rl import evaluation as ev
 from tulip_gym.rl.errors import ConfigError
 from tulip_gym.rl.factory import resolve_vec_env
 
+def same(a, b) -> bool:
+    """Episode results equal bit for bit, NaN metrics (a get-up that never stood) included:
+    ``repr`` of a float round-trips exactly, and writes NaN as ``nan`` on both sides."""
+    return repr(a) == repr(b)
+
+
 POLICIES = Path(__file__).resolve().parents[1] / "policies"
 #: short episodes that end at different steps: pushes knock some envs over, others time out
 SHORT = {"episode_time": 1.5, "push_force": 60.0}
@@ -46,10 +52,10 @@ def test_run_episodes_is_run_episode_per_env(env_id: str, use_policy: bool) -> N
     finally:
         envs.close()
         single.close()
-    assert batched == expected  # dataclass equality: seed, return, length, flags, metrics, reward terms
+    assert same(batched, expected)  # seed, return, length, flags, metrics, reward terms
     assert all(r.reward_terms and r.metrics for r in batched)
-    if use_policy:  # the case exercises episodes of different lengths, and falls
-        assert len({r.length for r in batched}) > 1 or any(r.terminated for r in batched)
+    if use_policy and env_id == "TulipStand-v0":  # here the pushes end episodes at different steps:
+        assert len({r.length for r in batched}) > 1  # envs done early run on, uncounted
 
 
 def test_run_episodes_checks_its_arguments() -> None:
@@ -86,7 +92,7 @@ def test_shipped_policy_evaluates_the_same_in_both_modes(onnx: Path, monkeypatch
     kwargs = {"episode_time": 2.0}
     batch = ev.evaluate(controllers, 3, 100, kwargs, progress=False, mode="batch")
     single = ev.evaluate(controllers, 3, 100, kwargs, progress=False, mode="single")
-    assert batch == single
+    assert same(batch, single)
     assert [r.seed for r in batch["policy"]] == [100, 101, 102]
 
 

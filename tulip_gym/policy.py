@@ -285,7 +285,7 @@ def run_episodes(envs: Any, policy: Policy | None, seeds: list[int]) -> list[Epi
         lengths = lengths + live
         ended = live & (term | trunc)
         final = info.get("final_info", {})
-        for key in {k for k in (*info, *final) if k.startswith("reward_")}:
+        for key in [k for k in dict.fromkeys((*info, *final)) if k.startswith("reward_")]:  # in info's order
             name = key[7:]
             value = np.where(ended, final.get(key, 0.0), info.get(key, 0.0))
             terms[name] = np.where(live, terms.get(name, 0.0) + value, terms.get(name, 0.0))
