@@ -1,116 +1,225 @@
-"""PPO training throughput on Tulip next to gymnasium's Humanoid-v5 (same PPO settings).
+"""PPO training throughput on a Tulip env next to Gymnasium's Humanoid-v5 with the same PPO
+settings, measured in one run.
 
-    python bench/ppo_throughput.py                       # TulipWalk-v0 (else TulipStand-v0)
-    python bench/ppo_throughput.py --env TulipStand --n-envs 2 --rollouts 2 --repeats 2
+PPO steps per second = the timesteps of SB3's ``model.learn`` over its wall time (rollout
+collection and training together), with the Tulip env's entry of ``configs/ppo.yaml``
+(:func:`tulip_gym.rl.config.load_config`: n_steps, batch_size, n_epochs, network,
+VecNormalize, learning rate, target_kl ...; ``-p`` overrides as in ``train/ppo.py``) and the
+envs, normalization and model that training builds (:mod:`tulip_gym.rl.factory`), on
 
-For each vector env kind (dummy = same process, subproc = one process per env) it trains PPO
-with the Tulip env's entry of ``configs/ppo.yaml`` (n_steps, batch_size, n_epochs, network,
-VecNormalize) for ``rollouts`` rollouts on the Tulip env and on Humanoid-v5, alternating the
-two ``repeats`` times (the machine is shared, so interleaving spreads load changes over both),
-and prints steps/s (best of the repeats; wall time of ``learn``, rollouts and updates together),
-the ratio Tulip / Humanoid (target >= 0.9) and which vector env is faster for Tulip.
+* the Tulip env under each VecEnv of ``--vec-env``: ``dummy`` and ``subproc`` (SB3's, over
+  single envs) and ``batch`` (the env's vector env on ``mujoco.batch.Batch`` behind the SB3
+  adapter; an id without a vector env yet is said so and skipped);
+* Humanoid-v5 with the same settings (without the Tulip env's ``env_kwargs``) under each of
+  ``--humanoid-vec``; the fastest of them (by mean) is the peer "its best vectorization";
+
+each for every number of envs of ``--n-envs``. The rollout keeps the config's size
+(n_steps x n_envs of the entry): with N envs, n_steps = that size / N, so the update (its
+samples, minibatches and epochs) and its cost per sample are the config's at every N.
+``subproc`` is skipped above :data:`SUBPROC_ENVS_PER_CORE` envs per core (one process per
+env: beyond that the workers only time-slice and their start-up dominates).
+
+Printed per configuration: PPO steps/s, the wall time split into collection (env steps,
+policy inference and advantages: SB3's rollout phase, timed by a callback) and training
+(the gradient epochs), the epochs run per update (``target_kl`` can stop an update early,
+and does so differently per env), the ratio to Humanoid-v5's best in the same run, and the
+peak resident memory of the process and its workers (sampled at each rollout's end and after
+training). With ``--runs R`` every configuration is measured once per round, R interleaved
+rounds, each figure as mean +- sd and per run.
+
+    python bench/ppo_throughput.py [--env TulipWalk] [--runs 3] [--vec-env dummy subproc batch]
+                                   [--n-envs 2 64] [--rollouts 2] [-p key=value] [--json out.json]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import os
+import statistics
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
+from types import ModuleType
+from typing import Any, NamedTuple
 
-import gymnasium as gym
+from stable_baselines3.common.callbacks import BaseCallback
 
-import tulip_gym
+from tulip_gym.envs import VECTOR_ENV_IDS
 from tulip_gym.rl.config import DEFAULT_CONFIG, apply_overrides, load_config, resolve_env_id
 from tulip_gym.rl.errors import ConfigError
 from tulip_gym.rl.factory import DEFAULT_VEC_ENV, VEC_ENVS, new_model, training_env
 
-__all__ = ["main", "measure", "env_step_rate"]
 
-REFERENCE_ENV = "Humanoid-v5"
-TARGET_RATIO = 0.9
+def _sibling(name: str) -> ModuleType:
+    """``bench/<name>.py`` as a module (the bench scripts are files, not a package)."""
+    spec = importlib.util.spec_from_file_location(f"bench_{name}", Path(__file__).with_name(f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-def measure(env_id: str, cfg: dict, n_envs: int, vec_env: str, timesteps: int, seed: int = 0) -> float:
-    """PPO training steps per second (``learn`` wall time) with config entry ``cfg``: the envs,
-    normalization and model that training builds (:mod:`tulip_gym.rl.factory`)."""
-    venv = training_env(env_id, {**cfg, "n_envs": n_envs}, seed, vec_env)
-    model = new_model(cfg, venv, seed)
+#: the report helpers (memory, mean +- sd, tables, json) shared with bench/env_throughput.py
+report = _sibling("env_throughput")
+
+__all__ = ["Config", "PhaseTimer", "configurations", "measure", "main"]
+
+REFERENCE_ENV = report.REFERENCE_ENV
+SB3_VEC_ENVS = report.SB3_VEC_ENVS
+TARGET_STEPS_PER_S = 3800.0  #: issue 12: PPO on TulipWalk >= 3,800 steps/s
+TARGET_VS_HUMANOID = 2.5  #: issue 12: >= 2.5x Humanoid-v5 with the same PPO settings
+LARGE_N_ENVS = 64  #: the second default size: the N of issue 12's vector env targets
+SUBPROC_ENVS_PER_CORE = 4  #: subproc runs above this many envs per core are skipped (see the docstring)
+
+
+class Config(NamedTuple):
+    """One measured configuration: PPO on ``env_id`` with ``n_envs`` envs in VecEnv ``vec``."""
+
+    env_id: str
+    vec: str
+    n_envs: int
+
+    @property
+    def label(self) -> str:
+        return f"{self.env_id} {self.vec} N={self.n_envs}"
+
+
+class PhaseTimer(BaseCallback):
+    """Wall time of SB3's rollout phases (collection: env steps, policy inference, advantages)
+    and the peak resident memory sampled at each rollout's end."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.collect_s = 0.0
+        self.peak_rss_mib = 0.0
+        self._start = 0.0
+
+    def _on_rollout_start(self) -> None:
+        self._start = time.perf_counter()
+
+    def _on_rollout_end(self) -> None:
+        self.collect_s += time.perf_counter() - self._start
+        self.peak_rss_mib = max(self.peak_rss_mib, report.rss_mib())
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def configurations(env_id: str, vec_envs: Sequence[str], humanoid_vec: Sequence[str], n_envs: Sequence[int],
+                   cores: int) -> tuple[list[Config], list[str]]:
+    """The configurations of one round (Tulip first, then Humanoid-v5) and notes on those skipped."""
+    notes: list[str] = []
+    if "batch" in vec_envs and env_id not in VECTOR_ENV_IDS:
+        notes.append(f"{env_id} has no vector env yet (those with one: {VECTOR_ENV_IDS}): --vec-env batch skipped")
+        vec_envs = [v for v in vec_envs if v != "batch"]
+    cap = SUBPROC_ENVS_PER_CORE * cores
+    if any(n > cap for n in n_envs) and ("subproc" in vec_envs or "subproc" in humanoid_vec):
+        notes.append(f"subproc skipped at N > {cap} ({SUBPROC_ENVS_PER_CORE} envs per core x {cores} cores)")
+    wanted = [(env_id, v) for v in vec_envs] + [(REFERENCE_ENV, v) for v in humanoid_vec]
+    out = [Config(e, v, n) for e, v in wanted for n in n_envs if not (v == "subproc" and n > cap)]
+    return out, notes
+
+
+def measure(cfg: Config, entry: dict[str, Any], rollout: int, rollouts: int, seed: int) -> dict[str, float]:
+    """``rollouts`` PPO updates of ``rollout`` steps each on ``cfg`` with config entry ``entry``:
+    steps/s, collection and training seconds, epochs per update and peak RSS [MiB]."""
+    n_steps = rollout // cfg.n_envs
+    settings = {**entry, "n_envs": cfg.n_envs, "n_steps": n_steps}
+    venv = training_env(cfg.env_id, settings, seed, cfg.vec)
     try:
-        t0 = time.perf_counter()
-        model.learn(timesteps, progress_bar=False)
-        return model.num_timesteps / (time.perf_counter() - t0)
+        model = new_model(settings, venv, seed)
+        timer = PhaseTimer()
+        start = time.perf_counter()
+        model.learn(rollouts * n_steps * cfg.n_envs, callback=timer, progress_bar=False)
+        wall = time.perf_counter() - start
+        peak = max(timer.peak_rss_mib, report.rss_mib())
     finally:
         venv.close()
+    return {"steps_per_s": model.num_timesteps / wall, "collect_s": timer.collect_s,
+            "train_s": wall - timer.collect_s,
+            "epochs": model._n_updates / rollouts,  # SB3 counts the epochs run (early stops included)
+            "peak_rss_mib": peak}
 
 
-def env_step_rate(env_id: str, env_kwargs: dict, steps: int = 2000, seed: int = 0) -> float:
-    """Raw single-env steps/s with random actions (no learning), for context."""
-    env = gym.make(env_id, **env_kwargs)
-    env.reset(seed=seed)
-    env.action_space.seed(seed)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        _, _, term, trunc, _ = env.step(env.action_space.sample() * 0.1)
-        if term or trunc:
-            env.reset()
-    rate = steps / (time.perf_counter() - t0)
-    env.close()
-    return rate
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="bench/ppo_throughput.py", description=__doc__.split("\n\n")[0])
-    p.add_argument("--env", default="TulipWalk", help="Tulip env (falls back to TulipStand if absent)")
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    p = argparse.ArgumentParser(prog="bench/ppo_throughput.py", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default="TulipWalk", help="Tulip env id or bare name (TulipWalk -> TulipWalk-v0)")
     p.add_argument("--config", default=str(DEFAULT_CONFIG))
-    p.add_argument("--n-envs", type=int, default=2)
-    p.add_argument("--rollouts", type=int, default=2, help="rollouts (+ updates) per measurement")
-    p.add_argument("--repeats", type=int, default=2)
-    p.add_argument("--vec-envs", nargs="+", default=["dummy", "subproc"], choices=VEC_ENVS,
-                   help="batch: the Tulip env's vector env (where it has one); Humanoid-v5 then runs "
-                        "on dummy, its fastest here")
+    p.add_argument("--runs", type=int, default=3, help="interleaved rounds (mean +- sd over them)")
+    p.add_argument("--vec-env", nargs="+", default=list(VEC_ENVS), choices=VEC_ENVS,
+                   help="VecEnvs for the Tulip env")
+    p.add_argument("--humanoid-vec", nargs="+", default=list(SB3_VEC_ENVS), choices=SB3_VEC_ENVS,
+                   help=f"VecEnvs for {REFERENCE_ENV} (its best is the peer)")
+    p.add_argument("--n-envs", type=int, nargs="+",
+                   help=f"numbers of envs (default: the config's n_envs and {LARGE_N_ENVS})")
+    p.add_argument("--rollouts", type=int, default=2, help="PPO updates per measurement")
     p.add_argument("-p", "--param", action="append", default=[], help="PPO override, as in train/ppo.py")
     p.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (train/ppo.py's default)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", help="save the numbers to this file")
     args = p.parse_args(argv)
+    try:
+        env_id = resolve_env_id(args.env)
+        entry = apply_overrides(load_config(args.config, env_id), args.param)
+    except ConfigError as exc:
+        p.error(str(exc))
+    rollout = int(entry["n_steps"]) * int(entry["n_envs"])
+    n_envs = args.n_envs or sorted({int(entry["n_envs"]), LARGE_N_ENVS})
+    for name, value in (("--runs", args.runs), ("--rollouts", args.rollouts), ("--n-envs", min(n_envs))):
+        if value < 1:
+            p.error(f"{name} must be >= 1, got {value}")
+    if max(n_envs) > rollout // 2:
+        p.error(f"--n-envs {max(n_envs)} leaves fewer than 2 steps per env in the config's rollout of {rollout}")
     import torch
 
     torch.set_num_threads(args.torch_threads)
-    try:
-        env_id = resolve_env_id(args.env)
-    except ConfigError:
-        env_id = resolve_env_id("TulipStand")
-        print(f"note: {args.env} is not registered yet (registered: {tulip_gym.ENV_IDS}); "
-              f"measuring {env_id} instead")
-    cfg = apply_overrides(load_config(args.config, env_id), args.param)
-    timesteps = args.rollouts * int(cfg["n_steps"]) * args.n_envs
-    print(f"PPO settings from {Path(args.config).name}[{env_id}]: n_steps={cfg['n_steps']} "
-          f"batch_size={cfg['batch_size']} n_epochs={cfg['n_epochs']} policy_kwargs={cfg['policy_kwargs']}")
-    print(f"n_envs={args.n_envs}, {timesteps} timesteps per measurement, best of {args.repeats}")
-    tulip_kwargs = dict(cfg.get("env_kwargs") or {})
-    print(f"raw env steps/s (1 env, no learning): {env_id} {env_step_rate(env_id, tulip_kwargs):.0f}, "
-          f"{REFERENCE_ENV} {env_step_rate(REFERENCE_ENV, {}):.0f}")
-    ref_cfg = {**cfg, "env_kwargs": {}}
-    rates: dict[tuple[str, str], list[float]] = {}
-    for vec in args.vec_envs:
-        for _ in range(args.repeats):
-            rates.setdefault((env_id, vec), []).append(measure(env_id, cfg, args.n_envs, vec, timesteps))
-            ref_vec = "dummy" if vec == "batch" else vec  # Humanoid-v5 has no batched vector env
-            rates.setdefault((REFERENCE_ENV, vec), []).append(measure(REFERENCE_ENV, ref_cfg, args.n_envs, ref_vec,
-                                                                      timesteps))
-    best = {k: max(v) for k, v in rates.items()}
-    print(f"\n| vec env | {env_id} steps/s | {REFERENCE_ENV} steps/s | ratio |")
-    print("|---|---|---|---|")
-    for vec in args.vec_envs:
-        t, h = best[env_id, vec], best[REFERENCE_ENV, vec]
-        ok = "ok" if t / h >= TARGET_RATIO else f"below {TARGET_RATIO}"
-        print(f"| {vec} | {t:.0f} | {h:.0f} | {t / h:.2f} ({ok}) |")
-    if len(args.vec_envs) > 1:
-        fastest = max(args.vec_envs, key=lambda v: best[env_id, v])
-        print(f"\nfaster vector env for {env_id} with {args.n_envs} envs: {fastest} "
-              f"(train/ppo.py default: {DEFAULT_VEC_ENV})")
-    print("all samples: " + ", ".join(f"{k[0]}/{k[1]}: {[round(x) for x in v]}" for k, v in rates.items()))
-    return 0
+    cores = len(os.sched_getaffinity(0))
+    configs, notes = configurations(env_id, args.vec_env, args.humanoid_vec, n_envs, cores)
+    for note in notes:
+        print(f"note: {note}")
+    if not any(c.env_id == env_id for c in configs) or not any(c.env_id == REFERENCE_ENV for c in configs):
+        p.error(f"nothing left to compare after the skips: {[c.label for c in configs]}")
+    print(f"PPO settings from {Path(args.config).name}[{env_id}]: batch_size={entry['batch_size']} "
+          f"n_epochs={entry['n_epochs']} target_kl={entry.get('target_kl')} policy_kwargs={entry['policy_kwargs']}; "
+          f"rollout {rollout} steps (n_steps {entry['n_steps']} x n_envs {entry['n_envs']}), "
+          f"n_steps = {rollout} / N; {args.rollouts} updates per measurement, {args.runs} runs, "
+          f"torch threads {args.torch_threads}, {cores} cores")
+    humanoid_entry = {**entry, "env_kwargs": {}}
+    results: dict[str, dict[str, list[float]]] = {c.label: {} for c in configs}
+    for run in range(args.runs):
+        for cfg in configs:
+            e = entry if cfg.env_id == env_id else humanoid_entry
+            for key, value in measure(cfg, e, rollout, args.rollouts, args.seed + run).items():
+                results[cfg.label].setdefault(key, []).append(value)
+    mean = {label: statistics.fmean(r["steps_per_s"]) for label, r in results.items()}
+    best_ref = max((c.label for c in configs if c.env_id == REFERENCE_ENV), key=mean.__getitem__)
+    best = max((c.label for c in configs if c.env_id == env_id), key=mean.__getitem__)
+    ref_rate = results[best_ref]["steps_per_s"]
+    rows = {label: dict(r) for label, r in results.items()}
+    for c in configs:
+        if c.env_id == env_id:
+            rows[c.label]["vs_humanoid"] = [t / h for t, h in zip(results[c.label]["steps_per_s"], ref_rate,
+                                                                  strict=True)]
+    columns = [("steps_per_s", "PPO steps/s", 0), ("collect_s", "collect s", 2), ("train_s", "train s", 2),
+               ("epochs", "epochs / update", 1), ("vs_humanoid", f"x {best_ref}", 2),
+               ("peak_rss_mib", "peak RSS MiB", 0)]
+    report.print_tables(f"PPO throughput, {env_id} and {REFERENCE_ENV} (best: {best_ref})", rows, columns, args.runs)
+    rate, ratio = results[best]["steps_per_s"], rows[best]["vs_humanoid"]
+    print(f"\nfastest for {env_id}: {best} (train/ppo.py default vec env: {DEFAULT_VEC_ENV}): "
+          f"{report.summary(rate, 0)} steps/s (target >= {TARGET_STEPS_PER_S:,.0f}: "
+          f"{sum(x >= TARGET_STEPS_PER_S for x in rate)} of {len(rate)} runs), "
+          f"{report.summary(ratio, 2)}x {best_ref} (target >= {TARGET_VS_HUMANOID}x: "
+          f"{sum(x >= TARGET_VS_HUMANOID for x in ratio)} of {len(ratio)} runs)")
+    out = {"env": env_id, "runs": args.runs, "rollout": rollout, "rollouts": args.rollouts, "notes": notes,
+           "configs": {c.label: c._asdict() for c in configs}, "results": results,
+           "ratios": {label: {"vs_humanoid": r["vs_humanoid"]} for label, r in rows.items() if "vs_humanoid" in r},
+           "humanoid_best": best_ref, "tulip_best": best}
+    if args.json:
+        report.write_json(args.json, out)
+    return out
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    main(sys.argv[1:])

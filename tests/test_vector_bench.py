@@ -1,17 +1,117 @@
-"""bench/vector_throughput.py runs end to end (tiny settings) and reports its ratios."""
+"""bench/env_throughput.py (single env, vector env, raw Batch physics, Humanoid-v5 in one run):
+tiny runs that check the printed tables and the saved numbers against each other."""
 
 from __future__ import annotations
 
-import pytest
+import json
+import statistics
+from pathlib import Path
 
+import gymnasium as gym
+import pytest
 from scripts import load_script
 
-vector_throughput = load_script("bench/vector_throughput.py")
+import tulip_gym
+from tulip_gym.envs import VECTOR_ENV_IDS
+
+env_throughput = load_script("bench/env_throughput.py")
+
+TINY = ["--runs", "2", "--steps", "8", "--humanoid-sizes", "2", "--humanoid-vec", "dummy"]
 
 
-def test_benchmark_prints_the_table_ratios_and_memory(capsys: pytest.CaptureFixture[str]) -> None:
-    out = vector_throughput.main(["--env-steps", "40", "--sizes", "1", "4", "--threads", "1"])
+def table_rows(text: str, caption: str) -> dict[str, list[str]]:
+    """The rows (label -> cells) of the printed markdown table whose title line contains ``caption``."""
+    block = text.split(caption, 1)[1].split("\n\n", 2)[1]
+    rows = [line.strip("|").split(" | ") for line in block.splitlines()[2:]]
+    return {cells[0].strip(): [c.strip() for c in cells[1:]] for cells in rows}
+
+
+def number(cell: str) -> float:
+    return float(cell.replace(",", ""))
+
+
+@pytest.mark.slow
+def test_vector_env_run_prints_and_saves_consistent_figures(capsys: pytest.CaptureFixture[str],
+                                                            tmp_path: Path) -> None:
+    env_id = VECTOR_ENV_IDS[0]
+    path = tmp_path / "out.json"
+    out = env_throughput.main(["--env", env_id, "--sizes", "1", "4", "--threads", "1", "2", *TINY,
+                               "--json", str(path)])
     text = capsys.readouterr().out
-    assert "vs the single env" in text and "vs raw Batch" in text and "resident memory" in text
-    assert set(out["raw"]) == {(1, 1), (4, 1)} and all(v > 0 for v in out["vector"].values())
-    assert out["vs_raw"] > 0 and out["rss_mib"]["with"] >= out["rss_mib"]["start"] > 0
+    assert json.loads(path.read_text()) == out  # the file holds exactly what main returned
+    res, rel = out["results"], out["ratios"]
+    expected = {"single random", "single zero", "Humanoid-v5 single", "Humanoid-v5 dummy N=2"}
+    expected |= {f"raw N={n} T={t}" for n in (1, 4) for t in (1, 2)}
+    expected |= {f"vector N={n} T={t} {a}" for n in (1, 4) for t in (1, 2) for a in ("random", "zero")}
+    assert set(res) == expected == set(out["configs"])
+    # the peer is the Humanoid-v5 configuration with the highest mean rate
+    refs = [k for k in res if k.startswith("Humanoid-v5")]
+    best = max(refs, key=lambda k: statistics.fmean(res[k]["steps_per_s"]))
+    assert out["humanoid_best"] == best
+    tulip_dt = gym.make(env_id).unwrapped.dt
+    for label, r in res.items():
+        assert len(r["steps_per_s"]) == 2 and all(v > 0 for v in r["steps_per_s"])
+        dt = 0.015 if label.startswith("Humanoid-v5") else tulip_dt  # Humanoid-v5: 5 x 3 ms
+        assert r["sim_per_wall"] == pytest.approx([v * dt for v in r["steps_per_s"]])
+        assert all(m > 0 and m >= g for m, g in zip(r["rss_mib"], r["rss_growth_mib"]))
+    for label, r in rel.items():  # ratios are within a run: run i's values over run i's
+        rate = res[label]["steps_per_s"]
+        assert r["vs_humanoid"] == pytest.approx([a / b for a, b in zip(rate, res[best]["steps_per_s"])])
+        if label.startswith("vector"):
+            _, n, t, actions = label.split()
+            assert r["vs_single"] == pytest.approx([a / b for a, b in zip(rate, res[f"single {actions}"]["steps_per_s"])])
+            assert r["vs_raw"] == pytest.approx([a / b for a, b in zip(rate, res[f"raw {n} {t}"]["steps_per_s"])])
+    assert set(rel) == expected - set(refs)
+    # the printed tables: mean +- sd over the runs, then the per-run values, of the same numbers
+    mean_rows, run_rows = table_rows(text, "(mean +- sd over runs)"), table_rows(text, "(per run)")
+    assert set(mean_rows) == set(run_rows) == expected
+    label = "vector N=4 T=2 random"
+    rate = res[label]["steps_per_s"]
+    assert [number(x) for x in run_rows[label][0].split(" / ")] == pytest.approx(rate, abs=0.5)
+    mean, sd = (number(x) for x in mean_rows[label][0].split(" +- "))
+    assert mean == pytest.approx(statistics.fmean(rate), abs=0.5)
+    assert sd == pytest.approx(statistics.stdev(rate), abs=0.5)
+    assert number(mean_rows[label][2].split(" +- ")[0]) == pytest.approx(statistics.fmean(rel[label]["vs_single"]),
+                                                                         abs=0.005)
+    # the targets are stated for the largest N and threads measured when N=64, T=2 is not
+    assert out["targets"]["config"] == [4, 2]
+    assert out["targets"]["random"]["vs_raw"] == rel[label]["vs_raw"]
+    assert "vector N=4 T=2 random / single random:" in text and "target >= 4x" in text
+    largest = [res[f"vector N=4 T={t} {a}"]["rss_mib"] for t in (1, 2) for a in ("random", "zero")]
+    assert out["targets"]["rss_mib_at_largest"] == max(max(v) for v in largest)
+
+
+def test_an_id_without_vector_env_is_said_and_the_rest_measured(capsys: pytest.CaptureFixture[str]) -> None:
+    missing = [i for i in tulip_gym.ENV_IDS if i not in VECTOR_ENV_IDS]
+    if not missing:
+        pytest.skip("every Tulip env has a vector env")
+    out = env_throughput.main(["--env", missing[0], "--sizes", "2", "--threads", "1", "--actions", "random",
+                               "--runs", "1", "--steps", "8", "--humanoid-sizes", "2", "--humanoid-vec", "dummy"])
+    text = capsys.readouterr().out
+    assert f"note: {missing[0]} has no vector env yet" in text
+    assert out["vector_env"] is False
+    assert set(out["results"]) == {"single random", "raw N=2 T=1", "Humanoid-v5 single", "Humanoid-v5 dummy N=2"}
+    assert set(out["ratios"]) == {"single random", "raw N=2 T=1"}
+    assert set(out["ratios"]["raw N=2 T=1"]) == {"vs_humanoid"}
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--env", "Humanoid-v5"], "is not a Tulip env id"),
+    (["--sizes", "0"], "--sizes must be >= 1"),
+    (["--runs", "0"], "--runs must be >= 1"),
+])
+def test_bad_arguments_stop_with_the_reason(argv: list[str], message: str,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        env_throughput.main(argv)
+    assert exc.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_round_lists_every_configuration_once() -> None:
+    configs = env_throughput.configurations("TulipStand-v0", [1, 8], [1, 2], ["random"], [2, 8],
+                                            ["dummy", "subproc"], vector=True)
+    labels = [c.label for c in configs]
+    assert len(labels) == len(set(labels)) == 1 + 4 * 2 + 1 + 4
+    assert "vector N=8 T=2 random" in labels and "Humanoid-v5 subproc N=8" in labels
+    without = env_throughput.configurations("TulipWalk-v0", [1], [1], ["random"], [2], ["dummy"], vector=False)
+    assert not any(c.kind == "vector" for c in without)
