@@ -23,7 +23,7 @@ random actions.
 With ``--runs R`` the configurations are measured in R interleaved rounds (every
 configuration once per round, so that machine noise hits all alike); each figure is printed
 as mean +- sd over the runs, then per run. Ratios are taken within a run (vector / single,
-vector / raw, Tulip / Humanoid-v5's best), then summarized. Memory: the resident set of this
+vector / raw, single / raw N=1 T=1, Tulip / Humanoid-v5's best), then summarized. Memory: the resident set of this
 process and its children (psutil) with the env alive after its timed steps, and its growth
 over the reading before the env was built (the env's own memory, roughly: the allocator may
 reuse what earlier configurations freed).
@@ -242,8 +242,9 @@ def measure(cfg: Config, steps: int, seed: int) -> dict[str, float]:
 # ---------------------------------------------------------------------------------- ratios
 def ratios(configs: Sequence[Config], results: dict[str, dict[str, list[float]]],
            reference: str) -> dict[str, dict[str, list[float]]]:
-    """Per run: vector / single (same actions), vector / raw (same N and threads), and every
-    Tulip configuration / ``reference`` (Humanoid-v5's best), in env steps/s."""
+    """Per run, in env steps/s: vector / single (same actions), vector / raw (same N and
+    threads), single / raw N=1 T=1 (where measured: the single env's cost over one simulation's
+    physics), and every Tulip configuration / ``reference`` (Humanoid-v5's best)."""
     rate = {label: r["steps_per_s"] for label, r in results.items()}
 
     def over(a: str, b: str) -> list[float]:
@@ -257,6 +258,8 @@ def ratios(configs: Sequence[Config], results: dict[str, dict[str, list[float]]]
         if cfg.kind == "vector":
             r["vs_single"] = over(cfg.label, Config("single", cfg.env_id, actions=cfg.actions).label)
             r["vs_raw"] = over(cfg.label, Config("raw", cfg.env_id, cfg.n, cfg.threads).label)
+        elif cfg.kind == "single" and (one := Config("raw", cfg.env_id, 1, 1).label) in rate:
+            r["vs_raw"] = over(cfg.label, one)
     return out
 
 

@@ -61,6 +61,8 @@ def test_vector_env_run_prints_and_saves_consistent_figures(capsys: pytest.Captu
             _, n, t, actions = label.split()
             assert r["vs_single"] == pytest.approx([a / b for a, b in zip(rate, res[f"single {actions}"]["steps_per_s"])])
             assert r["vs_raw"] == pytest.approx([a / b for a, b in zip(rate, res[f"raw {n} {t}"]["steps_per_s"])])
+        elif label.startswith("single"):  # the single env over one simulation's physics
+            assert r["vs_raw"] == pytest.approx([a / b for a, b in zip(rate, res["raw N=1 T=1"]["steps_per_s"])])
     assert set(rel) == expected - set(refs)
     # the printed tables: mean +- sd over the runs, then the per-run values, of the same numbers
     mean_rows, run_rows = table_rows(text, "(mean +- sd over runs)"), table_rows(text, "(per run)")
