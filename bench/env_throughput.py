@@ -1,8 +1,7 @@
 """Benchmark: env steps per second of a Tulip task's single env, its vector env and raw Batch
 physics, next to Gymnasium's Humanoid-v5, all measured in one run.
 
-Measured, each with its own env built, warmed up and timed (an env step = one control step
-of one robot; resets included where episodes end):
+Measured (an env step = one control step of one robot; resets included where episodes end):
 
 * ``single``: the single env ``gym.make(env_id)``, one step at a time;
 * ``vector``: ``gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point",
@@ -20,13 +19,16 @@ and are reset) and ``zero`` (the task's own controller alone; for TulipStand-v0 
 raw run's fixed controls, so vector zero / raw is the env's own cost). Humanoid-v5 gets
 random actions.
 
-With ``--runs R`` the configurations are measured in R interleaved rounds (every
-configuration once per round, so that machine noise hits all alike); each figure is printed
-as mean +- sd over the runs, then per run. Ratios are taken within a run (vector / single,
-vector / raw, single / raw N=1 T=1, Tulip / Humanoid-v5's best), then summarized. Memory: the resident set of this
-process and its children (psutil) with the env alive after its timed steps, and its growth
-over the reading before the env was built (the env's own memory, roughly: the allocator may
-reuse what earlier configurations freed).
+Each run (``--runs R``) is one round: every configuration is built and warmed up, then its
+timed steps are taken in :data:`SLICES` slices, round robin over all configurations, so that
+a load change on the shared machine hits all of them alike. Each figure is printed as mean
++- sd over the runs, then per run. Ratios are taken within a run (vector / single, vector /
+raw, single / raw N=1 T=1, Tulip / Humanoid-v5's best), then summarized. Memory (psutil):
+the resident set of the process and its children after a configuration's env is built and
+warmed up, with the envs built before it in the round still alive (the Tulip envs come
+first, from the smallest N up, so a row's reading bounds the process with that env alive),
+and the growth over the reading before it was built (the env's own memory, roughly: the
+allocator may reuse what earlier rounds freed).
 
 An id without a vector env yet (not in ``tulip_gym.envs.VECTOR_ENV_IDS``) is said so; its
 single env, raw Batch physics and Humanoid-v5 are still measured.
@@ -56,7 +58,7 @@ from tulip_gym.envs import VECTOR_ENV_IDS
 from tulip_gym.rl.factory import make_vec_env
 from tulip_gym.vector.physics import BatchPhysics
 
-__all__ = ["Config", "configurations", "measure", "ratios", "main", "rss_mib", "summary", "print_tables",
+__all__ = ["Config", "configurations", "run_round", "ratios", "main", "rss_mib", "summary", "print_tables",
            "write_json", "REFERENCE_ENV"]
 
 REFERENCE_ENV = "Humanoid-v5"  #: the peer: Gymnasium's MuJoCo humanoid
@@ -65,7 +67,8 @@ TARGET_VS_RAW = 0.75  #: issue 12: within 25 % of raw Batch physics at the same 
 TARGET_RSS_MIB = 2048.0  #: issue 12: memory under 2 GB at N = 256
 TARGET_CONFIG = (64, 2)  #: (N, threads) the issue's targets are stated for
 WARMUP_CALLS = 20  #: untimed step calls first (caches, allocator, first resets)
-MIN_CALLS = 20  #: the fewest timed step calls, so that a large N is still timed over many calls
+SLICES = 8  #: timed slices per configuration and round, taken round robin over the configurations
+MIN_CALLS = 3 * SLICES  #: the fewest timed step calls (3 per slice), so that a large N is timed over many
 MIB = 2.0**20
 ACTION_STREAMS = ("random", "zero")
 SB3_VEC_ENVS = ("dummy", "subproc")  #: the SB3 vectorizations tried for Humanoid-v5
@@ -166,17 +169,6 @@ def _draw(space: gym.spaces.Box, stream: str, shape: tuple[int, ...], seed: int)
     return rng.uniform(space.low, space.high, (*shape, *space.shape)).astype(space.dtype)
 
 
-def _rate(step: Callable[[int], None], calls: int, per_call: int) -> float:
-    """Env steps/s of ``calls`` timed calls ``step(i)`` of ``per_call`` env steps each, after
-    :data:`WARMUP_CALLS` untimed ones (``i`` counts on from the warm-up's)."""
-    for i in range(WARMUP_CALLS):
-        step(i)
-    start = time.perf_counter()
-    for i in range(WARMUP_CALLS, WARMUP_CALLS + calls):
-        step(i)
-    return calls * per_call / (time.perf_counter() - start)
-
-
 def _single(cfg: Config, calls: int, seed: int) -> tuple[Any, Callable[[int], None]]:
     env = gym.make(cfg.env_id)
     env.reset(seed=seed)
@@ -216,27 +208,55 @@ def _sb3(cfg: Config, calls: int, seed: int) -> tuple[Any, Callable[[int], None]
     return venv, lambda i: venv.step(actions[i])
 
 
-def measure(cfg: Config, steps: int, seed: int) -> dict[str, float]:
-    """``cfg`` over about ``steps`` env steps (at least :data:`MIN_CALLS` calls): env steps/s,
-    simulated seconds per wall second, RSS with the env alive and its growth [MiB]."""
-    gc.collect()
-    before = rss_mib()
-    calls = max(MIN_CALLS, steps // cfg.n)
+def _build(cfg: Config, calls: int, seed: int) -> tuple[Any, Callable[[int], None]]:
+    """``cfg``'s env (to close) and ``step(i)``, its i-th call (actions drawn beforehand)."""
     if cfg.kind == "vector":
-        env, step = _vector(cfg, calls, seed)
-    elif cfg.kind == "raw":
-        env, step = _raw(cfg, calls, seed)
-    elif cfg.kind == "reference" and cfg.vec is not None:
-        env, step = _sb3(cfg, calls, seed)
-    else:
-        env, step = _single(cfg, calls, seed)
+        return _vector(cfg, calls, seed)
+    if cfg.kind == "raw":
+        return _raw(cfg, calls, seed)
+    if cfg.kind == "reference" and cfg.vec is not None:
+        return _sb3(cfg, calls, seed)
+    return _single(cfg, calls, seed)
+
+
+def run_round(configs: Sequence[Config], steps: int, seed: int) -> dict[str, dict[str, float]]:
+    """One round: every configuration built and warmed up (:data:`WARMUP_CALLS` calls) in
+    order, the memory read after each, then about ``steps`` env steps each (at least
+    :data:`MIN_CALLS` calls) timed in :data:`SLICES` slices taken round robin over all of
+    them, so that a load change on the shared machine hits every configuration alike.
+    Returns per label: env steps/s, simulated seconds per wall second, RSS [MiB] of the
+    process and its children with this and the earlier configurations' envs alive, and
+    the RSS growth over the reading before this env was built."""
+    built: list[tuple[Config, Any, Callable[[int], None], int]] = []
+    out: dict[str, dict[str, float]] = {}
     try:
-        rate = _rate(step, calls, cfg.n)
-        rss = rss_mib()
-        dt = float(env.get_attr("dt")[0]) if cfg.vec else float(env.unwrapped.dt)
+        for cfg in configs:
+            gc.collect()
+            before = rss_mib()
+            calls = max(MIN_CALLS, steps // cfg.n)
+            env, step = _build(cfg, calls, seed)
+            built.append((cfg, env, step, calls))
+            for i in range(WARMUP_CALLS):
+                step(i)
+            rss = rss_mib()
+            dt = float(env.get_attr("dt")[0]) if cfg.vec else float(env.unwrapped.dt)
+            out[cfg.label] = {"dt": dt, "rss_mib": rss, "rss_growth_mib": rss - before}
+        elapsed = dict.fromkeys(out, 0.0)
+        for k in range(SLICES):
+            for cfg, _, step, calls in built:
+                first, end = (WARMUP_CALLS + calls * j // SLICES for j in (k, k + 1))
+                start = time.perf_counter()
+                for i in range(first, end):
+                    step(i)
+                elapsed[cfg.label] += time.perf_counter() - start
     finally:
-        env.close()
-    return {"steps_per_s": rate, "sim_per_wall": rate * dt, "rss_mib": rss, "rss_growth_mib": rss - before}
+        for _, env, _, _ in built:
+            env.close()
+    for cfg, _, _, calls in built:
+        r = out[cfg.label]
+        rate = calls * cfg.n / elapsed[cfg.label]
+        out[cfg.label] = {"steps_per_s": rate, "sim_per_wall": rate * r.pop("dt"), **r}
+    return out
 
 
 # ---------------------------------------------------------------------------------- ratios
@@ -280,11 +300,14 @@ def _target_lines(env_id: str, results: dict[str, dict[str, list[float]]],
             print(f"{label} / raw N={n} T={t}: {summary(r, 2)} (target >= {TARGET_VS_RAW}: "
                   f"{sum(x >= TARGET_VS_RAW for x in r)} of {len(r)} runs)")
             out[a] = {"vs_single": s, "vs_raw": r}
-        peak = max(max(results[Config("vector", env_id, largest, tt, a).label]["rss_mib"])
-                   for tt in threads for a in actions)
-        print(f"largest RSS with a vector env of N={largest} alive: {peak:.0f} MiB "
+        at_largest = [results[Config("vector", env_id, largest, tt, a).label] for tt in threads for a in actions]
+        peak = max(max(r["rss_mib"]) for r in at_largest)
+        own = max(max(r["rss_growth_mib"]) for r in at_largest)
+        print(f"memory with the N={largest} vector envs alive (and every other Tulip env of the round): "
+              f"{peak:.0f} MiB RSS, of which one N={largest} vector env grew it by at most {own:.1f} MiB "
               f"(target < {TARGET_RSS_MIB:.0f} MiB at N=256)")
         out["rss_mib_at_largest"] = peak
+        out["rss_growth_mib_at_largest"] = own
     else:
         print(f"{env_id} has no vector env yet: no vector / single, vector / raw or memory-at-N figures "
               f"(raw Batch physics above is the limit its vector env will meet)")
@@ -327,9 +350,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
           f"{psutil.cpu_count()} CPUs, load average {' '.join(f'{x:.2f}' for x in psutil.getloadavg())}")
     results: dict[str, dict[str, list[float]]] = {c.label: {} for c in configs}
     for run in range(args.runs):
-        for cfg in configs:
-            for key, value in measure(cfg, args.steps, args.seed + run).items():
-                results[cfg.label].setdefault(key, []).append(value)
+        for label, values in run_round(configs, args.steps, args.seed + run).items():
+            for key, value in values.items():
+                results[label].setdefault(key, []).append(value)
     refs = [c.label for c in configs if c.kind == "reference"]
     best = max(refs, key=lambda label: statistics.fmean(results[label]["steps_per_s"]))
     rel = ratios(configs, results, best)

@@ -79,8 +79,9 @@ def test_vector_env_run_prints_and_saves_consistent_figures(capsys: pytest.Captu
     assert out["targets"]["config"] == [4, 2]
     assert out["targets"]["random"]["vs_raw"] == rel[label]["vs_raw"]
     assert "vector N=4 T=2 random / single random:" in text and "target >= 4x" in text
-    largest = [res[f"vector N=4 T={t} {a}"]["rss_mib"] for t in (1, 2) for a in ("random", "zero")]
-    assert out["targets"]["rss_mib_at_largest"] == max(max(v) for v in largest)
+    largest = [res[f"vector N=4 T={t} {a}"] for t in (1, 2) for a in ("random", "zero")]
+    assert out["targets"]["rss_mib_at_largest"] == max(max(r["rss_mib"]) for r in largest)
+    assert out["targets"]["rss_growth_mib_at_largest"] == max(max(r["rss_growth_mib"]) for r in largest)
 
 
 def test_an_id_without_vector_env_is_said_and_the_rest_measured(capsys: pytest.CaptureFixture[str]) -> None:
@@ -117,3 +118,35 @@ def test_round_lists_every_configuration_once() -> None:
     assert "vector N=8 T=2 random" in labels and "Humanoid-v5 subproc N=8" in labels
     without = env_throughput.configurations("TulipWalk-v0", [1], [1], ["random"], [2], ["dummy"], vector=False)
     assert not any(c.kind == "vector" for c in without)
+
+
+def test_round_times_every_configuration_in_slices_taken_round_robin(monkeypatch: pytest.MonkeyPatch) -> None:
+    calls_log: list[tuple[str, int]] = []
+    closed: list[str] = []
+
+    class FakeEnv:  # a configuration's env as run_round uses it: dt, close
+        def __init__(self, label: str) -> None:
+            self.label, self.unwrapped = label, self
+            self.dt = 0.5
+
+        def close(self) -> None:
+            closed.append(self.label)
+
+    def build(cfg, calls: int, seed: int):
+        return FakeEnv(cfg.label), lambda i: calls_log.append((cfg.label, i))
+
+    monkeypatch.setattr(env_throughput, "_build", build)
+    configs = [env_throughput.Config("single", "TulipStand-v0", actions=a) for a in ("random", "zero")]
+    steps = 50 * env_throughput.SLICES
+    out = env_throughput.run_round(configs, steps, seed=0)
+    warm = env_throughput.WARMUP_CALLS
+    labels = [c.label for c in configs]
+    assert calls_log[:2 * warm] == [(lb, i) for lb in labels for i in range(warm)]  # built and warmed up in order
+    timed = calls_log[2 * warm:]
+    for lb in labels:  # every timed call once, in order
+        assert [i for x, i in timed if x == lb] == list(range(warm, warm + steps))
+    switches = sum(a[0] != b[0] for a, b in zip(timed, timed[1:]))
+    assert switches == 2 * env_throughput.SLICES - 1  # A B A B ...: one switch between consecutive slices
+    assert closed == labels
+    for lb in labels:
+        assert out[lb]["sim_per_wall"] == pytest.approx(out[lb]["steps_per_s"] * 0.5)
