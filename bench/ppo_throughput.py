@@ -19,13 +19,17 @@ samples, minibatches and epochs) and its cost per sample are the config's at eve
 ``subproc`` is skipped above :data:`SUBPROC_ENVS_PER_CORE` envs per core (one process per
 env: beyond that the workers only time-slice and their start-up dominates).
 
-Printed per configuration: PPO steps/s, the wall time split into collection (env steps,
-policy inference and advantages: SB3's rollout phase, timed by a callback) and training
-(the gradient epochs), the epochs run per update (``target_kl`` can stop an update early,
-and does so differently per env), the ratio to Humanoid-v5's best in the same run, and the
-peak resident memory of the process and its workers (sampled at each rollout's end and after
-training). With ``--runs R`` every configuration is measured once per round, R interleaved
-rounds, each figure as mean +- sd and per run.
+Each run (``--runs R``) is one round: every configuration is built and warmed up by one
+untimed update, then its ``--rollouts`` timed updates are taken round robin over all
+configurations (``learn`` continued one rollout at a time), so that a load change on the
+shared machine hits all of them alike. Printed per configuration, as mean +- sd over the
+runs and per run: PPO steps/s, the wall time split into collection (env steps, policy
+inference and advantages: SB3's rollout phase, timed by a callback) and training (the
+gradient epochs), the epochs run per update (``target_kl`` can stop an update early, and
+does so differently per env), the ratio to Humanoid-v5's best in the same run, and memory
+(psutil): the resident set of the process and its workers after the configuration was built
+and warmed up, with the configurations built before it in the round still alive, and the
+growth over the reading before it was built (its envs, model and rollout buffer, roughly).
 
     python bench/ppo_throughput.py [--env TulipWalk] [--runs 3] [--vec-env dummy subproc batch]
                                    [--n-envs 2 64] [--rollouts 2] [-p key=value] [--json out.json]
@@ -34,6 +38,7 @@ rounds, each figure as mean +- sd and per run.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib.util
 import os
 import statistics
@@ -63,7 +68,7 @@ def _sibling(name: str) -> ModuleType:
 #: the report helpers (memory, mean +- sd, tables, json) shared with bench/env_throughput.py
 report = _sibling("env_throughput")
 
-__all__ = ["Config", "PhaseTimer", "configurations", "measure", "main"]
+__all__ = ["Config", "PhaseTimer", "configurations", "run_round", "main"]
 
 REFERENCE_ENV = report.REFERENCE_ENV
 SB3_VEC_ENVS = report.SB3_VEC_ENVS
@@ -86,13 +91,11 @@ class Config(NamedTuple):
 
 
 class PhaseTimer(BaseCallback):
-    """Wall time of SB3's rollout phases (collection: env steps, policy inference, advantages)
-    and the peak resident memory sampled at each rollout's end."""
+    """Wall time of SB3's rollout phases (collection: env steps, policy inference, advantages)."""
 
     def __init__(self) -> None:
         super().__init__()
         self.collect_s = 0.0
-        self.peak_rss_mib = 0.0
         self._start = 0.0
 
     def _on_rollout_start(self) -> None:
@@ -100,7 +103,6 @@ class PhaseTimer(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         self.collect_s += time.perf_counter() - self._start
-        self.peak_rss_mib = max(self.peak_rss_mib, report.rss_mib())
 
     def _on_step(self) -> bool:
         return True
@@ -121,25 +123,48 @@ def configurations(env_id: str, vec_envs: Sequence[str], humanoid_vec: Sequence[
     return out, notes
 
 
-def measure(cfg: Config, entry: dict[str, Any], rollout: int, rollouts: int, seed: int) -> dict[str, float]:
-    """``rollouts`` PPO updates of ``rollout`` steps each on ``cfg`` with config entry ``entry``:
-    steps/s, collection and training seconds, epochs per update and peak RSS [MiB]."""
-    n_steps = rollout // cfg.n_envs
-    settings = {**entry, "n_envs": cfg.n_envs, "n_steps": n_steps}
-    venv = training_env(cfg.env_id, settings, seed, cfg.vec)
+def run_round(configs: Sequence[Config], entries: dict[str, dict[str, Any]], rollout: int, rollouts: int,
+              seed: int) -> dict[str, dict[str, float]]:
+    """One round: every configuration built (VecEnv, normalization, PPO with its env's entry
+    of ``entries``, n_steps = ``rollout`` / N) and warmed up by one untimed update, the memory
+    read after each, then ``rollouts`` timed updates each (``learn`` of one rollout, continued),
+    taken round robin over the configurations so that a load change on the shared machine hits
+    all alike. Returns per label: PPO steps/s, collection and training seconds, epochs run per
+    update, RSS [MiB] of the process and its workers with this and the earlier configurations
+    alive, and the RSS growth over the reading before this one was built."""
+    built: list[tuple[Config, Any, Any, PhaseTimer]] = []
+    memory: dict[str, dict[str, float]] = {}
+    done: dict[str, tuple[int, int]] = {}  # (timesteps, epochs) after the warm-up
+    wall: dict[str, float] = {}
     try:
-        model = new_model(settings, venv, seed)
-        timer = PhaseTimer()
-        start = time.perf_counter()
-        model.learn(rollouts * n_steps * cfg.n_envs, callback=timer, progress_bar=False)
-        wall = time.perf_counter() - start
-        peak = max(timer.peak_rss_mib, report.rss_mib())
+        for cfg in configs:
+            gc.collect()
+            before = report.rss_mib()
+            settings = {**entries[cfg.env_id], "n_envs": cfg.n_envs, "n_steps": rollout // cfg.n_envs}
+            venv = training_env(cfg.env_id, settings, seed, cfg.vec)
+            model = new_model(settings, venv, seed)
+            built.append((cfg, venv, model, PhaseTimer()))
+            model.learn(rollout, progress_bar=False)  # the warm-up update
+            rss = report.rss_mib()
+            memory[cfg.label] = {"rss_mib": rss, "rss_growth_mib": rss - before}
+            done[cfg.label] = (model.num_timesteps, model._n_updates)  # SB3 counts the epochs run
+            wall[cfg.label] = 0.0
+        for _ in range(rollouts):
+            for cfg, _, model, timer in built:
+                start = time.perf_counter()
+                model.learn(rollout, callback=timer, reset_num_timesteps=False, progress_bar=False)
+                wall[cfg.label] += time.perf_counter() - start
     finally:
-        venv.close()
-    return {"steps_per_s": model.num_timesteps / wall, "collect_s": timer.collect_s,
-            "train_s": wall - timer.collect_s,
-            "epochs": model._n_updates / rollouts,  # SB3 counts the epochs run (early stops included)
-            "peak_rss_mib": peak}
+        for _, venv, _, _ in built:
+            venv.close()
+    out: dict[str, dict[str, float]] = {}
+    for cfg, _, model, timer in built:
+        steps, epochs = done[cfg.label]
+        t = wall[cfg.label]
+        out[cfg.label] = {"steps_per_s": (model.num_timesteps - steps) / t, "collect_s": timer.collect_s,
+                          "train_s": t - timer.collect_s, "epochs": (model._n_updates - epochs) / rollouts,
+                          **memory[cfg.label]}
+    return out
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -154,7 +179,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                    help=f"VecEnvs for {REFERENCE_ENV} (its best is the peer)")
     p.add_argument("--n-envs", type=int, nargs="+",
                    help=f"numbers of envs (default: the config's n_envs and {LARGE_N_ENVS})")
-    p.add_argument("--rollouts", type=int, default=2, help="PPO updates per measurement")
+    p.add_argument("--rollouts", type=int, default=2, help="timed PPO updates per configuration and run")
     p.add_argument("-p", "--param", action="append", default=[], help="PPO override, as in train/ppo.py")
     p.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (train/ppo.py's default)")
     p.add_argument("--seed", type=int, default=0)
@@ -184,15 +209,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(f"PPO settings from {Path(args.config).name}[{env_id}]: batch_size={entry['batch_size']} "
           f"n_epochs={entry['n_epochs']} target_kl={entry.get('target_kl')} policy_kwargs={entry['policy_kwargs']}; "
           f"rollout {rollout} steps (n_steps {entry['n_steps']} x n_envs {entry['n_envs']}), "
-          f"n_steps = {rollout} / N; {args.rollouts} updates per measurement, {args.runs} runs, "
+          f"n_steps = {rollout} / N; 1 warm-up + {args.rollouts} timed updates per configuration and run, "
+          f"{args.runs} runs, "
           f"torch threads {args.torch_threads}, {cores} cores")
-    humanoid_entry = {**entry, "env_kwargs": {}}
     results: dict[str, dict[str, list[float]]] = {c.label: {} for c in configs}
+    entries = {env_id: entry, REFERENCE_ENV: {**entry, "env_kwargs": {}}}
     for run in range(args.runs):
-        for cfg in configs:
-            e = entry if cfg.env_id == env_id else humanoid_entry
-            for key, value in measure(cfg, e, rollout, args.rollouts, args.seed + run).items():
-                results[cfg.label].setdefault(key, []).append(value)
+        for label, values in run_round(configs, entries, rollout, args.rollouts, args.seed + run).items():
+            for key, value in values.items():
+                results[label].setdefault(key, []).append(value)
     mean = {label: statistics.fmean(r["steps_per_s"]) for label, r in results.items()}
     best_ref = max((c.label for c in configs if c.env_id == REFERENCE_ENV), key=mean.__getitem__)
     best = max((c.label for c in configs if c.env_id == env_id), key=mean.__getitem__)
@@ -204,7 +229,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                                                                   strict=True)]
     columns = [("steps_per_s", "PPO steps/s", 0), ("collect_s", "collect s", 2), ("train_s", "train s", 2),
                ("epochs", "epochs / update", 1), ("vs_humanoid", f"x {best_ref}", 2),
-               ("peak_rss_mib", "peak RSS MiB", 0)]
+               ("rss_mib", "RSS MiB", 0), ("rss_growth_mib", "RSS growth MiB", 0)]
     report.print_tables(f"PPO throughput, {env_id} and {REFERENCE_ENV} (best: {best_ref})", rows, columns, args.runs)
     rate, ratio = results[best]["steps_per_s"], rows[best]["vs_humanoid"]
     print(f"\nfastest for {env_id}: {best} (train/ppo.py default vec env: {DEFAULT_VEC_ENV}): "

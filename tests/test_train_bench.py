@@ -39,7 +39,7 @@ def test_benchmark_keeps_the_rollout_and_reports_consistent_ratios(capsys: pytes
         assert [s * w for s, w in zip(r["steps_per_s"], wall)] == pytest.approx([64, 64])
         assert all(c > 0 and t > 0 for c, t in zip(r["collect_s"], r["train_s"]))
         assert r["epochs"] == [2.0, 2.0]  # n_epochs=2, no target_kl for Stand
-        assert all(m > 0 for m in r["peak_rss_mib"])
+        assert all(m > 0 and m >= g for m, g in zip(r["rss_mib"], r["rss_growth_mib"]))
     best = max(refs, key=lambda k: statistics.fmean(res[k]["steps_per_s"]))
     assert out["humanoid_best"] == best
     assert set(out["ratios"]) == tulip
@@ -83,3 +83,33 @@ def test_bad_arguments_stop_with_the_reason(argv: list[str], message: str,
     with pytest.raises(SystemExit) as exc:
         ppo_throughput.main(argv)
     assert exc.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_round_warms_up_each_configuration_then_takes_updates_round_robin(monkeypatch: pytest.MonkeyPatch) -> None:
+    log: list[tuple[str, int, bool]] = []
+    closed: list[int] = []
+
+    class FakeModel:  # what run_round uses of SB3's PPO
+        def __init__(self, settings: dict) -> None:
+            self.settings, self.num_timesteps, self._n_updates = settings, 0, 0
+
+        def learn(self, total: int, callback=None, reset_num_timesteps: bool = True, progress_bar: bool = False):
+            log.append((self.settings["tag"], self.settings["n_steps"], reset_num_timesteps))
+            self.num_timesteps += total
+            self._n_updates += 3
+
+    class FakeVenv:
+        def close(self) -> None:
+            closed.append(1)
+
+    monkeypatch.setattr(ppo_throughput, "training_env", lambda env_id, settings, seed, vec: FakeVenv())
+    monkeypatch.setattr(ppo_throughput, "new_model", lambda settings, venv, seed: FakeModel(settings))
+    configs = [ppo_throughput.Config("A-v0", "dummy", 2), ppo_throughput.Config("B-v0", "dummy", 8)]
+    out = ppo_throughput.run_round(configs, {"A-v0": {"tag": "A"}, "B-v0": {"tag": "B"}}, rollout=64, rollouts=3,
+                                   seed=0)
+    # warm-up (a fresh learn) of each in order, then 3 continued updates, A B A B A B; n_steps = 64 / N
+    assert log == [("A", 32, True), ("B", 8, True)] + [("A", 32, False), ("B", 8, False)] * 3
+    assert len(closed) == 2
+    for r in out.values():
+        assert r["epochs"] == 3  # counted over the timed updates only
+        assert r["steps_per_s"] * (r["collect_s"] + r["train_s"]) == pytest.approx(3 * 64)
