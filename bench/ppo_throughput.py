@@ -178,7 +178,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     p.add_argument("--humanoid-vec", nargs="+", default=list(SB3_VEC_ENVS), choices=SB3_VEC_ENVS,
                    help=f"VecEnvs for {REFERENCE_ENV} (its best is the peer)")
     p.add_argument("--n-envs", type=int, nargs="+",
-                   help=f"numbers of envs (default: the config's n_envs and {LARGE_N_ENVS})")
+                   help=f"numbers of envs N (default: the config's n_envs and {LARGE_N_ENVS}); the rollout stays "
+                        f"the entry's n_steps x n_envs (after -p), n_steps = rollout / N")
     p.add_argument("--rollouts", type=int, default=2, help="timed PPO updates per configuration and run")
     p.add_argument("-p", "--param", action="append", default=[], help="PPO override, as in train/ppo.py")
     p.add_argument("--torch-threads", type=int, default=1, help="torch CPU threads (train/ppo.py's default)")
