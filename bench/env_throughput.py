@@ -340,6 +340,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     for name in ("runs", "steps", "sizes", "threads", "humanoid_sizes"):
         value = getattr(args, name)
         _positive_ints(parser, f"--{name.replace('_', '-')}", value if isinstance(value, list) else [value])
+    for name in ("sizes", "threads", "actions", "humanoid_sizes", "humanoid_vec"):  # one configuration each
+        setattr(args, name, list(dict.fromkeys(getattr(args, name))))
     vector = args.env in VECTOR_ENV_IDS
     if not vector:
         print(f"note: {args.env} has no vector env yet (those with one: {VECTOR_ENV_IDS}); measuring its "
@@ -363,9 +365,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print_tables(f"{args.env} env throughput, {REFERENCE_ENV} best: {best}", rows, columns, args.runs)
     targets = _target_lines(args.env, results, rel, args.sizes, args.threads, args.actions, vector)
     out = {"env": args.env, "vector_env": vector, "runs": args.runs, "steps": args.steps,
-           "humanoid_best": best, "configs": {c.label: {"kind": c.kind, "env_id": c.env_id, "n": c.n,
-                                                        "threads": c.threads, "actions": c.actions, "vec": c.vec}
-                                              for c in configs},
+           "humanoid_best": best, "configs": {c.label: c._asdict() for c in configs},
            "results": results, "ratios": rel, "targets": targets}
     if args.json:
         write_json(args.json, out)

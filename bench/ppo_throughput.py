@@ -41,6 +41,7 @@ import argparse
 import gc
 import importlib.util
 import os
+import resource
 import statistics
 import sys
 import time
@@ -49,6 +50,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any, NamedTuple
 
+import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
 from tulip_gym.envs import VECTOR_ENV_IDS
@@ -192,17 +194,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     except ConfigError as exc:
         p.error(str(exc))
     rollout = int(entry["n_steps"]) * int(entry["n_envs"])
-    n_envs = args.n_envs or sorted({int(entry["n_envs"]), LARGE_N_ENVS})
+    n_envs = list(dict.fromkeys(args.n_envs or sorted({int(entry["n_envs"]), LARGE_N_ENVS})))
     for name, value in (("--runs", args.runs), ("--rollouts", args.rollouts), ("--n-envs", min(n_envs))):
         if value < 1:
             p.error(f"{name} must be >= 1, got {value}")
     if max(n_envs) > rollout // 2:
         p.error(f"--n-envs {max(n_envs)} leaves fewer than 2 steps per env in the config's rollout of {rollout}")
-    import torch
-
     torch.set_num_threads(args.torch_threads)
     cores = len(os.sched_getaffinity(0))
-    configs, notes = configurations(env_id, args.vec_env, args.humanoid_vec, n_envs, cores)
+    vec_envs, humanoid_vec = list(dict.fromkeys(args.vec_env)), list(dict.fromkeys(args.humanoid_vec))
+    configs, notes = configurations(env_id, vec_envs, humanoid_vec, n_envs, cores)
     for note in notes:
         print(f"note: {note}")
     if not any(c.env_id == env_id for c in configs) or not any(c.env_id == REFERENCE_ENV for c in configs):
@@ -238,10 +239,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
           f"{sum(x >= TARGET_STEPS_PER_S for x in rate)} of {len(rate)} runs), "
           f"{report.summary(ratio, 2)}x {best_ref} (target >= {TARGET_VS_HUMANOID}x: "
           f"{sum(x >= TARGET_VS_HUMANOID for x in ratio)} of {len(ratio)} runs)")
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
+    print(f"peak resident memory of this process over the whole benchmark (getrusage; the subproc workers "
+          f"apart): {peak:.0f} MiB")
     out = {"env": env_id, "runs": args.runs, "rollout": rollout, "rollouts": args.rollouts, "notes": notes,
            "configs": {c.label: c._asdict() for c in configs}, "results": results,
            "ratios": {label: {"vs_humanoid": r["vs_humanoid"]} for label, r in rows.items() if "vs_humanoid" in r},
-           "humanoid_best": best_ref, "tulip_best": best}
+           "humanoid_best": best_ref, "tulip_best": best, "peak_rss_mib": peak}
     if args.json:
         report.write_json(args.json, out)
     return out

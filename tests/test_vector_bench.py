@@ -88,12 +88,15 @@ def test_an_id_without_vector_env_is_said_and_the_rest_measured(capsys: pytest.C
     missing = [i for i in tulip_gym.ENV_IDS if i not in VECTOR_ENV_IDS]
     if not missing:
         pytest.skip("every Tulip env has a vector env")
-    out = env_throughput.main(["--env", missing[0], "--sizes", "2", "--threads", "1", "--actions", "random",
-                               "--runs", "1", "--steps", "8", "--humanoid-sizes", "2", "--humanoid-vec", "dummy"])
+    # repeated values name one configuration each
+    out = env_throughput.main(["--env", missing[0], "--sizes", "2", "2", "--threads", "1", "1", "--actions", "random",
+                               "random", "--runs", "1", "--steps", "8", "--humanoid-sizes", "2", "2",
+                               "--humanoid-vec", "dummy"])
     text = capsys.readouterr().out
     assert f"note: {missing[0]} has no vector env yet" in text
     assert out["vector_env"] is False
     assert set(out["results"]) == {"single random", "raw N=2 T=1", "Humanoid-v5 single", "Humanoid-v5 dummy N=2"}
+    assert all(len(r["steps_per_s"]) == 1 for r in out["results"].values())
     assert set(out["ratios"]) == {"single random", "raw N=2 T=1"}
     assert set(out["ratios"]["raw N=2 T=1"]) == {"vs_humanoid"}
 
