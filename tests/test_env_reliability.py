@@ -64,9 +64,25 @@ def test_clamped_target_is_solvable_and_fk_reaches_it(target) -> None:
 
 def test_reachable_target_is_not_moved() -> None:
     geom = LegGeometry()
-    target = tuple(leg_fk("right", LegAngles(0.1, 0.05, -0.3, 0.5, 0.0), geom).tolist())
+    target = leg_fk("right", LegAngles(0.1, 0.05, -0.3, 0.5, 0.0), geom)
     point, clamped = clamp_to_workspace(target, geom)
-    assert not clamped and point == target
+    assert not clamped and np.array_equal(point, target)
+
+
+def test_clamp_mask_is_per_row() -> None:
+    """A batch of targets: only the unreachable rows move (each as it would alone) and are
+    flagged; the reachable ones come back bit for bit."""
+    geom = LegGeometry()
+    good = leg_fk("left", LegAngles(0.0, 0.1, -0.2, 0.6, 0.0), geom)
+    targets = np.array([good, (0.4, -0.05, 0.07), good, (0.0, 0.0, -2.0)])
+    points, clamped = clamp_to_workspace(targets, geom)
+    assert clamped.tolist() == [False, True, False, True]
+    np.testing.assert_array_equal(points[[0, 2]], targets[[0, 2]])
+    for i in (1, 3):
+        alone, _ = clamp_to_workspace(targets[i], geom)
+        np.testing.assert_array_equal(points[i], alone)
+    angles = leg_ik("left", points, geom=geom)  # every row solvable
+    np.testing.assert_allclose(leg_fk("left", angles, geom), points, atol=1e-9)
 
 
 # ---------------------------------------------------------------- 2. divergence
@@ -221,18 +237,17 @@ def test_walk_controller_integrates_with_its_own_dt() -> None:
     """The ZMP integral: k_zmp * (ref - meas) * dt per call, with the controller's dt."""
     def integral_after_one_step(dt: float) -> float:
         c = WalkController(control_dt=dt)
-        q = np.zeros(len(P.JOINT_NAMES))
-        q[:N_DRIVEN] = c.standing_pose()
+        q = np.zeros((1, len(P.JOINT_NAMES)))
+        q[0, :N_DRIVEN] = c.standing_pose()
         force = np.array([0.0, 0.0, -60.0])  # the leg pushes the foot down (zmp.py's signs)
         torque = np.array([0.0, 1.2, 0.0])  # a ZMP about 2 cm ahead of the ankle (eq. 8)
-        state = WalkState(time=c.p.start_time + 0.1, q=q, qd=np.zeros_like(q),
-                          torso_quat=np.array([1.0, 0, 0, 0]), gyro=np.zeros(3), torso_vel=np.zeros(3),
-                          ankle_force={"left": force, "right": force},
-                          ankle_torque={"left": torque, "right": torque},
-                          foot_force={"left": 60.0, "right": 60.0})
+        state = WalkState(time=np.array([c.p.start_time + 0.1]), q=q, qd=np.zeros_like(q),
+                          torso_quat=np.array([[1.0, 0, 0, 0]]), gyro=np.zeros((1, 3)), torso_vel=np.zeros((1, 3)),
+                          ankle_force=np.array([[force, force]]), ankle_torque=np.array([[torque, torque]]),
+                          foot_force=np.array([[60.0, 60.0]]))
         c(state)  # first call starts the step
         c(state)
-        return c.zmp_int
+        return float(c.zmp_int[0])
 
     a, b = integral_after_one_step(0.02), integral_after_one_step(0.005)
     assert a != 0.0

@@ -186,7 +186,7 @@ def test_parameter_names_are_unique():
 
 
 def test_com_velocity_is_the_derivative_of_the_com(robot):
-    """com_vel (mj_step leaves subtree_linvel unset) matches a finite difference of the COM."""
+    """com_vel (the subtreelinvel sensor) matches a finite difference of the COM."""
     m = robot.model
     d = mujoco.MjData(m)
     robot.place_on_floor(d, clearance=0.2)
@@ -195,7 +195,6 @@ def test_com_velocity_is_the_derivative_of_the_com(robot):
     for _ in range(5):
         mujoco.mj_step(m, d)
     mujoco.mj_forward(m, d)
-    assert not d.subtree_linvel.any()  # what the walk reward used to read
     c0, v = robot.com(d), robot.com_vel(d)
     h = 1e-6
     d2 = mujoco.MjData(m)

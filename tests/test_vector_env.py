@@ -23,7 +23,7 @@ def _vec(n: int = 3, **kwargs) -> gym.vector.VectorEnv:
 
 
 def test_registration_spaces_metadata_and_settings() -> None:
-    assert VECTOR_ENV_IDS == ["TulipStand-v0"]
+    assert {"TulipStand-v0", "TulipWalk-v0"} <= set(VECTOR_ENV_IDS)
     envs = gym.make_vec("TulipStand-v0", num_envs=3)  # the vector entry point is the default mode
     assert isinstance(envs, TulipStandVectorEnv)
     assert envs.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP

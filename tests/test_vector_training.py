@@ -30,8 +30,8 @@ def test_ppo_on_batch_equals_ppo_on_dummy() -> None:
 
 
 def test_batch_needs_a_vector_env() -> None:
-    with pytest.raises(ConfigError, match=r"TulipWalk-v0 has no vector env yet.*TulipStand-v0"):
-        make_vec_env("TulipWalk-v0", 2, 0, {}, "batch")
+    with pytest.raises(ConfigError, match=r"TulipGetUp-v0 has no vector env yet.*TulipStand-v0.*TulipWalk-v0"):
+        make_vec_env("TulipGetUp-v0", 2, 0, {}, "batch")
 
 
 def test_train_script_on_batch_equals_dummy(tmp_path) -> None:

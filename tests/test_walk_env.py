@@ -9,6 +9,7 @@ import pytest
 
 import tulip_gym.envs  # noqa: F401
 from tulip_gym.control.walk import WalkController, WalkParams
+from tulip_gym.envs.kernels import MjDataFrame
 from tulip_gym.envs.walk import TulipWalkEnv, walk_state
 
 TERMS = ("velocity", "zmp", "margin", "upright", "alive", "energy", "residual")
@@ -19,7 +20,7 @@ def test_zero_action_reproduces_the_controller() -> None:
     with a zero action, step after step; and two zero-action runs are identical."""
     env = TulipWalkEnv()
     env.reset(seed=3)
-    twin = WalkController(env.walk_params)
+    twin = WalkController(env.walk_params, control_dt=env.dt)
     twin.set_speed(env.command_speed)
     twin(walk_state(env.robot, env.data))  # the call the env makes in reset()
     zero = np.zeros(12, dtype=np.float32)
@@ -27,9 +28,10 @@ def test_zero_action_reproduces_the_controller() -> None:
         expected = twin(walk_state(env.robot, env.data))
         env.step(zero)
         q_set, qd_set = env.robot.setpoints(env.data)
-        np.testing.assert_array_equal(q_set, expected.q_set)
-        np.testing.assert_array_equal(qd_set, expected.qd_set)
-    assert twin.steps > 3  # it was walking, not standing
+        np.testing.assert_array_equal(q_set, expected.q_set[0])
+        np.testing.assert_array_equal(qd_set, expected.qd_set[0])
+    assert twin.steps[0] > 3  # it was walking, not standing
+    np.testing.assert_array_equal(env.controller.steps, twin.steps)
     other = TulipWalkEnv()
     other.reset(seed=3)
     for _ in range(150):
@@ -107,10 +109,13 @@ def test_residual_changes_setpoints() -> None:
     assert q_set[1] - env._q_ref[1] == pytest.approx(0.1)
 
 
-def test_per_step_fast_paths_match_the_array_api() -> None:
-    """The env's per-step ZMP/support-polygon code (plain floats, one-sole shortcut) and its
-    sensor reader give what the documented array functions of tulip_gym.control.zmp and the
-    by-name sensor reads give, in double and single support."""
+def test_measured_zmp_and_sensor_reader_match_references() -> None:
+    """The task's batched ZMP (eq. 8 per foot, force-weighted over the loaded feet, margin in
+    their support polygon) and its sensor reader against references built here from the
+    by-name sensor reads, the rotation matrices and the plain-Python hull, in double and
+    single support."""
+    from test_zmp_geometry import reference_margin
+
     from tulip_gym.control import zmp as Z
     from tulip_gym.envs.contacts import sole_corners_world
     from tulip_gym.envs.walk import WalkSensors
@@ -129,35 +134,61 @@ def test_per_step_fast_paths_match_the_array_api() -> None:
         pts, fns, corners = [], [], []
         for side in P.SIDES:
             force, torque = r.sensor(d, f"{side}_ankle_force"), r.sensor(d, f"{side}_ankle_torque")
-            fn = Z.normal_force(force)
+            fn = Z.FootGeometry().mass * P.GRAVITY.value - force[2]
             if r.sensor(d, f"{side}_foot_touch")[0] < env.walk_params.touch_force or fn <= 0:
                 continue
             zx, zy = Z.ankle_zmp_xy(force, torque)
             rot = d.site_xmat[r.ankle_site[side]].reshape(3, 3)
             pts.append((d.site_xpos[r.ankle_site[side]] + rot @ [zx, zy, -P.ANKLE_HEIGHT.value])[:2])
             fns.append(fn)
-            corners.extend(sole_corners_world(env.model, d, r.sole_geom[side]))
+            corners.extend(sole_corners_world(env.model, d, r.sole_geom[side]).tolist())
         zmp, total, margin = env.zmp_world()
         seen.add(len(fns))
         if not fns:
-            assert total == 0.0 and np.isnan(margin)
+            assert total == 0.0 and np.isnan(margin) and np.all(np.isnan(zmp))
             continue
         expected = Z.cop(np.array(pts), np.array(fns))
         np.testing.assert_allclose(zmp, expected, atol=1e-12)
         assert total == pytest.approx(sum(fns), abs=1e-9)
-        assert margin == pytest.approx(Z.polygon_margin_xy(expected[0], expected[1], Z.convex_hull_xy(corners)),
-                                       abs=1e-12)
-        fast = reader(d)
-        np.testing.assert_array_equal(fast.q, r.qpos(d))
-        np.testing.assert_array_equal(fast.qd, r.qvel(d))
+        assert margin == pytest.approx(reference_margin(expected[0], expected[1], corners), abs=1e-12)
+        fast = reader(MjDataFrame(d))
+        np.testing.assert_array_equal(fast.q[0], r.qpos(d))
+        np.testing.assert_array_equal(fast.qd[0], r.qvel(d))
         for name, sensor in (("torso_quat", "torso_quat"), ("gyro", "torso_gyro"), ("torso_vel", "torso_vel")):
-            np.testing.assert_array_equal(getattr(fast, name), r.sensor(d, sensor))
-        for side in P.SIDES:
-            np.testing.assert_array_equal(fast.ankle_force[side], r.sensor(d, f"{side}_ankle_force"))
-            np.testing.assert_array_equal(fast.ankle_torque[side], r.sensor(d, f"{side}_ankle_torque"))
-            assert fast.foot_force[side] == r.sensor(d, f"{side}_foot_touch")[0]
+            np.testing.assert_array_equal(getattr(fast, name)[0], r.sensor(d, sensor))
+        for k, side in enumerate(P.SIDES):
+            np.testing.assert_array_equal(fast.ankle_force[0, k], r.sensor(d, f"{side}_ankle_force"))
+            np.testing.assert_array_equal(fast.ankle_torque[0, k], r.sensor(d, f"{side}_ankle_torque"))
+            assert fast.foot_force[0, k] == r.sensor(d, f"{side}_foot_touch")[0]
     assert {1, 2} <= seen  # single and double support both checked
     env.close()
+
+
+def test_info_and_observation_entries() -> None:
+    """The task's info entries and observation parts, with their types, and what they say:
+    the stance code follows the controller's stance foot, the command is the episode's."""
+    from tulip_gym.control.walk import STANCE_DOUBLE, STANCE_LEFT, STANCE_RIGHT
+
+    env = TulipWalkEnv(command_speed=(0.3, 0.5))
+    obs, _ = env.reset(seed=2)
+    layout = env.observation_layout
+    cut = np.cumsum([0] + [n for _, n in layout])
+    part = {name: slice(cut[i], cut[i + 1]) for i, (name, _) in enumerate(layout)}
+    assert obs[part["stance"]] == [STANCE_DOUBLE] and obs[part["gait_phase"]].tolist() == [0.0, 1.0]
+    stances = set()
+    for _ in range(60):
+        obs, _, _, _, info = env.step(np.zeros(12, dtype=np.float32))
+        assert type(info["stance"]) is int and type(info["ik_clamped"]) is bool
+        assert type(info["command"]) is float and info["command"] == env.command_speed
+        assert obs[part["stance"]][0] == info["stance"] and obs[part["command"]][0] == info["command"]
+        np.testing.assert_allclose(obs[part["gait_phase"]], [np.sin(2 * np.pi * info["phase"]),
+                                                             np.cos(2 * np.pi * info["phase"])], atol=1e-15)
+        stances.add(info["stance"])
+        if info["stance"] != STANCE_DOUBLE:
+            side = 0 if info["stance"] == STANCE_LEFT else 1
+            assert int(env.controller.stance[0]) == side
+    assert stances == {STANCE_DOUBLE, STANCE_LEFT, STANCE_RIGHT}
+    assert 0.3 <= env.command_speed <= 0.5
 
 
 def test_fall_test_reads_the_current_state_outside_step() -> None:

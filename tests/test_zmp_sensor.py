@@ -93,8 +93,7 @@ def test_zmp_outside_polygon_is_reported() -> None:
     zmp = np.array(Z.ankle_zmp_xy(force, torque, foot))
     assert zmp == pytest.approx([0.2, 0.0])
     corners = Z.sole_corners_xy([0.04, 0.0, 0.005], np.eye(3).ravel(), [0.09, 0.065, 0.005])
-    hull = Z.convex_hull_xy(corners)
-    margin = Z.polygon_margin_xy(zmp[0], zmp[1], hull)
+    margin = Z.polygon_margin_xy(zmp, corners)
     assert margin == pytest.approx(-(0.2 - 0.13))
     cop_edge = np.array([0.13, 0.0])  # the COP can only reach the toe edge
     mu = Z.unbalanced_moment(zmp, cop_edge, fn)
@@ -121,3 +120,21 @@ def test_eq8_terms_against_statics() -> None:
         m_c_about_z = m_c_about_origin - np.cross(pz, f_c)
         assert m_c_about_z[:2] == pytest.approx([0.0, 0.0], abs=1e-9)
     assert np.all(np.isnan(Z.ankle_zmp_xy([0, 0, 10.0], [0.0, 0.0, 0.0])))
+
+
+def test_eq8_over_a_batch_of_feet() -> None:
+    """Eq. 8 on (B, 2, 3) wrenches: every foot as alone, NaN exactly where unloaded."""
+    rng = np.random.default_rng(5)
+    force = np.stack([rng.normal(0, 10, (6, 2)), rng.normal(0, 10, (6, 2)), -rng.uniform(-5, 120, (6, 2))], axis=-1)
+    force[1, 0, 2] = 20.0  # the shank pulls the foot up: no load
+    force[4, 1, 2] = Z.FootGeometry().mass * 9.81 - 1e-7  # a hanging foot, just below min_force
+    torque = rng.normal(0, 3, (6, 2, 3))
+    zx, zy = Z.ankle_zmp_xy(force, torque)
+    fn = Z.normal_force(force)
+    assert fn.shape == zx.shape == (6, 2)
+    assert np.array_equal(np.isnan(zx), fn < 1e-6) and np.isnan(zx).sum() == 2
+    for i in range(6):
+        for k in range(2):
+            one = Z.ankle_zmp_xy(force[i, k], torque[i, k])
+            np.testing.assert_array_equal([zx[i, k], zy[i, k]], one)
+            assert fn[i, k] == Z.FootGeometry().mass * 9.81 - force[i, k, 2]

@@ -50,7 +50,8 @@ import numpy as np
 from tulip_gym.robot import params as P
 
 __all__ = ["GaitDesign", "design_gait", "moment_coefficients", "ankle_moment", "zmp_reference",
-           "spring_potential", "flattest_spring", "zmp_reference_walk", "ZMP_BOUNDS"]
+           "spring_potential", "flattest_spring", "zmp_reference_walk", "zmp_profile", "walk_profile",
+           "ZMP_BOUNDS"]
 
 #: ZMP x range under the stance foot relative to the ankle: heel and toe distance (§IV-B).
 ZMP_BOUNDS: tuple[float, float] = (-P.HEEL_TO_ANKLE.value,
@@ -114,8 +115,10 @@ def moment_coefficients(hip_angle: float, omega0: float, step_time: float,
     return float(a), float(b)
 
 
-def ankle_moment(t: np.ndarray | float, a: float, b: float, step_time: float) -> np.ndarray | float:
-    """Eq. 14: ``M(t) = a sin(pi t / T) + b sin(2 pi t / T)`` [N m]."""
+def ankle_moment(t: np.ndarray | float, a: float | np.ndarray, b: float | np.ndarray,
+                 step_time: float) -> np.ndarray | float:
+    """Eq. 14: ``M(t) = a sin(pi t / T) + b sin(2 pi t / T)`` [N m] (elementwise: one
+    profile per env when a, b are arrays)."""
     t = np.asarray(t, dtype=float)
     out = a * np.sin(np.pi * t / step_time) + b * np.sin(2 * np.pi * t / step_time)
     return float(out) if out.ndim == 0 else out
@@ -149,22 +152,39 @@ def profile_extremes(a: float, b: float, step_time: float, n: int = 2001) -> tup
     return float(np.min(m)), float(np.max(m))
 
 
-def zmp_reference_walk(phase: float, speed: float, step_time: float,
+def zmp_reference_walk(phase: float | np.ndarray, speed: float, step_time: float,
                        torque_limit: float = P.TORQUE_LIMIT.value["left_ankle_y"],
-                       splay: float = P.GAIT_SPLAY.value) -> float:
-    """The ZMP reference the walking controller tracks at ``phase`` (0..1) of a step [m].
+                       splay: float = P.GAIT_SPLAY.value) -> float | np.ndarray:
+    """The ZMP reference the walking controller tracks at ``phase`` (0..1, a float or an
+    array) of a step [m].
 
     The shape of eq. 14 for the gait designed at (speed, step_time), scaled by one factor so
     that it stays inside the foot (``ZMP_BOUNDS``) and within what the ankle pitch motor can
-    deliver at full body weight (``torque_limit / (m g)``). Zero at zero speed.
+    deliver at full body weight (``torque_limit / (m g)``). Zero at zero speed. The
+    controller evaluates it per env as :func:`zmp_profile` of :func:`walk_profile`.
     """
-    if not 0 <= phase <= 1:
+    if not np.all((0 <= np.asarray(phase)) & (np.asarray(phase) <= 1)):
         raise ValueError(f"phase must be in [0, 1], got {phase}")
-    if speed <= 0:
-        return 0.0
-    a, b, scale = _walk_profile(float(speed), float(step_time), float(torque_limit), float(splay))
+    out = np.asarray(zmp_profile(np.asarray(phase, dtype=float),
+                                 *walk_profile(speed, step_time, torque_limit, splay), step_time))
+    return float(out) if out.ndim == 0 else out
+
+
+def zmp_profile(phase: np.ndarray, a: np.ndarray, b: np.ndarray, scale: np.ndarray,
+                step_time: float) -> np.ndarray:
+    """``scale M(phase T) / (m g)``: the ZMP reference for the profile (a, b, scale) of
+    :func:`walk_profile`, elementwise over arrays (one profile per env) [m]."""
     w = P.TOTAL_MASS.value * P.GRAVITY.value
-    return scale * float(ankle_moment(phase * step_time, a, b, step_time)) / w
+    return scale * ankle_moment(phase * step_time, a, b, step_time) / w
+
+
+def walk_profile(speed: float, step_time: float, torque_limit: float = P.TORQUE_LIMIT.value["left_ankle_y"],
+                 splay: float = P.GAIT_SPLAY.value) -> tuple[float, float, float]:
+    """(a, b, scale) of the controller's ZMP reference at (speed, step_time) (see
+    :func:`zmp_reference_walk`); (0, 0, 0) at zero speed (no reference)."""
+    if speed <= 0:
+        return 0.0, 0.0, 0.0
+    return _walk_profile(float(speed), float(step_time), float(torque_limit), float(splay))
 
 
 @lru_cache(maxsize=64)

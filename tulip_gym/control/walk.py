@@ -37,77 +37,98 @@ Structure (per control step, ``control_dt``):
    towards the pelvis during stance by ``sway`` (the hip roll servo steers the body over the
    passive spring ankle).
 8. **Leg IK** (:mod:`.ik`) turns the foot targets into joint setpoints.
+
+Batches: the controller runs B robots at once (``batch``), its state (stance foot, step
+clock, filtered velocity, lift-off and touchdown points, ZMP integral, step count, speed
+command) as ``(B, ...)`` arrays and every step in array operations over the rows (both legs
+of every row solved by one :func:`~tulip_gym.control.ik.leg_ik` call): the single env runs a
+batch of one, the vector env one of N, with the same code. The stance foot is a side index
+in the state (0 left, 1 right, ``P.SIDES`` order) and a code in the output and the envs'
+observation and info: ``STANCE_LEFT = 1``, ``STANCE_RIGHT = -1``, ``STANCE_DOUBLE = 0``
+(the start's double support).
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from tulip_gym.control.ik import LegAngles, LegGeometry, clamp_to_workspace, leg_fk, leg_ik, side_sign
-from tulip_gym.control.pid import PidGains
-from tulip_gym.control import zmp as Z
 from tulip_gym.control import gait as GD
+from tulip_gym.control import zmp as Z
+from tulip_gym.control.ik import (SIDE_SIGNS, LegAngles, LegGeometry, _solve, check_workspace, leg_fk,
+                                  workspace_clamp)
+from tulip_gym.control.pid import PidGains
 from tulip_gym.robot import params as P
 
-__all__ = ["WalkState", "WalkOutput", "WalkParams", "WalkController"]
+__all__ = ["WalkState", "WalkOutput", "WalkParams", "WalkController", "standing_pose", "STANCE_LEFT",
+           "STANCE_RIGHT", "STANCE_DOUBLE", "STANCE_NAMES"]
 
+#: the stance codes of :attr:`WalkOutput.stance` (and the envs' observation and info)
+STANCE_LEFT, STANCE_RIGHT, STANCE_DOUBLE = 1, -1, 0
+#: a stance code's name
+STANCE_NAMES = {STANCE_LEFT: "left", STANCE_RIGHT: "right", STANCE_DOUBLE: "double"}
+
+#: a leg's driven joints, in the order of :class:`~tulip_gym.control.ik.LegAngles`
 _LEG = ("hip_z", "hip_x", "hip_y", "knee", "ankle_y")
-
-
-def _other(side: str) -> str:
-    return "right" if side == "left" else "left"
+_N_JOINTS = len(P.JOINT_NAMES)
+_N_DRIVEN = len(P.DRIVEN_JOINTS)
+_IK_WORKSPACE = P.WALK_IK_WORKSPACE.value
+_SPEED_RANGE = (0.0, 1.5)  # [m/s] the commands the footstep plan and the ZMP profile are built for
 
 
 @dataclass(frozen=True)
 class WalkState:
-    """What the controller reads. Angles in thesis order (14), IMU in the torso frame."""
+    """What the controller reads, for B robots: angles in thesis order (14), IMU in the
+    torso frame, the feet in ``P.SIDES`` order (left, right)."""
 
-    time: float
-    q: np.ndarray
-    qd: np.ndarray
-    torso_quat: np.ndarray
-    gyro: np.ndarray
-    torso_vel: np.ndarray
-    ankle_force: dict[str, np.ndarray]
-    ankle_torque: dict[str, np.ndarray]
-    foot_force: dict[str, float]
+    time: np.ndarray  #: (B,) [s]
+    q: np.ndarray  #: (B, 14) [rad]
+    qd: np.ndarray  #: (B, 14) [rad/s]
+    torso_quat: np.ndarray  #: (B, 4) (w, x, y, z)
+    gyro: np.ndarray  #: (B, 3) [rad/s]
+    torso_vel: np.ndarray  #: (B, 3) [m/s]
+    ankle_force: np.ndarray  #: (B, 2, 3) parent-on-foot force at each ankle [N]
+    ankle_torque: np.ndarray  #: (B, 2, 3) and torque [N m]
+    foot_force: np.ndarray  #: (B, 2) touch sensors [N]
 
     def __post_init__(self) -> None:
-        arrays = []
-        for name, size in _STATE_VECTORS:
+        time = np.asarray(self.time, dtype=float)
+        object.__setattr__(self, "time", time)
+        if time.ndim != 1:
+            raise ValueError(f"WalkState.time must be (B,), got shape {time.shape}")
+        batch = time.shape[0]
+        total = time.sum()
+        for name, tail in _STATE_SHAPES:
             arr = getattr(self, name)
             if type(arr) is not np.ndarray or arr.dtype != np.float64:
                 arr = np.asarray(arr, dtype=float)
                 object.__setattr__(self, name, arr)
-            if arr.shape != (size,):
-                raise ValueError(f"WalkState.{name} must be a finite vector of {size}, got {arr}")
-            arrays.append(arr)
-        if not np.isfinite(np.concatenate(arrays)).all():
-            bad = [n for (n, _), a in zip(_STATE_VECTORS, arrays) if not np.all(np.isfinite(a))]
-            raise ValueError(f"WalkState.{bad[0]} must be a finite vector, got {getattr(self, bad[0])}")
-        for name in ("ankle_force", "ankle_torque", "foot_force"):
-            if getattr(self, name).keys() != _SIDE_SET:
-                raise ValueError(f"WalkState.{name} must be keyed by {P.SIDES}")
+            if arr.shape != (batch, *tail):
+                raise ValueError(f"WalkState.{name} must be ({batch}, {', '.join(map(str, tail))}) for "
+                                 f"{batch} robots, got shape {arr.shape}")
+            total = total + arr.sum()
+        if not np.isfinite(total):  # one test for all: a NaN or inf anywhere makes the sum one
+            bad = [n for n, _ in (("time", ()), *_STATE_SHAPES) if not np.all(np.isfinite(getattr(self, n)))]
+            raise ValueError(f"WalkState.{bad[0]} must be finite, got {getattr(self, bad[0])}")
 
 
-_STATE_VECTORS = (("q", len(P.JOINT_NAMES)), ("qd", len(P.JOINT_NAMES)), ("torso_quat", 4),
-                  ("gyro", 3), ("torso_vel", 3))
-_SIDE_SET = frozenset(P.SIDES)
+_STATE_SHAPES = (("q", (_N_JOINTS,)), ("qd", (_N_JOINTS,)), ("torso_quat", (4,)), ("gyro", (3,)),
+                 ("torso_vel", (3,)), ("ankle_force", (2, 3)), ("ankle_torque", (2, 3)), ("foot_force", (2,)))
 
 
 @dataclass
 class WalkOutput:
-    """Setpoints of the 12 driven joints (thesis order) and what the controller thinks."""
+    """Setpoints of the 12 driven joints (thesis order) and what the controller thinks, per
+    robot (B rows)."""
 
-    q_set: np.ndarray
-    qd_set: np.ndarray
-    stance: str
-    phase: float
-    zmp_ref: float
-    zmp_meas: float
+    q_set: np.ndarray  #: (B, 12) [rad]
+    qd_set: np.ndarray  #: (B, 12) [rad/s] (zero: position servoing)
+    stance: np.ndarray  #: (B,) int: STANCE_LEFT, STANCE_RIGHT or STANCE_DOUBLE
+    phase: np.ndarray  #: (B,) progress of the step, 0..1
+    zmp_ref: np.ndarray  #: (B,) ZMP reference, stance foot x [m]
+    zmp_meas: np.ndarray  #: (B,) measured ZMP x of the stance foot (left in double support) [m]; NaN unloaded
+    ik_clamped: np.ndarray  #: (B,) bool: an ankle target had to be moved into the leg's workspace
 
 
 @dataclass(frozen=True)
@@ -149,8 +170,7 @@ class WalkParams:
                         kv=np.where(legs, self.kv, stand.kv))
 
     def __post_init__(self) -> None:
-        if not 0 <= self.speed < 1.5:
-            raise ValueError(f"speed command must be in [0, 1.5) m/s, got {self.speed}")
+        check_speed(self.speed)
         if not 0.1 <= self.step_time <= 1.0:
             raise ValueError(f"step_time must be in [0.1, 1] s, got {self.step_time}")
         if not 0.2 < self.height < LegGeometry().reach:
@@ -161,160 +181,234 @@ class WalkParams:
             raise ValueError("vel_filter and swing_blend must be in (0, 1]")
 
 
-# Rotations as 9 floats, row-major: the controller runs every control step on 3-vectors,
-# where plain float math is several times faster than numpy's small-array calls.
-Rows = tuple[float, float, float, float, float, float, float, float, float]
+def check_speed(speed: float | np.ndarray) -> None:
+    """Refuse speed commands outside [0, 1.5) m/s (what the gait is built for)."""
+    lo, hi = _SPEED_RANGE
+    bad = ~((lo <= np.asarray(speed)) & (np.asarray(speed) < hi))
+    if np.any(bad):
+        raise ValueError(f"speed command must be in [{lo}, {hi}) m/s, got {speed}")
+
+
+Rows = tuple[np.ndarray | float, ...]  # a (B,) rotation matrix as its 9 entries, row-major
 
 
 def _quat_rows(q: np.ndarray) -> Rows:
-    """Rotation matrix (row-major) of the quaternion (w, x, y, z), normalised first."""
-    w, x, y, z = q.tolist()
-    n = math.sqrt(w * w + x * x + y * y + z * z)
+    """Rotation matrices (row-major entries, (B,) each) of the quaternions (w, x, y, z)
+    ``(B, 4)``, normalised first."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    n = np.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / n, x / n, y / n, z / n
     return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
             2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
             2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
 
 
-def _rot_rp(roll: float, pitch: float) -> Rows:
+def _rot_rp(roll: np.ndarray, pitch: np.ndarray) -> Rows:
     """R = Ry(pitch) Rx(roll): torso frame -> heading frame (yaw removed)."""
-    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
     return (cp, sp * sr, sp * cr, 0.0, cr, -sr, -sp, cp * sr, cp * cr)
 
 
-def _mat(r: Rows) -> np.ndarray:
-    return np.array(r).reshape(3, 3)
+def _leg_columns() -> tuple[np.ndarray, np.ndarray]:
+    """Where each side's leg joints (``_LEG`` order) sit among the 12 driven joints, (2, 5);
+    and the permutation that takes the columns (side, ankle_y, knee, hip_y, hip_x, hip_z,
+    shoulder) to the driven joints' order."""
+    idx = np.array([[P.DRIVEN_JOINTS.index(f"{side}_{k}") for k in _LEG] for side in P.SIDES])
+    stacked = [f"{side}_{k}" for side in P.SIDES for k in ("ankle_y", "knee", "hip_y", "hip_x", "hip_z", "shoulder")]
+    return idx, np.array([stacked.index(n) for n in P.DRIVEN_JOINTS])
+
+
+_LEG_IDX, _Q_SET_ORDER = _leg_columns()
+
+
+def _legs_ik(target: tuple[np.ndarray, np.ndarray, np.ndarray], rot: Rows, foot_pitch: np.ndarray,
+             zmp_offset: np.ndarray, geom: LegGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """Both legs' IK for the ankles at ``target`` (x, y, z in the heading frame, (B, 2) each,
+    legs in ``P.SIDES`` order) with the torso at ``rot`` (entries (B, 2)): the target in the
+    torso frame is ``rot^T target - hip``, moved into the workspace, then solved with the
+    soles at ``foot_pitch``; ``zmp_offset`` (B, 2) is added to the ankle pitches. Returns the
+    12 driven setpoints (B, 12) (shoulders 0) and which rows had a target clamped (B,)."""
+    tx, ty, tz = target
+    r = rot
+    px = r[0] * tx + r[3] * ty + r[6] * tz
+    py = r[1] * tx + r[4] * ty + r[7] * tz - SIDE_SIGNS * geom.hip_offset_y
+    pz = r[2] * tx + r[5] * ty + r[8] * tz
+    px, py, pz, clamped = workspace_clamp(px, py, pz, geom, *_IK_WORKSPACE)
+    hip_x, hip_y, knee, ankle_y = _solve(SIDE_SIGNS, px, py, pz, foot_pitch, geom)
+    zero = np.zeros(px.shape)
+    cols = np.stack([ankle_y + zmp_offset, knee, hip_y, hip_x, zero, zero], axis=-1)  # hip_z 0, shoulder 0
+    return np.reshape(cols, (px.shape[0], 2 * cols.shape[-1]))[:, _Q_SET_ORDER], clamped.any(-1)
+
+
+def standing_pose(params: "WalkParams", geometry: LegGeometry = LegGeometry()) -> np.ndarray:
+    """The 12 driven setpoints of the start pose (double support at the start width, torso
+    upright), (12,)."""
+    check_workspace(geometry, *_IK_WORKSPACE)
+    one = np.ones((1, 2))
+    ident = (one, 0 * one, 0 * one, 0 * one, one, 0 * one, 0 * one, 0 * one, one)
+    target = (0 * one, SIDE_SIGNS * params.start_width * one, -params.height * one)
+    q_set, _ = _legs_ik(target, ident, 0 * one, 0 * one, geometry)
+    return q_set[0]
 
 
 class WalkController:
-    """Footstep-planning, ZMP-tracking gait controller (see the module docstring)."""
+    """Footstep-planning, ZMP-tracking gait controller for ``batch`` robots (see the module
+    docstring); its state is one row per robot, ``(batch, ...)`` arrays."""
 
     def __init__(self, params: WalkParams = WalkParams(), geometry: LegGeometry = LegGeometry(),
-                 control_dt: float = P.CONTROL_DT.value) -> None:
+                 control_dt: float = P.CONTROL_DT.value, batch: int = 1) -> None:
         if not control_dt > 0:
             raise ValueError(f"control_dt must be positive, got {control_dt}")
+        if not (isinstance(batch, (int, np.integer)) and batch >= 1):
+            raise ValueError(f"batch must be a whole number >= 1, got {batch!r}")
+        check_workspace(geometry, *_IK_WORKSPACE)
         self.p = params
         self.geom = geometry
         #: the period at which it is called [s] (the ZMP integral integrates over it)
         self.control_dt = float(control_dt)
-        #: ankle targets moved into the leg's workspace in the last call (0 in normal walking)
-        self.ik_clamps = 0
+        self.batch = int(batch)
         self.omega = float(np.sqrt(P.GRAVITY.value / params.height))
-        self._idx = {n: i for i, n in enumerate(P.DRIVEN_JOINTS)}
-        self._leg_idx = {side: tuple(self._idx[f"{side}_{k}"]
-                                     for k in ("ankle_y", "knee", "hip_y", "hip_x", "hip_z"))
-                         for side in P.SIDES}
+        self._rows = np.arange(self.batch)
+        #: (B,) the speed command [m/s] and its ZMP profile (a, b, scale of gait.walk_profile)
+        self.speed = np.full(self.batch, params.speed)
+        self._profile = tuple(np.full(self.batch, v) for v in GD.walk_profile(params.speed, params.step_time))
+        #: (B,) bool: an ankle target was moved into the leg's workspace in the last call
+        self.ik_clamped = np.zeros(self.batch, dtype=bool)
         self.reset()
 
-    def set_speed(self, speed: float) -> None:
-        """Change the velocity command (validated like the constructor's)."""
-        self.p = replace(self.p, speed=float(speed))
+    def set_speed(self, speed: float | np.ndarray, mask: np.ndarray | None = None) -> None:
+        """Change the velocity command of the rows of ``mask`` (all if None) to ``speed`` (a
+        number, or (B,) per row), validated like the constructor's."""
+        mask = np.ones(self.batch, dtype=bool) if mask is None else mask
+        new = np.broadcast_to(np.asarray(speed, dtype=float), (self.batch,))
+        check_speed(new[mask])
+        profile = [np.array(v) for v in self._profile]
+        for i in np.flatnonzero(mask):  # at resets only: one profile per new command
+            for arr, v in zip(profile, GD.walk_profile(float(new[i]), self.p.step_time)):
+                arr[i] = v
+        self.speed = np.where(mask, new, self.speed)
+        self._profile = tuple(profile)
 
-    def reset(self) -> None:
-        self.stance = "left"
-        self.t_switch = self.p.start_time
-        self.started = False
-        self.v_filt = np.zeros(3)
-        self.lift: dict[str, np.ndarray] = {}
-        self.stance_td = np.zeros(3)
-        self.zmp_int = 0.0
-        self.steps = 0
-
-    # ------------------------------------------------------------------ helpers
-    def _foot_in_heading(self, side: str, q: np.ndarray, r_rp: Rows) -> np.ndarray:
-        ang = LegAngles(*(q[self._idx[f"{side}_{k}"]] for k in _LEG))
-        return _mat(r_rp) @ (leg_fk(side, ang, self.geom) + self.geom.hip(side))
-
-    def _ik_into(self, out: np.ndarray, side: str, target_h: tuple[float, float, float], r_rp: Rows,
-                 foot_pitch: float) -> None:
-        """Leg IK for the ankle at ``target_h`` (heading frame) with the torso at ``r_rp``:
-        the target in the torso frame is ``r_rp^T target_h - hip``."""
-        tx, ty, tz = target_h
-        r = r_rp
-        px = r[0] * tx + r[3] * ty + r[6] * tz
-        py = r[1] * tx + r[4] * ty + r[7] * tz - side_sign(side) * self.geom.hip_offset_y
-        pz = r[2] * tx + r[5] * ty + r[8] * tz
-        target, clamped = clamp_to_workspace((px, py, pz), self.geom)
-        self.ik_clamps += clamped
-        ang = leg_ik(side, target, foot_pitch=foot_pitch, geom=self.geom)
-        i_ankle, i_knee, i_hip_y, i_hip_x, i_hip_z = self._leg_idx[side]
-        out[i_ankle], out[i_knee], out[i_hip_y] = ang.ankle_y, ang.knee, ang.hip_y
-        out[i_hip_x], out[i_hip_z] = ang.hip_x, ang.hip_z
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Start the rows of ``mask`` (all if None) standing, left foot first (the speed
+        command stays)."""
+        b = self.batch
+        self._commit(mask, **{
+            "stance": np.zeros(b, dtype=np.int64),  # side index: left
+            "t_switch": np.full(b, self.p.start_time),
+            "started": np.zeros(b, dtype=bool),
+            "v_filt": np.zeros((b, 3)),
+            "lift": np.zeros((b, 2, 3)),  # both ankles in the heading frame at the last lift-off
+            "stance_td": np.zeros((b, 3)),  # the stance ankle at its touchdown (heading frame)
+            "zmp_int": np.zeros(b),  # the ZMP integral: the stance ankle's pitch offset [rad]
+            "steps": np.zeros(b, dtype=np.int64),  # touchdowns after the first lift-off
+        })
 
     def standing_pose(self) -> np.ndarray:
         """The 12 driven setpoints of the start pose (double support at the start width)."""
-        q = np.zeros(len(P.DRIVEN_JOINTS))
-        for side in P.SIDES:
-            self._ik_into(q, side, (0.0, side_sign(side) * self.p.start_width, -self.p.height),
-                          (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0), 0.0)
-        return q
+        return standing_pose(self.p, self.geom)
+
+    # ------------------------------------------------------------------ helpers
+    def _feet_in_heading(self, q: np.ndarray, r: Rows) -> np.ndarray:
+        """Both ankles in the heading frame from the joint angles q (B, 14): ``r (FK + hip)``
+        with the torso at r, (B, 2, 3)."""
+        ang = LegAngles(*(q[:, _LEG_IDX[:, k]] for k in range(len(_LEG))))
+        foot = leg_fk(SIDE_SIGNS, ang, self.geom)
+        x, y, z = foot[..., 0], foot[..., 1] + SIDE_SIGNS * self.geom.hip_offset_y, foot[..., 2]
+        r = [v if np.ndim(v) == 0 else v[:, None] for v in r]
+        return np.stack([r[0] * x + r[1] * y + r[2] * z, r[3] * x + r[4] * y + r[5] * z,
+                         r[6] * x + r[7] * y + r[8] * z], axis=-1)
 
     # ------------------------------------------------------------------ main
-    def __call__(self, s: WalkState) -> WalkOutput:
+    def __call__(self, s: WalkState, mask: np.ndarray | None = None) -> WalkOutput:
+        """One control step of every row (or only of the rows of ``mask``: the others' state
+        is left as it is and their outputs are to be ignored)."""
         p = self.p
-        self.ik_clamps = 0
+        if s.time.shape != (self.batch,):
+            raise ValueError(f"the controller runs {self.batch} robots, the state has {s.time.shape[0]}")
+        rows = self._rows
+        # ---- 1. estimation: attitude, heading-frame velocity (low-pass)
         R = _quat_rows(s.torso_quat)
-        yaw = math.atan2(R[3], R[0])
-        cy, sy = math.cos(yaw), math.sin(yaw)
+        yaw = np.arctan2(R[3], R[0])
+        cy, sy = np.cos(yaw), np.sin(yaw)
         # r_rp = Rz(yaw)^T R (its last row is R's: a yaw leaves z alone)
         r_rp = (cy * R[0] + sy * R[3], cy * R[1] + sy * R[4], cy * R[2] + sy * R[5],
                 -sy * R[0] + cy * R[3], -sy * R[1] + cy * R[4], -sy * R[2] + cy * R[5],
                 R[6], R[7], R[8])
-        pitch = math.atan2(-r_rp[6], math.hypot(r_rp[7], r_rp[8]))
-        roll = math.atan2(r_rp[7], r_rp[8])
-        vx, vy, vz = s.torso_vel.tolist()
+        pitch = np.arctan2(-r_rp[6], np.hypot(r_rp[7], r_rp[8]))
+        roll = np.arctan2(r_rp[7], r_rp[8])
+        vx, vy, vz = s.torso_vel[:, 0], s.torso_vel[:, 1], s.torso_vel[:, 2]
         a = p.vel_filter
         vf = self.v_filt
-        self.v_filt = np.array([(1 - a) * vf[0] + a * (r_rp[0] * vx + r_rp[1] * vy + r_rp[2] * vz),
-                                (1 - a) * vf[1] + a * (r_rp[3] * vx + r_rp[4] * vy + r_rp[5] * vz),
-                                (1 - a) * vf[2] + a * (r_rp[6] * vx + r_rp[7] * vy + r_rp[8] * vz)])
+        v_filt = np.stack([(1 - a) * vf[:, 0] + a * (r_rp[0] * vx + r_rp[1] * vy + r_rp[2] * vz),
+                           (1 - a) * vf[:, 1] + a * (r_rp[3] * vx + r_rp[4] * vy + r_rp[5] * vz),
+                           (1 - a) * vf[:, 2] + a * (r_rp[6] * vx + r_rp[7] * vy + r_rp[8] * vz)], axis=-1)
         # swing leg: measured attitude (targets level in the world); stance leg: the desired
         # attitude (upright, pitch_ref), so the stance servos drive the torso to it
         r_meas = _rot_rp(roll, pitch)
         r_des = _rot_rp(-p.level_roll * roll, p.pitch_ref - p.level_pitch * (pitch - p.pitch_ref))
-        q_set = np.zeros(len(P.DRIVEN_JOINTS))
 
-        if s.time < p.start_time:
-            for side in P.SIDES:
-                self._ik_into(q_set, side, (0.0, side_sign(side) * p.start_width, -p.height), r_des,
-                              -p.pitch_ref)
-            zx, _ = Z.ankle_zmp_xy(s.ankle_force["left"].tolist(), s.ankle_torque["left"].tolist())
-            return WalkOutput(q_set, np.zeros_like(q_set), "double", 0.0, 0.0, zx)
-
-        swing = _other(self.stance)
+        # ---- 2. gait phase: touchdown or timeout switches the stance foot (not before the start)
+        standing = s.time < p.start_time
+        swing = 1 - self.stance
         phase = (s.time - self.t_switch) / p.step_time
-        touched = s.foot_force[swing] > p.touch_force
-        if not self.started or (phase >= p.min_swing and touched) or phase >= p.max_swing:
-            if self.started:
-                self.stance, swing = swing, self.stance
-                self.steps += 1
-            self.started = True
-            self.t_switch = s.time
-            phase = 0.0
-            self.lift = {sd: self._foot_in_heading(sd, s.q, r_meas) for sd in P.SIDES}
-            self.stance_td = self.lift[self.stance].copy()
-            self.zmp_int = 0.0
-        st, sw = self.stance, swing
-        ph = min(phase, 1.0)
+        touched = s.foot_force[rows, swing] > p.touch_force
+        switch = ~standing & (~self.started | ((phase >= p.min_swing) & touched) | (phase >= p.max_swing))
+        swap = switch & self.started
+        stance = np.where(swap, swing, self.stance)
+        swing = 1 - stance
+        steps = self.steps + swap
+        started = self.started | switch
+        t_switch = np.where(switch, s.time, self.t_switch)
+        phase = np.where(switch, 0.0, phase)
+        lift, stance_td, zmp_int = self.lift, self.stance_td, self.zmp_int
+        if switch.any():
+            lift = np.where(switch[:, None, None], self._feet_in_heading(s.q, r_meas), lift)
+            stance_td = np.where(switch[:, None], lift[rows, stance], stance_td)
+            zmp_int = np.where(switch, 0.0, zmp_int)
+        ph = np.minimum(phase, 1.0)
 
-        # footstep plan (Raibert sagittal, capture point + dy lateral)
-        v = self.v_filt
-        x_t = p.speed * p.step_time / 2 + p.k_x * (v[0] - p.speed)
-        y_t = side_sign(sw) * p.dy + p.k_y * v[1] / self.omega
-        blend = 0.5 - 0.5 * math.cos(math.pi * min(ph / p.swing_blend, 1.0))
-        l0 = self.lift[sw]
-        swing_t = (float(l0[0] + (x_t - l0[0]) * blend), float(l0[1] + (y_t - l0[1]) * blend),
-                   -p.height + p.clearance * math.sin(math.pi * ph))
+        # ---- 3.-5. footstep plan (Raibert sagittal, capture point + dy lateral), swing and stance
+        speed = self.speed
+        x_t = speed * p.step_time / 2 + p.k_x * (v_filt[:, 0] - speed)
+        y_t = SIDE_SIGNS[swing] * p.dy + p.k_y * v_filt[:, 1] / self.omega
+        blend = 0.5 - 0.5 * np.cos(np.pi * np.minimum(ph / p.swing_blend, 1.0))
+        l0 = lift[rows, swing]
+        swing_t = (l0[:, 0] + (x_t - l0[:, 0]) * blend, l0[:, 1] + (y_t - l0[:, 1]) * blend,
+                   -p.height + p.clearance * np.sin(np.pi * ph))
         # stance: ankle moves back at the command speed, sways towards the pelvis
-        elapsed = s.time - self.t_switch
-        stance_t = (float(self.stance_td[0] - p.speed * elapsed),
-                    float(self.stance_td[1] * (1 - p.sway * ph)), -p.height)
-        # ZMP reference (sagittal, eq. 14 profile scaled to this gait) and its tracking
-        zref = GD.zmp_reference_walk(ph, p.speed, p.step_time)
-        zm, _ = Z.ankle_zmp_xy(s.ankle_force[st].tolist(), s.ankle_torque[st].tolist())
-        if s.foot_force[st] > p.touch_force and math.isfinite(zm):
-            self.zmp_int += p.k_zmp * (zref - zm) * self.control_dt
-        self._ik_into(q_set, sw, swing_t, r_meas, -pitch)
-        self._ik_into(q_set, st, stance_t, r_des, -p.pitch_ref)
-        q_set[self._idx[f"{st}_ankle_y"]] += self.zmp_int
-        return WalkOutput(q_set, np.zeros_like(q_set), st, float(ph), float(zref), zm)
+        elapsed = s.time - t_switch
+        stance_t = (stance_td[:, 0] - speed * elapsed, stance_td[:, 1] * (1 - p.sway * ph))
+
+        # ---- 6. ZMP reference (sagittal, eq. 14 profile scaled to this gait) and its tracking
+        zref = GD.zmp_profile(ph, *self._profile, p.step_time)
+        zx_feet, _ = Z.ankle_zmp_xy(s.ankle_force, s.ankle_torque)
+        zm = np.where(standing, zx_feet[:, 0], zx_feet[rows, stance])
+        integrate = ~standing & (s.foot_force[rows, stance] > p.touch_force) & np.isfinite(zm)
+        zmp_int = np.where(integrate, zmp_int + p.k_zmp * (zref - zm) * self.control_dt, zmp_int)
+
+        # ---- 7.-8. both legs' targets and IK: before the start both stand at the start width
+        stand = standing[:, None]
+        is_stance = np.arange(2) == stance[:, None]
+        use_des = stand | is_stance
+        target = (np.where(stand, 0.0, np.where(is_stance, stance_t[0][:, None], swing_t[0][:, None])),
+                  np.where(stand, SIDE_SIGNS * p.start_width,
+                           np.where(is_stance, stance_t[1][:, None], swing_t[1][:, None])),
+                  np.where(use_des, -p.height, swing_t[2][:, None]))
+        rot = tuple(np.where(use_des, np.reshape(d, (-1, 1)), np.reshape(m, (-1, 1))) for d, m in zip(r_des, r_meas))
+        foot_pitch = np.where(use_des, -p.pitch_ref, -pitch[:, None])
+        offset = np.where(is_stance & ~stand, zmp_int[:, None], 0.0)
+        q_set, clamped = _legs_ik(target, rot, foot_pitch, offset, self.geom)
+
+        self._commit(mask, v_filt=v_filt, stance=stance, steps=steps, started=started, t_switch=t_switch,
+                     lift=lift, stance_td=stance_td, zmp_int=zmp_int, ik_clamped=clamped)
+        return WalkOutput(q_set, np.zeros(q_set.shape), np.where(standing, STANCE_DOUBLE, 1 - 2 * stance),
+                          np.where(standing, 0.0, ph), np.where(standing, 0.0, zref), zm, clamped)
+
+    def _commit(self, mask: np.ndarray | None, **state: np.ndarray) -> None:
+        """The new state, in the rows of ``mask`` (all if None)."""
+        for name, new in state.items():
+            if mask is not None:
+                old = getattr(self, name)
+                new = np.where(np.reshape(mask, mask.shape + (1,) * (old.ndim - 1)), new, old)
+            setattr(self, name, new)

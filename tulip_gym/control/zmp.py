@@ -22,19 +22,21 @@ unbalanced moment ``M_u = -F_N (P_z - P_c)`` (eq. 10).
 
 The COP is the force-weighted mean of the contact points (eq. after 9),
 ``P_c = sum F_Nk P_k / sum F_Nk``. The support polygon is the convex hull of the sole
-corners of the feet in contact; :func:`polygon_margin` is the signed distance of a point
-to its boundary (> 0 inside).
+corners of the feet in contact; :func:`polygon_margin_xy` is the signed distance of a point
+to its boundary (> 0 inside), :func:`support_margin_xy` that of the two feet with a
+loaded-foot mask.
 
-Everything here is plain math on floats and sequences (no simulator; one implementation of
-each function, written for the per-step hot path where numpy's per-call cost would
-dominate); :mod:`tulip_gym.envs.contacts` reads the MuJoCo contacts and sole geoms.
+Everything here is plain math (no simulator) in array operations over any leading axes (a
+batch of envs, the two feet): the vectors on the last axis, a single foot or point is the
+same call on ``(3,)`` / ``(2,)`` arrays, so the walk task measures every env's two feet in
+one call. :mod:`tulip_gym.envs.contacts` reads the MuJoCo contacts and sole geoms.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -48,8 +50,8 @@ __all__ = [
     "cop",
     "sole_corners_xy",
     "convex_hull_xy",
-    "support_polygon_xy",
     "polygon_margin_xy",
+    "support_margin_xy",
     "unbalanced_moment",
 ]
 
@@ -75,35 +77,40 @@ class FootGeometry:
 FOOT = FootGeometry()
 
 
-def normal_force(force: np.ndarray, foot: FootGeometry = FOOT) -> float:
-    """Normal ground force on the foot from the ankle force sensor: ``m_f g - F_az`` [N]."""
-    return float(foot.mass * foot.gravity - force[2])  # indexing only: per-step hot path
+def normal_force(force: np.ndarray, foot: FootGeometry = FOOT) -> np.ndarray:
+    """Normal ground force on the foot from the ankle force sensor ``(..., 3)``:
+    ``m_f g - F_az`` [N], ``(...)``."""
+    return foot.mass * foot.gravity - np.asarray(force, dtype=float)[..., 2]
 
 
-def ankle_zmp_xy(force: Sequence[float], torque: Sequence[float], foot: FootGeometry = FOOT,
-                 min_force: float = 1e-6) -> tuple[float, float]:
+def ankle_zmp_xy(force: np.ndarray, torque: np.ndarray, foot: FootGeometry = FOOT,
+                 min_force: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     """ZMP (x, y) in the foot frame relative to the point under the ankle, eq. 8 [m].
 
-    ``force``/``torque``: the parent-on-foot wrench at the ankle (the sensors, 3 + 3 floats),
-    foot frame. Returns NaNs when the foot carries less than ``min_force`` (no ZMP without
-    load)."""
-    fn = normal_force(force, foot)
-    if not fn >= min_force:  # also NaN
-        return (math.nan, math.nan)
+    ``force``/``torque``: the parent-on-foot wrench at the ankle (the sensors), foot frame,
+    ``(..., 3)`` each; returns x and y, ``(...)`` each, NaN where the foot carries less than
+    ``min_force`` (no ZMP without load)."""
+    f, t = np.asarray(force, dtype=float), np.asarray(torque, dtype=float)
+    fn = normal_force(f, foot)
+    loaded = fn >= min_force  # False for NaN too
+    fn = np.where(loaded, fn, 1.0)
     ha = foot.ankle_height
     wg = foot.mass * foot.gravity
     gx, gy, _ = foot.com
     # eq. 8 with the ankle at p_a = (0, 0, h_a)
-    return ((torque[1] + force[0] * ha + wg * gx) / fn, (-torque[0] + force[1] * ha + wg * gy) / fn)
+    zx = (t[..., 1] + f[..., 0] * ha + wg * gx) / fn
+    zy = (-t[..., 0] + f[..., 1] * ha + wg * gy) / fn
+    return np.where(loaded, zx, np.nan), np.where(loaded, zy, np.nan)
 
 
-def foot_point_world(center: Sequence[float], rotation: Sequence[float], x: float, y: float,
-                     depth: float) -> tuple[float, float]:
-    """World (x, y) of the point (x, y, -depth) of a frame at ``center`` with ``rotation``
-    (row-major 9): ``c + R (x, y, -depth)``; e.g. a foot-frame ZMP on the sole plane, ``depth``
-    = the ankle height below the ankle site."""
-    r, c = rotation, center
-    return (c[0] + r[0] * x + r[1] * y - r[2] * depth, c[1] + r[3] * x + r[4] * y - r[5] * depth)
+def foot_point_world(center: np.ndarray, rotation: np.ndarray, x: np.ndarray, y: np.ndarray,
+                     depth: float) -> tuple[np.ndarray, np.ndarray]:
+    """World (x, y) of the point (x, y, -depth) of a frame at ``center`` ``(..., 3)`` with
+    ``rotation`` ``(..., 9)`` (row-major): ``c + R (x, y, -depth)``; e.g. a foot-frame ZMP on
+    the sole plane, ``depth`` = the ankle height below the ankle site."""
+    c, r = np.asarray(center, dtype=float), np.asarray(rotation, dtype=float)
+    return (c[..., 0] + r[..., 0] * x + r[..., 1] * y - r[..., 2] * depth,
+            c[..., 1] + r[..., 3] * x + r[..., 4] * y - r[..., 5] * depth)
 
 
 def cop(points: np.ndarray, normal_forces: np.ndarray) -> np.ndarray:
@@ -120,23 +127,28 @@ def cop(points: np.ndarray, normal_forces: np.ndarray) -> np.ndarray:
     return (fn[:, None] * pts).sum(axis=0) / total
 
 
-def sole_corners_xy(center: Sequence[float], rotation: Sequence[float],
-                    half_size: Sequence[float]) -> list[tuple[float, float]]:
+#: the sole corners' signs (+-a, +-b), in order around the sole
+_CORNER_SIGNS = (np.array([1.0, -1.0, -1.0, 1.0]), np.array([1.0, 1.0, -1.0, -1.0]))
+
+
+def sole_corners_xy(center: np.ndarray, rotation: np.ndarray, half_size: np.ndarray) -> np.ndarray:
     """The 4 bottom corners (x, y) of a box sole in the world, ``center + R (+-a, +-b, -c)``
-    (``rotation`` row-major, 9; ``half_size`` (a, b, c)), in order around the sole."""
-    a, b, c = half_size[0], half_size[1], half_size[2]
-    r00, r01, r02, r10, r11, r12 = rotation[0], rotation[1], rotation[2], rotation[3], rotation[4], rotation[5]
-    x0, y0 = center[0] - r02 * c, center[1] - r12 * c
-    return [(x0 + r00 * sa * a + r01 * sb * b, y0 + r10 * sa * a + r11 * sb * b)
-            for sa, sb in ((1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0))]
+    (``center`` ``(..., 3)``, ``rotation`` ``(..., 9)`` row-major, ``half_size`` (a, b, c)
+    ``(..., 3)``), in order around the sole: ``(..., 4, 2)``."""
+    c, r, h = np.asarray(center, dtype=float), np.asarray(rotation, dtype=float), np.asarray(half_size, dtype=float)
+    sa, sb = _CORNER_SIGNS
+    x0 = (c[..., 0] - r[..., 2] * h[..., 2])[..., None]
+    y0 = (c[..., 1] - r[..., 5] * h[..., 2])[..., None]
+    a, b = h[..., 0:1], h[..., 1:2]
+    x = x0 + r[..., 0:1] * sa * a + r[..., 1:2] * sb * b
+    y = y0 + r[..., 3:4] * sa * a + r[..., 4:5] * sb * b
+    return np.stack([x, y], axis=-1)
 
 
 def convex_hull_xy(points: Sequence[Sequence[float]]) -> list[tuple[float, float]]:
     """Convex hull (counter-clockwise, no repeated point) of 2D points, Andrew's monotone
-    chain; raises when fewer than 3 distinct points are given.
-
-    Plain Python: a support polygon has at most 8 corners, where numpy's per-call overhead
-    would dominate (this runs every control step)."""
+    chain, as a list of vertices (to draw a contact polygon); raises when fewer than 3
+    distinct points are given."""
     pts = sorted(set(map(tuple, points)))
     if len(pts) < 3:
         raise ValueError(f"a support polygon needs at least 3 distinct points, got {len(pts)}")
@@ -157,38 +169,88 @@ def convex_hull_xy(points: Sequence[Sequence[float]]) -> list[tuple[float, float
     return lower[:-1] + upper[:-1]
 
 
-def support_polygon_xy(soles: Sequence[Sequence[tuple[float, float]]]) -> list[tuple[float, float]]:
-    """The support polygon (counter-clockwise) of the loaded soles' corners (from
-    :func:`sole_corners_xy`): one sole is its own rectangle (made counter-clockwise, no hull
-    needed), several the convex hull of all their corners."""
-    if len(soles) == 1:
-        corners = list(soles[0])
-        (ax, ay), (bx, by), (cx, cy) = corners[:3]
-        return corners if (bx - ax) * (cy - ay) - (by - ay) * (cx - ax) > 0 else corners[::-1]
-    return convex_hull_xy([p for sole in soles for p in sole])
+@lru_cache(maxsize=8)
+def _ordered_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j) of every ordered pair of n points, i != j."""
+    i, j = np.nonzero(~np.eye(n, dtype=bool))
+    return i, j
 
 
-def polygon_margin_xy(px: float, py: float, verts: Sequence[Sequence[float]]) -> float:
-    """Signed distance from (px, py) to the boundary of the convex polygon ``verts``
-    (counter-clockwise, as from :func:`convex_hull_xy`): positive inside, negative outside [m];
-    NaN for a non-finite point."""
-    if not (math.isfinite(px) and math.isfinite(py)):
-        return float("nan")
-    verts = list(verts)
-    edges = list(zip(verts, verts[1:] + verts[:1]))
-    inside_min = math.inf
-    for (ax, ay), (bx, by) in edges:
-        ex, ey = bx - ax, by - ay
-        # inward normal of a counter-clockwise edge is (-ey, ex)
-        inside_min = min(inside_min, (ex * (py - ay) - ey * (px - ax)) / math.sqrt(ex * ex + ey * ey))
-    if inside_min >= 0:
-        return inside_min
-    outside_min = math.inf  # outside: the distance to the nearest edge segment
-    for (ax, ay), (bx, by) in edges:
-        ex, ey = bx - ax, by - ay
-        t = min(1.0, max(0.0, ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)))
-        outside_min = min(outside_min, math.hypot(ax + t * ex - px, ay + t * ey - py))
-    return -outside_min
+#: [m^2] how far right of a segment (as the cross product |e| d) a point may be and still count
+#: as on it: keeps hull edges through collinear corners (two feet side by side) whatever rounds
+HULL_TOLERANCE = 1e-12
+
+
+def polygon_margin_xy(point: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Signed distance from ``point`` ``(..., 2)`` to the boundary of the convex hull of
+    ``points`` ``(..., n, 2)``: positive inside, negative outside [m], ``(...)``; NaN for a
+    non-finite point. Repeated points are fine; for points on one line (no inside) it is
+    minus the distance to their segment.
+
+    Without building the hull: the segment from point i to point j (i != j) is a
+    counter-clockwise hull edge when no point lies right of it,
+    ``(p_j - p_i) x (p_k - p_i) >= 0`` for every k (:func:`_edges_margin` then takes the
+    edges). Every array is ``(..., n (n - 1), n)`` at most: a fixed size per row, as the
+    batched envs need."""
+    pts = np.asarray(points, dtype=float)
+    i, j = _ordered_pairs(pts.shape[-2])
+    ax, ay = pts[..., i, 0], pts[..., i, 1]
+    ex, ey = pts[..., j, 0] - ax, pts[..., j, 1] - ay
+    cross = (ex[..., None] * (pts[..., None, :, 1] - ay[..., None])
+             - ey[..., None] * (pts[..., None, :, 0] - ax[..., None]))
+    edge = (cross >= -HULL_TOLERANCE).all(-1) & ((ex * ex + ey * ey) > 0)
+    return _edges_margin(np.asarray(point, dtype=float), ax, ay, ex, ey, edge)
+
+
+def _edges_margin(point: np.ndarray, ax: np.ndarray, ay: np.ndarray, ex: np.ndarray, ey: np.ndarray,
+                  edge: np.ndarray | None) -> np.ndarray:
+    """Signed distance from ``point`` ``(..., 2)`` to the convex polygon whose
+    counter-clockwise edges start at (ax, ay) with direction (ex, ey), ``(..., m)`` each
+    (only those of ``edge``, or all when None): inside (every inward distance
+    ``(e x (z - a)) / |e|`` >= 0) the smallest one, outside minus the distance to the
+    nearest edge segment; NaN for a non-finite point."""
+    len2 = ex * ex + ey * ey
+    if edge is not None:
+        len2 = np.where(edge, len2, 1.0)
+    px, py = point[..., 0:1], point[..., 1:2]
+    # inward normal of a counter-clockwise edge is (-ey, ex)
+    inward = (ex * (py - ay) - ey * (px - ax)) / np.sqrt(len2)
+    t = np.minimum(1.0, np.maximum(0.0, ((px - ax) * ex + (py - ay) * ey) / len2))
+    dist = np.hypot(ax + t * ex - px, ay + t * ey - py)
+    if edge is not None:
+        inward, dist = np.where(edge, inward, np.inf), np.where(edge, dist, np.inf)
+    inside = inward.min(-1)
+    finite = np.isfinite(point[..., 0]) & np.isfinite(point[..., 1])
+    return np.where(finite, np.where(inside >= 0, inside, -dist.min(-1)), np.nan)
+
+
+_NEXT_CORNER = np.array([1, 2, 3, 0])
+
+
+def support_margin_xy(point: np.ndarray, corners: np.ndarray, loaded: np.ndarray) -> np.ndarray:
+    """:func:`polygon_margin_xy` of ``point`` ``(B, 2)`` in the support polygon of the loaded
+    feet, ``(B,)``: ``corners`` ``(B, 2, 4, 2)`` the two soles' corners in order around
+    each sole (:func:`sole_corners_xy`), ``loaded`` ``(B, 2)`` which feet carry load; NaN
+    where none does.
+
+    One loaded sole is its own quadrilateral: its 4 edges, turned counter-clockwise where
+    the corners run clockwise (a sole seen from below); two are the hull of all 8 corners
+    (:func:`polygon_margin_xy`, for those rows only: its edge test is the costly part)."""
+    c = np.asarray(corners, dtype=float)
+    both = loaded[:, 0] & loaded[:, 1]
+    sole = np.where(loaded[:, 0, None, None], c[:, 0], c[:, 1])  # (B, 4, 2)
+    ax, ay = sole[..., 0], sole[..., 1]
+    ex, ey = sole[:, _NEXT_CORNER, 0] - ax, sole[:, _NEXT_CORNER, 1] - ay
+    ccw = (ex[:, 0] * ey[:, 1] - ey[:, 0] * ex[:, 1] > 0)[:, None]
+    # clockwise: the edges run from corner k + 1 to corner k
+    bx, by = np.where(ccw, ax, ax + ex), np.where(ccw, ay, ay + ey)
+    margin = _edges_margin(point, bx, by, np.where(ccw, ex, ax - bx), np.where(ccw, ey, ay - by), None)
+    if both.any():
+        rows = np.flatnonzero(both)
+        double = np.zeros(margin.shape)
+        double[rows] = polygon_margin_xy(point[rows], np.reshape(c[rows], (len(rows), 8, 2)))
+        margin = np.where(both, double, margin)
+    return np.where(loaded[:, 0] | loaded[:, 1], margin, np.nan)
 
 
 def unbalanced_moment(zmp: np.ndarray, cop_point: np.ndarray, fn: float) -> np.ndarray:

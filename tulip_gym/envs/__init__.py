@@ -33,4 +33,5 @@ def _register(env_id: str, entry_point: str, vector_entry_point: str | None = No
 _register("TulipStand-v0", "tulip_gym.envs.stand:TulipStandEnv",
           vector_entry_point="tulip_gym.vector:TulipStandVectorEnv")
 _register("TulipGetUp-v0", "tulip_gym.envs.getup:TulipGetUpEnv")
-_register("TulipWalk-v0", "tulip_gym.envs.walk:TulipWalkEnv")
+_register("TulipWalk-v0", "tulip_gym.envs.walk:TulipWalkEnv",
+          vector_entry_point="tulip_gym.vector:TulipWalkVectorEnv")

@@ -441,6 +441,8 @@ class TulipEnv(MujocoEnv):
         one = np.ones(1, dtype=bool)
         self.kernel.reset_rows(self._core, one, self.kernel.first_push([self.np_random], np.zeros(1, dtype=int)))
         if self.task is not None:
+            if self.task.reset_reads_sensors:
+                mujoco.mj_forward(self.model, self.data)
             q_ref, qd_ref = self.task.reset(self._frame, self._core, one, [self.np_random])
             self._set_reference(q_ref[0], qd_ref[0])
         else:

@@ -52,7 +52,6 @@ def contact_cop(model: mujoco.MjModel, data: mujoco.MjData, geoms: Iterable[int]
     return Z.cop(pos, fz), float(fz.sum())
 
 
-def sole_corners_world(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> list[tuple[float, float]]:
-    """World corners (x, y) of a box sole geom (:func:`tulip_gym.control.zmp.sole_corners_xy`)."""
-    return Z.sole_corners_xy(data.geom_xpos[geom].tolist(), data.geom_xmat[geom].tolist(),
-                             model.geom_size[geom].tolist())
+def sole_corners_world(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> np.ndarray:
+    """World corners (x, y) of a box sole geom, (4, 2) (:func:`tulip_gym.control.zmp.sole_corners_xy`)."""
+    return Z.sole_corners_xy(data.geom_xpos[geom], data.geom_xmat[geom], model.geom_size[geom])

@@ -163,6 +163,10 @@ class BatchedTask:
 
     #: the task's observation parts after the base ones: (name, size), in order
     obs_layout: tuple[tuple[str, int], ...] = ()
+    #: whether ``reset`` reads the reset state's sensors or other derived fields: the env
+    #: shells then compute them (``mj_forward``) before calling it; otherwise the frame holds
+    #: only the reset rows' kinematics there
+    reset_reads_sensors: bool = False
 
     def reset(self, frame: Frame, core: EnvCore, mask: np.ndarray,
               rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:

@@ -13,7 +13,8 @@ right, 0 double), ``command`` (speed [m/s]), ``zmp_ref`` (x, stance foot frame),
 Reward: ``scale x term`` per term (scales and margins in :class:`WalkConfig`), each reported
 as ``info["reward_<name>"]``:
 
-* ``velocity``  tolerance(v_x - command, margin ``velocity_margin``)
+* ``velocity``  tolerance(v_x - command, margin ``velocity_margin``), v_x the robot's COM
+  velocity (the ``robot_com_vel`` sensor)
 * ``zmp``       tolerance(zmp_x - zmp_ref, margin ``zmp_margin_scale``)
 * ``margin``    tolerance(signed distance of the ZMP inside the support polygon,
   [``zmp_margin_target``, inf), margin ``zmp_margin_scale``)
@@ -22,31 +23,43 @@ as ``info["reward_<name>"]``:
 * ``energy``    - mean sum |tau qd| over the step [W]
 * ``residual``  - mean squared action
 
-A fall terminates. ``info["ik_clamped"]`` is True on a step where the controller had to pull
-an ankle target into the leg's workspace (the torso knocked far over: the fall test usually
-follows). Episode metrics (``info`` at the end and :meth:`episode_metrics`):
-distance, mean_speed, fall, cost_of_transport = energy / (m g distance), zmp_margin (mean
-over loaded control steps), footsteps (steps taken).
+A fall terminates. Info per step: the reward terms, the base entries, ``command`` [m/s],
+``stance`` (int: +1 left, -1 right, 0 double support at the start; the controller's
+``STANCE_*`` codes, ``STANCE_NAMES`` names them), ``phase`` (0..1 of the step),
+``zmp_ref`` and ``zmp_meas`` (the controller's, stance foot x [m]; NaN unloaded),
+``zmp_margin`` [m] (NaN with no foot loaded), ``pushes`` and ``ik_clamped`` (True on a step
+where the controller had to pull an ankle target into the leg's workspace: the torso knocked
+far over, the fall test usually follows). Episode metrics (``info`` at the end and
+:meth:`episode_metrics`): distance (of the robot's COM, the ``robot_com`` sensor),
+mean_speed, fall, cost_of_transport = energy / (m g distance), zmp_margin (mean over loaded
+control steps), footsteps (steps taken).
+
+The task's math is :class:`WalkTask`, array functions over a leading batch axis (the gait
+controller included), shared by this single env (a batch of one) and the vector env
+(``gym.make_vec("TulipWalk-v0", ...)``, :mod:`tulip_gym.vector`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import mujoco
 import numpy as np
 
 from tulip_gym.control import zmp as Z
 from tulip_gym.control.pid import PidGains
-from tulip_gym.control.walk import WalkController, WalkParams, WalkState
+from tulip_gym.control.walk import (STANCE_DOUBLE, STANCE_NAMES, STANCE_RIGHT, WalkController, WalkOutput, WalkParams,
+                                    WalkState, standing_pose)
 from tulip_gym.envs.base import N_DRIVEN, TulipEnv
 from tulip_gym.envs.config import TaskConfig, split_config
-from tulip_gym.envs.rewards import tolerance
+from tulip_gym.envs.kernels import BatchedTask, EnvCore, Frame, MjDataFrame, TulipKernel, draw_uniform
+from tulip_gym.envs.rewards import Tolerance
 from tulip_gym.robot import params as P
 
-__all__ = ["TulipWalkEnv", "WalkConfig", "WalkSensors", "WalkTrace", "walk_state"]
+__all__ = ["TulipWalkEnv", "WalkConfig", "WalkSensors", "WalkTask", "WalkTrace", "walk_state"]
 
 
 @dataclass(frozen=True)
@@ -71,35 +84,252 @@ class WalkConfig(TaskConfig):
 
 
 class WalkSensors:
-    """Builds the controller's input (:class:`WalkState`) from a
-    :class:`~tulip_gym.robot.model.TulipModel`'s sensors; addresses are looked up once."""
+    """Builds the controller's input (:class:`WalkState`, B rows) from a
+    :class:`~tulip_gym.envs.kernels.Frame` of a :class:`~tulip_gym.robot.model.TulipModel`'s
+    sensors; addresses are looked up once, the sensors are read with one gather."""
 
     def __init__(self, robot: Any) -> None:
         self.robot = robot
         sl = robot.sensor_slice
-        self._quat, self._gyro, self._vel = sl("torso_quat"), sl("torso_gyro"), sl("torso_vel")
-        self._feet = [(s, sl(f"{s}_ankle_force"), sl(f"{s}_ankle_torque"), sl(f"{s}_foot_touch").start)
-                      for s in P.SIDES]
+        names = (["torso_quat", "torso_gyro", "torso_vel"] + [f"{s}_ankle_force" for s in P.SIDES]
+                 + [f"{s}_ankle_torque" for s in P.SIDES] + [f"{s}_foot_touch" for s in P.SIDES])
+        self._idx = np.concatenate([np.arange(sl(n).start, sl(n).stop) for n in names])
 
-    def __call__(self, data: mujoco.MjData) -> WalkState:
-        sd = data.sensordata.copy()  # the state's arrays are views of this copy
-        r = self.robot
+    def __call__(self, frame: Frame) -> WalkState:
+        sd = frame.sensordata[:, self._idx]  # a copy: the state's arrays are views of it
+        r, batch = self.robot, sd.shape[0]
         return WalkState(
-            time=float(data.time), q=data.qpos[r.qpos_adr], qd=data.qvel[r.dof_adr],
-            torso_quat=sd[self._quat], gyro=sd[self._gyro], torso_vel=sd[self._vel],
-            ankle_force={s: sd[f] for s, f, _, _ in self._feet},
-            ankle_torque={s: sd[t] for s, _, t, _ in self._feet},
-            foot_force={s: float(sd[k]) for s, _, _, k in self._feet},
+            time=frame.time, q=frame.qpos[:, r.qpos_adr], qd=frame.qvel[:, r.dof_adr],
+            torso_quat=sd[:, 0:4], gyro=sd[:, 4:7], torso_vel=sd[:, 7:10],
+            ankle_force=np.reshape(sd[:, 10:16], (batch, 2, 3)), ankle_torque=np.reshape(sd[:, 16:22], (batch, 2, 3)),
+            foot_force=sd[:, 22:24],
         )
 
 
 def walk_state(robot: Any, data: mujoco.MjData) -> WalkState:
-    """The controller's input from a :class:`~tulip_gym.robot.model.TulipModel`'s sensors."""
-    return WalkSensors(robot)(data)
+    """The controller's input (a batch of one) from a
+    :class:`~tulip_gym.robot.model.TulipModel`'s sensors in ``data``."""
+    return WalkSensors(robot)(MjDataFrame(data))
+
+
+class MeasuredZmp(NamedTuple):
+    """The ZMP as the sensors give it, per env (B rows) and foot (``P.SIDES`` order)."""
+
+    foot_x: np.ndarray  #: (B, 2) eq. 8 x in each foot's frame [m] (NaN unloaded)
+    foot_y: np.ndarray  #: (B, 2) and y [m]
+    foot_fn: np.ndarray  #: (B, 2) normal force from the ankle sensor [N]
+    world: np.ndarray  #: (B, 2) the feet's ZMPs in the world, force-weighted over the loaded feet [m]
+    total: np.ndarray  #: (B,) their total normal force [N] (0 with none loaded)
+    margin: np.ndarray  #: (B,) signed distance of ``world`` inside the support polygon [m] (NaN: none loaded)
+
+
+class WalkTask(BatchedTask):
+    """TulipWalk-v0's task as array functions over a leading batch axis: the single env
+    calls them with a batch of one, the vector env (:mod:`tulip_gym.vector`) with N.
+
+    Its state: the gait controller's (one row per env, :class:`WalkController`), the
+    controller's last output (observation and info read it), the COM's start x and the
+    episode's ZMP margin sum and count. The measured ZMP is computed once per physics state
+    (the update, the reward, the info and the observation all read it)."""
+
+    obs_layout = (("gait_phase", 2), ("stance", 1), ("command", 1), ("zmp_ref", 1), ("zmp", 2), ("zmp_margin", 1))
+    reset_reads_sensors = True  # the controller's first call and the COM's start read them
+
+    def __init__(self, config: WalkConfig, kernel: TulipKernel, walk_params: WalkParams,
+                 speed_range: tuple[float, float], batch: int) -> None:
+        self.config = config
+        self.kernel = kernel
+        self.speed_range = speed_range
+        self.walk_params = walk_params
+        r = kernel.robot
+        #: the gait controller of every env (a batch of ``batch``)
+        self.controller = WalkController(walk_params, control_dt=kernel.dt, batch=batch)
+        self.sensors = WalkSensors(r)
+        sl = r.sensor_slice
+        self._force = np.array([np.arange(sl(f"{s}_ankle_force").start, sl(f"{s}_ankle_force").stop) for s in P.SIDES])
+        self._torque = np.array([np.arange(sl(f"{s}_ankle_torque").start, sl(f"{s}_ankle_torque").stop)
+                                 for s in P.SIDES])
+        self._touch = np.array([sl(f"{s}_foot_touch").start for s in P.SIDES])
+        self._com_x = sl("robot_com").start
+        self._com_vel_x = sl("robot_com_vel").start
+        self._ankle_site = np.array([r.ankle_site[s] for s in P.SIDES])
+        self._sole_geom = np.array([r.sole_geom[s] for s in P.SIDES])
+        self._sole_half = r.model.geom_size[self._sole_geom].copy()  # (2, 3)
+        self.weight = float(r.model.body_subtreemass[r.torso_id]) * P.GRAVITY.value  #: m g [N]
+        self.term_names = list(config.reward_scales)
+        missing = [n for n in self.term_names if not hasattr(self, f"_term_{n}")]
+        if missing:
+            raise NotImplementedError(f"WalkTask has no reward term {missing}")
+        c = config
+        self._velocity = Tolerance((0.0, 0.0), margin=c.velocity_margin)
+        self._zmp_error = Tolerance((0.0, 0.0), margin=c.zmp_margin_scale)
+        self._margin = Tolerance((c.zmp_margin_target, math.inf), margin=c.zmp_margin_scale)
+        # tolerance(tilt, [0, 0]); a tilt is >= 0, so the band's lower side never acts
+        self._upright = Tolerance((-math.inf, 0.0), margin=c.upright_margin)
+        self._rows = np.arange(batch)
+        zeros = np.zeros(batch)
+        self.x0 = zeros  #: (B,) the robot's COM x at the episode's start [m]
+        self.margin_sum = zeros  #: (B,) the episode's sum of finite ZMP margins [m]
+        self.margin_n = np.zeros(batch, dtype=np.int64)  #: (B,) and their count
+        #: the controller's last output (before the first reset: standing, nothing measured)
+        self.out = WalkOutput(np.zeros((batch, N_DRIVEN)), np.zeros((batch, N_DRIVEN)),
+                              np.full(batch, STANCE_DOUBLE), zeros, zeros, np.full(batch, np.nan),
+                              np.zeros(batch, dtype=bool))
+        self._zmp: MeasuredZmp | None = None  # of the current physics state, once computed
+
+    # ------------------------------------------------------------------ BatchedTask
+    def reset(self, frame: Frame, core: EnvCore, mask: np.ndarray,
+              rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
+        """Start the controller in the rows of ``mask`` at a speed command (drawn per env
+        from ``command_speed``'s range, after the base env's draws); the controller's first
+        call (double support) gives the first setpoints."""
+        lo, hi = self.speed_range
+        speed = np.full(mask.shape, lo)
+        if hi != lo:
+            ids = np.flatnonzero(mask)
+            speed[ids] = draw_uniform(rngs, ids, lo, hi)
+        ctl = self.controller
+        ctl.reset(mask)
+        ctl.set_speed(speed, mask)
+        self.x0 = np.where(mask, frame.sensordata[:, self._com_x], self.x0)
+        self.margin_sum = np.where(mask, 0.0, self.margin_sum)
+        self.margin_n = np.where(mask, 0, self.margin_n)
+        out = ctl(self.sensors(frame), mask)
+        # the other rows keep their last output
+        self.out = WalkOutput(*(np.where(np.reshape(mask, mask.shape + (1,) * (np.ndim(new) - 1)), new, old)
+                                for new, old in zip(_fields(out), _fields(self.out))))
+        self._zmp = None  # the rows' physics state is about to change
+        return self.out.q_set, self.out.qd_set
+
+    def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
+        """The gait controller's setpoints from the sensors of every env."""
+        self._zmp = None  # the physics state changes after this call
+        self.out = self.controller(self.sensors(frame))
+        return self.out.q_set, self.out.qd_set
+
+    def update(self, frame: Frame, core: EnvCore, live: np.ndarray) -> None:
+        """The episode's ZMP margin sum and count (steps with a loaded foot)."""
+        margin = self.measured_zmp(frame).margin
+        counted = live & np.isfinite(margin)
+        self.margin_sum = np.where(counted, self.margin_sum + margin, self.margin_sum)
+        self.margin_n = self.margin_n + counted
+
+    def evaluate(self, frame: Frame, core: EnvCore) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, np.ndarray]]:
+        """The step's scaled reward terms, termination (a fall) and info (see the module doc)."""
+        k = self.kernel
+        tilt = k.tilt(frame)
+        fallen = k.fallen(frame, core, tilt)
+        zmp = self.measured_zmp(frame)
+        scales = self.config.reward_scales
+        terms = {n: scales[n] * getattr(self, f"_term_{n}")(frame, core, fallen, tilt, zmp) for n in self.term_names}
+        info = {f"reward_{n}": v for n, v in terms.items()}
+        info.update(k.step_info(frame, core, fallen))
+        out = self.out
+        info.update(command=self.controller.speed, stance=out.stance, phase=out.phase, zmp_ref=out.zmp_ref,
+                    zmp_meas=out.zmp_meas, zmp_margin=zmp.margin, pushes=core.push.count,
+                    ik_clamped=out.ik_clamped)
+        return terms, fallen, info
+
+    def task_obs(self, frame: Frame, core: EnvCore) -> np.ndarray:
+        """(B, 8): gait phase (sin, cos), stance code, command, ZMP reference, the stance
+        foot's measured ZMP (x, y; the left foot's in double support; zeros when it carries
+        less than ``touch_force``) and the margin (0 when undefined)."""
+        out, zmp = self.out, self.measured_zmp(frame)
+        angle = 2 * np.pi * out.phase
+        side = np.where(out.stance == STANCE_RIGHT, 1, 0)
+        zx, zy = zmp.foot_x[self._rows, side], zmp.foot_y[self._rows, side]
+        ok = (zmp.foot_fn[self._rows, side] >= self.walk_params.touch_force) & np.isfinite(zx) & np.isfinite(zy)
+        margin = zmp.margin
+        return np.stack([np.sin(angle), np.cos(angle), 1.0 * out.stance, self.controller.speed, out.zmp_ref,
+                         np.where(ok, zx, 0.0), np.where(ok, zy, 0.0),
+                         np.where(np.isfinite(margin), margin, 0.0)], axis=-1)
+
+    def episode_metrics(self, frame: Frame, core: EnvCore) -> dict[str, np.ndarray]:
+        """The task's episode metrics, (B,) each (see the module doc)."""
+        dist = frame.sensordata[:, self._com_x] - self.x0
+        time = frame.time
+        moved, counted, started = dist > 0, self.margin_n > 0, time > 0
+        return {
+            "distance": dist,
+            "mean_speed": np.where(started, dist / np.where(started, time, 1.0), 0.0),
+            "fall": np.where(self.kernel.fallen(frame, core), 1.0, 0.0),
+            "cost_of_transport": np.where(moved, core.energy / (self.weight * np.where(moved, dist, 1.0)), np.inf),
+            "zmp_margin": np.where(counted, self.margin_sum / np.where(counted, self.margin_n, 1), np.nan),
+            "footsteps": 1.0 * self.controller.steps,
+        }
+
+    # ------------------------------------------------------------------ the measured ZMP
+    def measured_zmp(self, frame: Frame) -> MeasuredZmp:
+        """The ZMP from the ankle sensors (eq. 8 per foot), in the world force-weighted over
+        the loaded feet (touch sensor at ``touch_force`` or more and a positive normal
+        force), and its margin in the loaded soles' support polygon; computed once per
+        physics state."""
+        if self._zmp is None:
+            self._zmp = self._measure(frame)
+        return self._zmp
+
+    def _measure(self, frame: Frame) -> MeasuredZmp:
+        sd = frame.sensordata
+        force, torque = sd[:, self._force], sd[:, self._torque]  # (B, 2, 3)
+        zx, zy = Z.ankle_zmp_xy(force, torque)
+        fn = Z.normal_force(force)
+        loaded = (sd[:, self._touch] >= self.walk_params.touch_force) & (fn > 0)
+        # each foot's ZMP point (zx, zy) on the sole plane, h below the ankle, in the world
+        wx, wy = Z.foot_point_world(frame.site_xpos[:, self._ankle_site], frame.site_xmat[:, self._ankle_site],
+                                    zx, zy, P.ANKLE_HEIGHT.value)
+        f = np.where(loaded, fn, 0.0)
+        total = f[:, 0] + f[:, 1]
+        any_loaded = loaded[:, 0] | loaded[:, 1]
+        fx, fy = np.where(loaded, f * wx, 0.0), np.where(loaded, f * wy, 0.0)
+        den = np.where(any_loaded, total, 1.0)
+        world = np.stack([np.where(any_loaded, (fx[:, 0] + fx[:, 1]) / den, np.nan),
+                          np.where(any_loaded, (fy[:, 0] + fy[:, 1]) / den, np.nan)], axis=-1)
+        corners = Z.sole_corners_xy(frame.geom_xpos[:, self._sole_geom], frame.geom_xmat[:, self._sole_geom],
+                                    self._sole_half)
+        return MeasuredZmp(zx, zy, fn, world, total, Z.support_margin_xy(world, corners, loaded))
+
+    # ------------------------------------------------------------------ reward terms (unscaled)
+    # each (frame, core, fallen, tilt, zmp) -> (B,); fallen, tilt and zmp are the step's, computed once
+    def _term_velocity(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                       zmp: MeasuredZmp) -> np.ndarray:
+        return self._velocity(frame.sensordata[:, self._com_vel_x] - self.controller.speed)
+
+    def _term_zmp(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                  zmp: MeasuredZmp) -> np.ndarray:
+        out = self.out
+        return np.where(np.isfinite(out.zmp_meas), self._zmp_error(out.zmp_meas - out.zmp_ref), 0.0)
+
+    def _term_margin(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                     zmp: MeasuredZmp) -> np.ndarray:
+        return np.where(np.isfinite(zmp.margin), self._margin(zmp.margin), 0.0)
+
+    def _term_upright(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                      zmp: MeasuredZmp) -> np.ndarray:
+        return self._upright(tilt)
+
+    def _term_alive(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                    zmp: MeasuredZmp) -> np.ndarray:
+        return np.where(fallen, 0.0, 1.0)
+
+    def _term_energy(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                     zmp: MeasuredZmp) -> np.ndarray:
+        return -core.power
+
+    def _term_residual(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                       zmp: MeasuredZmp) -> np.ndarray:
+        a = core.last_action
+        return -np.vecdot(a, a) / N_DRIVEN
+
+
+def _fields(out: WalkOutput) -> tuple[np.ndarray, ...]:
+    return (out.q_set, out.qd_set, out.stance, out.phase, out.zmp_ref, out.zmp_meas, out.ik_clamped)
 
 
 class TulipWalkEnv(TulipEnv):
-    """Walk forward at ``command_speed`` (a number, or a (lo, hi) range drawn per episode)."""
+    """Walk forward at ``command_speed`` (a number, or a (lo, hi) range drawn per episode).
+
+    The task's math is :class:`WalkTask` (``self.task``), over this env as a batch of one;
+    ``self.controller`` is its gait controller (one row)."""
 
     def __init__(self, *, config: WalkConfig | None = None, walk_params: WalkParams | None = None,
                  **kwargs: Any) -> None:
@@ -115,14 +345,7 @@ class TulipWalkEnv(TulipEnv):
         WalkParams(speed=hi)  # validates the range's top
         self.speed_range = (lo, hi)
         self.walk_params = walk_params or WalkParams.from_table(speed=lo)
-        self.controller: WalkController  # built in _on_model_loaded, with the env's control_dt
-        self._out = None
-        self._zmp_cache: tuple[np.ndarray, float, float] | None = None
-        self._margin = np.nan
-        self._x0 = 0.0
-        self._margin_sum = 0.0
-        self._margin_n = 0
-        self._foot_zmp: dict[str, tuple[float, float, float]] = {}
+        self._stand_q = standing_pose(self.walk_params)
         super().__init__(**kwargs)
 
     # ------------------------------------------------------------------ hooks
@@ -131,161 +354,28 @@ class TulipWalkEnv(TulipEnv):
 
     def _initial_qpos(self) -> np.ndarray:
         q = np.zeros(len(P.JOINT_NAMES))
-        q[:N_DRIVEN] = self.controller.standing_pose()
+        q[:N_DRIVEN] = self._stand_q
         return q
+
+    def make_task(self, batch: int = 1) -> WalkTask:
+        return WalkTask(self.config, self.kernel, self.walk_params, self.speed_range, batch)
+
+    @property
+    def controller(self) -> WalkController:
+        """The gait controller (the task's, one row)."""
+        return self.task.controller
 
     @property
     def command_speed(self) -> float:
-        return self.controller.p.speed
+        """This episode's speed command [m/s]."""
+        return float(self.task.controller.speed[0])
 
-    def _on_reset(self) -> None:
-        lo, hi = self.speed_range
-        speed = lo if hi == lo else float(self.np_random.uniform(lo, hi))
-        self.controller.reset()
-        self.controller.set_speed(speed)
-        mujoco.mj_forward(self.model, self.data)
-        self._x0 = float(self.robot.com(self.data)[0])
-        self._margin_sum, self._margin_n = 0.0, 0
-
-    def _on_model_loaded(self) -> None:
-        self.controller = WalkController(self.walk_params, control_dt=self.dt)
-        r = self.robot
-        self._sensors = WalkSensors(r)
-        #: per foot: side, sensordata addresses of ankle force, ankle torque and touch, the
-        #: ankle site and the sole geom with its half size
-        self._zmp_sources = [
-            (side, r.sensor_slice(f"{side}_ankle_force").start,
-             r.sensor_slice(f"{side}_ankle_torque").start, r.sensor_slice(f"{side}_foot_touch").start,
-             int(r.ankle_site[side]), int(r.sole_geom[side]),
-             self.model.geom_size[r.sole_geom[side]].tolist())
-            for side in P.SIDES]
-
-    def _reference(self) -> tuple[np.ndarray, np.ndarray]:
-        self._zmp_cache = None  # the physics state changes after this call
-        self._out = self.controller(self._sensors(self.data))
-        return self._out.q_set.copy(), self._out.qd_set.copy()
-
-    # ------------------------------------------------------------------ ZMP bookkeeping
     def zmp_world(self) -> tuple[np.ndarray, float, float]:
         """Measured ZMP in the world (x, y), total normal force, and its signed margin inside
-        the support polygon of the loaded feet (eq. 8 per foot, force-weighted).
-
-        Computed once per physics state (the observation and the reward both ask)."""
-        if self._zmp_cache is None:
-            self._zmp_cache = self._compute_zmp_world()
-        zmp, fn, margin = self._zmp_cache
-        return zmp.copy(), fn, margin
-
-    def _compute_zmp_world(self) -> tuple[np.ndarray, float, float]:
-        d = self.data
-        sd = d.sensordata
-        pts, fns, soles = [], [], []
-        foot_zmp = {}
-        h = P.ANKLE_HEIGHT.value
-        for side, fa, ta, touch, site, geom, sole_half in self._zmp_sources:
-            force = sd[fa : fa + 3].tolist()
-            zx, zy = Z.ankle_zmp_xy(force, sd[ta : ta + 3].tolist())
-            fn = Z.normal_force(force)
-            foot_zmp[side] = (zx, zy, fn)
-            if sd[touch] < self.walk_params.touch_force or fn <= 0:
-                continue
-            # the ZMP point (zx, zy) on the sole plane, h below the ankle, in the world
-            pts.append(Z.foot_point_world(d.site_xpos[site].tolist(), d.site_xmat[site].tolist(), zx, zy, h))
-            fns.append(fn)
-            soles.append(Z.sole_corners_xy(d.geom_xpos[geom].tolist(), d.geom_xmat[geom].tolist(),
-                                           sole_half))
-        self._foot_zmp = foot_zmp
-        if not fns:
-            return np.full(2, np.nan), 0.0, np.nan
-        total = sum(fns)
-        zmp_x = sum(f * p[0] for f, p in zip(fns, pts)) / total
-        zmp_y = sum(f * p[1] for f, p in zip(fns, pts)) / total
-        margin = Z.polygon_margin_xy(zmp_x, zmp_y, Z.support_polygon_xy(soles))
-        return np.array([zmp_x, zmp_y]), float(total), margin
-
-    #: the task's observation parts and their sizes, in the order _task_obs_vector builds them
-    _TASK_OBS = (("gait_phase", 2), ("stance", 1), ("command", 1), ("zmp_ref", 1), ("zmp", 2),
-                 ("zmp_margin", 1))
-
-    def _task_obs(self) -> dict[str, np.ndarray]:
-        names = [n for n, _ in self._TASK_OBS]
-        cuts = np.cumsum([k for _, k in self._TASK_OBS])[:-1]
-        return dict(zip(names, np.split(self._task_obs_vector(), cuts)))
-
-    def _task_obs_vector(self) -> np.ndarray:
-        out = self._out
-        phase = 0.0 if out is None else out.phase
-        stance = 0.0 if out is None or out.stance == "double" else (1.0 if out.stance == "left" else -1.0)
-        zref = 0.0 if out is None else out.zmp_ref
-        side = "left" if out is None or out.stance in ("double", "left") else "right"
-        _, _, margin = self.zmp_world()
-        zx, zy, fn = self._foot_zmp[side]
-        if fn < self.walk_params.touch_force or not (math.isfinite(zx) and math.isfinite(zy)):
-            zx, zy = 0.0, 0.0
-        angle = 2 * math.pi * phase
-        return np.array([math.sin(angle), math.cos(angle), stance, self.controller.p.speed, zref,
-                         zx, zy, 0.0 if not math.isfinite(margin) else margin])
-
-    def _update_task_state(self) -> None:
-        """The ZMP margin of this step, and its running mean for the episode metrics."""
-        _, _, self._margin = self.zmp_world()
-        if np.isfinite(self._margin):
-            self._margin_sum += self._margin
-            self._margin_n += 1
-
-    # ------------------------------------------------------------------ reward terms
-    def _reward_velocity(self) -> float:
-        v = float(self.robot.com_vel(self.data)[0])
-        return tolerance(v - self.controller.p.speed, (0.0, 0.0), margin=self.config.velocity_margin)
-
-    def _reward_zmp(self) -> float:
-        out = self._out
-        if out is None or not np.isfinite(out.zmp_meas):
-            return 0.0
-        return tolerance(out.zmp_meas - out.zmp_ref, (0.0, 0.0), margin=self.config.zmp_margin_scale)
-
-    def _reward_margin(self) -> float:
-        if not np.isfinite(self._margin):
-            return 0.0
-        c = self.config
-        return tolerance(self._margin, (c.zmp_margin_target, np.inf), margin=c.zmp_margin_scale)
-
-    def _reward_upright(self) -> float:
-        return tolerance(self.tilt(), (0.0, 0.0), margin=self.config.upright_margin)
-
-    def _reward_alive(self) -> float:
-        return float(not self.fallen())
-
-    def _reward_energy(self) -> float:
-        return -self.power()
-
-    def _reward_residual(self) -> float:
-        a = self._last_action
-        return -float(a @ a) / N_DRIVEN
-
-    def _step_info(self) -> dict[str, Any]:
-        info = super()._step_info()
-        out = self._out
-        info.update(command=self.controller.p.speed, stance=None if out is None else out.stance,
-                    phase=None if out is None else out.phase,
-                    zmp_ref=None if out is None else out.zmp_ref,
-                    zmp_meas=None if out is None else out.zmp_meas,
-                    zmp_margin=self._margin, pushes=self._pushes,
-                    ik_clamped=self.controller.ik_clamps > 0)
-        return info
-
-    def _episode_metrics(self) -> dict[str, float]:
-        dist = float(self.robot.com(self.data)[0]) - self._x0
-        energy = self._episode["energy"]
-        weight = float(self.model.body_subtreemass[self.robot.torso_id]) * P.GRAVITY.value
-        return {
-            "distance": dist,
-            "mean_speed": dist / self.time if self.time > 0 else 0.0,
-            "fall": float(self.fallen()),
-            "cost_of_transport": energy / (weight * dist) if dist > 0 else float("inf"),
-            "zmp_margin": self._margin_sum / self._margin_n if self._margin_n else float("nan"),
-            "footsteps": float(self.controller.steps),
-        }
+        the support polygon of the loaded feet (:meth:`WalkTask.measured_zmp`, this env's
+        row)."""
+        z = self.task.measured_zmp(self._frame)
+        return z.world[0].copy(), float(z.total[0]), float(z.margin[0])
 
 
 @dataclass
@@ -296,9 +386,9 @@ class WalkTrace:
     baseline's figures (ZMP tracking, footprints, joints) read its arrays."""
 
     t: list[float] = field(default_factory=list)
-    zmp_ref: list[float] = field(default_factory=list)  #: NaN in double support at the start
+    zmp_ref: list[float] = field(default_factory=list)  #: 0 in double support at the start
     zmp_meas: list[float] = field(default_factory=list)
-    stance: list[str | None] = field(default_factory=list)
+    stance: list[str | None] = field(default_factory=list)  #: "left", "right", "double" (None: no info)
     com: list[np.ndarray] = field(default_factory=list)  #: COM (x, y) [m]
     q: list[np.ndarray] = field(default_factory=list)  #: 12 driven joint angles [rad]
     q_set: list[np.ndarray] = field(default_factory=list)  #: their setpoints [rad]
@@ -313,7 +403,7 @@ class WalkTrace:
         self.t.append(base.time)
         self.zmp_ref.append(math.nan if info.get("zmp_ref") is None else float(info["zmp_ref"]))
         self.zmp_meas.append(math.nan if info.get("zmp_meas") is None else float(info["zmp_meas"]))
-        self.stance.append(info.get("stance"))
+        self.stance.append(None if info.get("stance") is None else STANCE_NAMES[int(info["stance"])])
         self.com.append(r.com(d)[:2])
         self.q.append(r.qpos(d)[:N_DRIVEN])
         self.q_set.append(base.setpoints)

@@ -183,6 +183,12 @@ def _sensors() -> str:
             f'    <torque name="{side}_ankle_torque" site="{side}_ankle"/>',
             f'    <touch name="{side}_foot_touch" site="{side}_sole_touch"/>',
         ]
+    # the whole robot's COM and its velocity (the torso's subtree): the walk task's distance
+    # and speed, computed with every step (the batch does not run mj_subtreeVel on demand)
+    lines += [
+        '    <subtreecom name="robot_com" body="torso"/>',
+        '    <subtreelinvel name="robot_com_vel" body="torso"/>',
+    ]
     return "\n".join(lines)
 
 

@@ -23,6 +23,7 @@ SENSORS: tuple[str, ...] = (
     "torso_quat", "torso_gyro", "torso_accel", "torso_vel",
     "left_ankle_force", "left_ankle_torque", "left_foot_touch",
     "right_ankle_force", "right_ankle_torque", "right_foot_touch",
+    "robot_com", "robot_com_vel",
 )
 
 
@@ -167,11 +168,9 @@ class TulipModel:
         return data.subtree_com[self.torso_id].copy()
 
     def com_vel(self, data: mujoco.MjData) -> np.ndarray:
-        """Whole-robot COM linear velocity [m/s].
-
-        ``mj_step`` does not fill ``subtree_linvel``, so it is computed here (mj_subtreeVel)."""
-        mujoco.mj_subtreeVel(self.model, data)
-        return data.subtree_linvel[self.torso_id].copy()
+        """Whole-robot COM linear velocity [m/s]: the ``robot_com_vel`` sensor (subtreelinvel
+        of the torso), computed with every ``mj_step``/``mj_forward`` of the state."""
+        return self.sensor(data, "robot_com_vel")
 
     def lowest_point(self, data: mujoco.MjData) -> float:
         """Lowest z of any collision geom (sphere, box, ellipsoid) at the current pose [m]."""

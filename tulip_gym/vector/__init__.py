@@ -14,15 +14,22 @@ See ``docs/vector.md`` for the design and how the other tasks plug in.
 """
 
 from tulip_gym.envs.stand import TulipStandEnv
+from tulip_gym.envs.walk import TulipWalkEnv
 from tulip_gym.vector.env import TulipVectorEnv
 
-__all__ = ["TulipVectorEnv", "TulipStandVectorEnv", "SB3VecEnv"]
+__all__ = ["TulipVectorEnv", "TulipStandVectorEnv", "TulipWalkVectorEnv", "SB3VecEnv"]
 
 
 class TulipStandVectorEnv(TulipVectorEnv):
     """TulipStand-v0 as a vector env (``gym.make_vec("TulipStand-v0", ...)``)."""
 
     env_class = TulipStandEnv
+
+
+class TulipWalkVectorEnv(TulipVectorEnv):
+    """TulipWalk-v0 as a vector env (``gym.make_vec("TulipWalk-v0", ...)``)."""
+
+    env_class = TulipWalkEnv
 
 
 def __getattr__(name: str):

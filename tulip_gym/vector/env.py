@@ -234,6 +234,8 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         first_push = np.zeros(self.num_envs)
         first_push[ids] = k.first_push(self._rngs, ids)
         k.reset_rows(c, mask, first_push)
+        if self.task.reset_reads_sensors:
+            self.physics.forward(ids)
         q_ref, qd_ref = self.task.reset(f, c, mask, self._rngs)
         m = mask[:, None]
         c.q_ref, c.qd_ref = np.where(m, q_ref, c.q_ref), np.where(m, qd_ref, c.qd_ref)

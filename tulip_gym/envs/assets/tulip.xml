@@ -156,6 +156,8 @@
     <force name="right_ankle_force" site="right_ankle"/>
     <torque name="right_ankle_torque" site="right_ankle"/>
     <touch name="right_foot_touch" site="right_sole_touch"/>
+    <subtreecom name="robot_com" body="torso"/>
+    <subtreelinvel name="robot_com_vel" body="torso"/>
   </sensor>
 
   <keyframe>
