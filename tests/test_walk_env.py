@@ -204,3 +204,46 @@ def test_fall_test_reads_the_current_state_outside_step() -> None:
     mujoco.mj_forward(env.model, env.data)
     assert env.fallen()
     env.close()
+
+
+def test_batched_controller_is_each_row_alone() -> None:
+    """A controller of 3 rows (per-row speeds) fed the stacked sensor states of 3 walking
+    envs gives each env's own controller's outputs and state bit for bit; a call with a
+    mask leaves the other rows' state alone."""
+    from tulip_gym.control.walk import WalkState
+
+    envs = [TulipWalkEnv(command_speed=(0.25, 0.55), push_force=40.0, push_interval=(0.4, 0.8)) for _ in range(3)]
+    for seed, env in enumerate(envs):
+        env.reset(seed=seed)
+    speeds = np.array([env.command_speed for env in envs])
+    assert len(set(speeds.tolist())) == 3
+    batch = WalkController(envs[0].walk_params, control_dt=envs[0].dt, batch=3)
+    singles = [WalkController(env.walk_params, control_dt=env.dt) for env in envs]
+    batch.set_speed(speeds)
+    for c, v in zip(singles, speeds):
+        c.set_speed(v)
+    rng = np.random.default_rng(0)
+    fields = ("q_set", "stance", "phase", "zmp_ref", "zmp_meas", "ik_clamped")
+    for k in range(120):
+        states = [walk_state(env.robot, env.data) for env in envs]
+        stacked = WalkState(*(np.concatenate([getattr(s, n) for s in states]) for n in WalkState.__dataclass_fields__))
+        if k == 60:  # a masked call: only row 1 moves on
+            before = (batch.zmp_int.copy(), batch.v_filt.copy())
+            batch(stacked, np.array([False, True, False]))
+            singles[1](states[1])
+            np.testing.assert_array_equal(batch.zmp_int[[0, 2]], before[0][[0, 2]])
+            np.testing.assert_array_equal(batch.v_filt[[0, 2]], before[1][[0, 2]])
+        out = batch(stacked)
+        for i, (c, s) in enumerate(zip(singles, states)):
+            one = c(s)
+            for name in fields:
+                np.testing.assert_array_equal(getattr(out, name)[i], getattr(one, name)[0], err_msg=f"{name} {k}")
+            for name in ("stance", "steps", "zmp_int", "v_filt", "lift", "t_switch"):
+                np.testing.assert_array_equal(getattr(batch, name)[i], getattr(c, name)[0])
+        for env in envs:
+            env.step(rng.uniform(-0.1, 0.1, 12).astype(np.float32))
+    assert batch.steps.min() > 3
+    with pytest.raises(ValueError, match="speed command"):
+        batch.set_speed(np.array([0.3, 2.0, 0.3]))
+    with pytest.raises(ValueError, match="runs 3 robots"):
+        batch(states[0])

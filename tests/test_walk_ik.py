@@ -86,3 +86,52 @@ def test_ik_signs_follow_conventions() -> None:
         assert a.hip_x > 0 and a.knee > 0
         b = leg_ik(side, np.array([0.1, 0.0, -0.40]))
         assert b.hip_y < 0
+
+
+def test_batched_fk_and_ik_are_each_leg_alone() -> None:
+    """A (B, 2) batch of legs with per-leg sides: FK and IK row by row as for one leg, bit
+    for bit, and IK inverts FK."""
+    n = 20
+    angles = [_random_angles() for _ in range(2 * n)]
+    sides = np.tile([1.0, -1.0], (n, 1))
+    batch = LegAngles(*(np.reshape([getattr(a, k) for a in angles], (n, 2))
+                        for k in ("hip_z", "hip_x", "hip_y", "knee", "ankle_y")))
+    p = leg_fk(sides, batch)
+    assert p.shape == (n, 2, 3)
+    pitch = batch.hip_y + batch.knee + batch.ankle_y
+    back = leg_ik(sides, p, foot_pitch=pitch, hip_z=batch.hip_z)
+    for i in range(n):
+        for k, side in enumerate(P.SIDES):
+            a = angles[2 * i + k]
+            np.testing.assert_array_equal(p[i, k], leg_fk(side, a))
+            one = leg_ik(side, p[i, k], foot_pitch=pitch[i, k], hip_z=a.hip_z)
+            for name in ("hip_x", "hip_y", "knee", "ankle_y"):
+                assert getattr(back, name)[i, k] == getattr(one, name)
+                assert getattr(back, name)[i, k] == pytest.approx(getattr(a, name), abs=1e-9)
+
+
+def test_batched_ik_names_the_bad_rows() -> None:
+    targets = np.array([[0.0, 0.05, -0.4], [0.0, 0.0, -0.5], [0.0, 0.0, -0.6]])
+    with pytest.raises(ValueError, match=r"2 ankle target\(s\) is out of reach.*\[0.0, 0.0, -0.5\]"):
+        leg_ik("left", targets)
+    with pytest.raises(ValueError, match="side signs"):
+        leg_ik(np.array([1.0, 0.5, 1.0]), targets)
+
+
+def test_closed_form_fk_is_the_rotation_chain() -> None:
+    """The closed form against the chain R_thigh = Rz(s psi) Rx(s r) Ry(theta_hip) of the
+    module docstring, multiplied out here."""
+    def rot(axis: int, a: float) -> np.ndarray:
+        c, s = np.cos(a), np.sin(a)
+        i, j = [(1, 2), (2, 0), (0, 1)][axis]
+        m = np.eye(3)
+        m[i, i], m[i, j], m[j, i], m[j, j] = c, -s, s, c
+        return m
+
+    geom = LegGeometry()
+    for side, s in (("left", 1.0), ("right", -1.0)):
+        for _ in range(10):
+            a = _random_angles()
+            thigh = rot(2, s * a.hip_z) @ rot(0, s * a.hip_x) @ rot(1, a.hip_y)
+            chain = thigh @ [0, 0, -geom.upper] + thigh @ rot(1, a.knee) @ [0, 0, -geom.lower]
+            np.testing.assert_allclose(leg_fk(side, a, geom), chain, atol=1e-15)

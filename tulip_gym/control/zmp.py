@@ -193,35 +193,48 @@ def polygon_margin_xy(point: np.ndarray, points: np.ndarray) -> np.ndarray:
     edges). Every array is ``(..., n (n - 1), n)`` at most: a fixed size per row, as the
     batched envs need."""
     pts = np.asarray(points, dtype=float)
+    z = np.asarray(point, dtype=float)
+    lead = z.shape[:-1]
+    pts = np.reshape(pts, (-1, *pts.shape[-2:]))
     i, j = _ordered_pairs(pts.shape[-2])
-    ax, ay = pts[..., i, 0], pts[..., i, 1]
-    ex, ey = pts[..., j, 0] - ax, pts[..., j, 1] - ay
-    cross = (ex[..., None] * (pts[..., None, :, 1] - ay[..., None])
-             - ey[..., None] * (pts[..., None, :, 0] - ax[..., None]))
+    start = pts[:, i]  # (R, m, 2)
+    e = pts[:, j] - start
+    d = pts[:, None] - start[:, :, None]  # every point from every segment's start, (R, m, n, 2)
+    ex, ey = e[..., 0], e[..., 1]
+    cross = ex[..., None] * d[..., 1] - ey[..., None] * d[..., 0]
     edge = (cross >= -HULL_TOLERANCE).all(-1) & ((ex * ex + ey * ey) > 0)
-    return _edges_margin(np.asarray(point, dtype=float), ax, ay, ex, ey, edge)
+    margin = _edges_margin(np.reshape(z, (-1, 2)), start[..., 0], start[..., 1], ex, ey, edge)
+    return np.reshape(margin, lead)
 
 
 def _edges_margin(point: np.ndarray, ax: np.ndarray, ay: np.ndarray, ex: np.ndarray, ey: np.ndarray,
                   edge: np.ndarray | None) -> np.ndarray:
-    """Signed distance from ``point`` ``(..., 2)`` to the convex polygon whose
-    counter-clockwise edges start at (ax, ay) with direction (ex, ey), ``(..., m)`` each
-    (only those of ``edge``, or all when None): inside (every inward distance
-    ``(e x (z - a)) / |e|`` >= 0) the smallest one, outside minus the distance to the
-    nearest edge segment; NaN for a non-finite point."""
+    """Signed distance from ``point`` ``(R, 2)`` to the convex polygon whose
+    counter-clockwise edges start at (ax, ay) with direction (ex, ey), ``(R, m)`` each (only
+    those of ``edge``, or all when None), ``(R,)``: inside (every inward distance
+    ``(e x (z - a)) / |e|`` >= 0) the smallest one, outside minus the distance to the nearest
+    edge segment (computed for the rows outside only); NaN for a non-finite point."""
     len2 = ex * ex + ey * ey
     if edge is not None:
         len2 = np.where(edge, len2, 1.0)
-    px, py = point[..., 0:1], point[..., 1:2]
+    px, py = point[:, 0:1], point[:, 1:2]
     # inward normal of a counter-clockwise edge is (-ey, ex)
     inward = (ex * (py - ay) - ey * (px - ax)) / np.sqrt(len2)
-    t = np.minimum(1.0, np.maximum(0.0, ((px - ax) * ex + (py - ay) * ey) / len2))
-    dist = np.hypot(ax + t * ex - px, ay + t * ey - py)
     if edge is not None:
-        inward, dist = np.where(edge, inward, np.inf), np.where(edge, dist, np.inf)
-    inside = inward.min(-1)
-    finite = np.isfinite(point[..., 0]) & np.isfinite(point[..., 1])
-    return np.where(finite, np.where(inside >= 0, inside, -dist.min(-1)), np.nan)
+        inward = np.where(edge, inward, np.inf)
+    margin = inward.min(-1)
+    outside = ~(margin >= 0)  # NaN too
+    if outside.any():
+        r = np.flatnonzero(outside)
+        qx, qy, bx, by, fx, fy, l2 = px[r], py[r], ax[r], ay[r], ex[r], ey[r], len2[r]
+        t = np.minimum(1.0, np.maximum(0.0, ((qx - bx) * fx + (qy - by) * fy) / l2))
+        dist = np.hypot(bx + t * fx - qx, by + t * fy - qy)
+        if edge is not None:
+            dist = np.where(edge[r], dist, np.inf)
+        away = np.zeros(margin.shape)
+        away[r] = dist.min(-1)
+        margin = np.where(outside, -away, margin)
+    return np.where(np.isfinite(point[:, 0]) & np.isfinite(point[:, 1]), margin, np.nan)
 
 
 _NEXT_CORNER = np.array([1, 2, 3, 0])
