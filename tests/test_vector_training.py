@@ -12,14 +12,18 @@ from tulip_gym.rl.factory import make_vec_env
 pytestmark = pytest.mark.slow  # integration tier: tiny trainings
 
 
-def test_ppo_on_batch_equals_ppo_on_dummy() -> None:
+@pytest.mark.parametrize("env_id, kwargs", [
+    ("TulipStand-v0", {"push_force": 20.0, "episode_time": 1.0}),
+    ("TulipWalk-v0", {"push_force": 20.0, "episode_time": 1.0, "command_speed": (0.3, 0.5)}),
+])
+def test_ppo_on_batch_equals_ppo_on_dummy(env_id, kwargs) -> None:
     """Same seeds, same config: every policy and value parameter bitwise equal after 768 steps
     of 4 envs with resets (1 s episodes) and pushes."""
     from stable_baselines3 import PPO
 
     params = {}
     for kind in ("dummy", "batch"):
-        venv = make_vec_env("TulipStand-v0", 4, 3, {"push_force": 20.0, "episode_time": 1.0}, kind)
+        venv = make_vec_env(env_id, 4, 3, kwargs, kind)
         model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, seed=3, device="cpu", verbose=0)
         model.learn(768)
         params[kind] = {k: v.detach().clone() for k, v in model.policy.state_dict().items()}

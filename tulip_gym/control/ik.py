@@ -42,7 +42,7 @@ import numpy as np
 from tulip_gym.robot import params as P
 
 __all__ = ["LegGeometry", "LegAngles", "leg_fk", "leg_ik", "leg_jacobian", "side_sign",
-           "clamp_to_workspace", "SIDE_SIGNS"]
+           "clamp_to_workspace", "check_workspace", "workspace_clamp", "leg_ik_reachable", "SIDE_SIGNS"]
 
 #: ``s`` of each side in ``P.SIDES`` order (left +1, right -1)
 SIDE_SIGNS = np.array([1.0, -1.0])
@@ -166,7 +166,7 @@ def leg_ik(
     leg = f"the {side} leg" if isinstance(side, str) else "the leg"
     _refuse((c_knee > 1.0 + 1e-12) | (c_knee < -1.0), p,
             f"is out of reach of {leg} ({abs(l1 - l2):.3f}..{l1 + l2:.3f} m from the hip)")
-    hip_x, hip_y, knee, ankle_y = _solve(s, px, py, pz, foot_pitch, geom)
+    hip_x, hip_y, knee, ankle_y = leg_ik_reachable(s, px, py, pz, foot_pitch, geom)
     return LegAngles(hip_z=np.broadcast_to(np.asarray(hip_z, dtype=float), np.shape(px)), hip_x=hip_x,
                      hip_y=hip_y, knee=knee, ankle_y=ankle_y)
 
@@ -178,11 +178,11 @@ def _refuse(bad: np.ndarray, targets: np.ndarray, what: str) -> None:
         raise ValueError(f"{int(np.sum(bad))} ankle target(s) {what}: the first, {first.tolist()}")
 
 
-def _solve(s: np.ndarray | float, px: np.ndarray, py: np.ndarray, pz: np.ndarray,
-           foot_pitch: np.ndarray | float, geom: LegGeometry) -> tuple[np.ndarray, ...]:
+def leg_ik_reachable(s: np.ndarray | float, px: np.ndarray, py: np.ndarray, pz: np.ndarray,
+                     foot_pitch: np.ndarray | float, geom: LegGeometry) -> tuple[np.ndarray, ...]:
     """(hip_x, hip_y, knee, ankle_y) of reachable targets (px, py, pz) in the yawed frame:
-    the solution of the module docstring, unchecked (the controller's per-step call, its
-    targets clamped first)."""
+    :func:`leg_ik`'s solution (the module docstring's) without its checks, for a caller whose
+    targets are reachable by construction (the gait controller clamps them first)."""
     roll = np.arctan2(py, -pz)
     # rotated by -roll about x into the leg plane: y' = 0, z' = -sqrt(py^2 + pz^2)
     x, z = px, -np.hypot(py, pz)

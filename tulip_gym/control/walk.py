@@ -56,7 +56,7 @@ import numpy as np
 
 from tulip_gym.control import gait as GD
 from tulip_gym.control import zmp as Z
-from tulip_gym.control.ik import (SIDE_SIGNS, LegAngles, LegGeometry, _solve, check_workspace, leg_fk,
+from tulip_gym.control.ik import (SIDE_SIGNS, LegAngles, LegGeometry, check_workspace, leg_fk, leg_ik_reachable,
                                   workspace_clamp)
 from tulip_gym.control.pid import PidGains
 from tulip_gym.robot import params as P
@@ -234,7 +234,7 @@ def _legs_ik(target: tuple[np.ndarray, np.ndarray, np.ndarray], rot: Rows, foot_
     py = r[1] * tx + r[4] * ty + r[7] * tz - SIDE_SIGNS * geom.hip_offset_y
     pz = r[2] * tx + r[5] * ty + r[8] * tz
     px, py, pz, clamped = workspace_clamp(px, py, pz, geom, *_IK_WORKSPACE)
-    hip_x, hip_y, knee, ankle_y = _solve(SIDE_SIGNS, px, py, pz, foot_pitch, geom)
+    hip_x, hip_y, knee, ankle_y = leg_ik_reachable(SIDE_SIGNS, px, py, pz, foot_pitch, geom)
     zero = np.zeros(px.shape)
     cols = np.stack([ankle_y + zmp_offset, knee, hip_y, hip_x, zero, zero], axis=-1)  # hip_z 0, shoulder 0
     return np.reshape(cols, (px.shape[0], 2 * cols.shape[-1]))[:, _Q_SET_ORDER], clamped.any(-1)
@@ -244,10 +244,10 @@ def standing_pose(params: "WalkParams", geometry: LegGeometry = LegGeometry()) -
     """The 12 driven setpoints of the start pose (double support at the start width, torso
     upright), (12,)."""
     check_workspace(geometry, *_IK_WORKSPACE)
-    one = np.ones((1, 2))
-    ident = (one, 0 * one, 0 * one, 0 * one, one, 0 * one, 0 * one, 0 * one, one)
-    target = (0 * one, SIDE_SIGNS * params.start_width * one, -params.height * one)
-    q_set, _ = _legs_ik(target, ident, 0 * one, 0 * one, geometry)
+    one, zero = np.ones((1, 2)), np.zeros((1, 2))
+    upright = (one, zero, zero, zero, one, zero, zero, zero, one)
+    target = (zero, SIDE_SIGNS * params.start_width * one, -params.height * one)
+    q_set, _ = _legs_ik(target, upright, zero, zero, geometry)
     return q_set[0]
 
 
