@@ -103,3 +103,19 @@ def test_walk_divergence_ends_the_same_episode() -> None:
             assert r1[2].tolist() == [False, False, True]
             metrics = r1[4]["final_info"]["episode_metrics"]
             assert metrics["diverged"][2] == 1.0 and metrics["fall"][2] == 1.0
+
+
+@pytest.mark.slow
+def test_walk_vector_env_equals_the_single_envs_over_full_episodes() -> None:
+    """The baseline walking whole 20 s episodes (a speed command per episode) and into the
+    next one: long enough for any last-bit difference to grow into a visible one."""
+    n = 3
+    vec, ref = make_pair(n, command_speed=(0.3, 0.5))
+    assert_same(vec.reset(seed=21), ref.reset(seed=21), "reset")
+    zero = np.zeros((n, 12), np.float32)
+    truncated = 0
+    for k in range(vec.unwrapped.max_episode_steps + 50):
+        r1, r2 = vec.step(zero), ref.step(zero)
+        assert_step_same(r1, r2, k)
+        truncated += int(r1[3].sum())
+    assert truncated == n  # every env walked its whole episode
