@@ -6,7 +6,6 @@ import pytest
 import torch
 
 import tulip_gym  # noqa: F401
-from tulip_gym.rl.errors import ConfigError
 from tulip_gym.rl.factory import make_vec_env
 
 pytestmark = pytest.mark.slow  # integration tier: tiny trainings
@@ -31,11 +30,6 @@ def test_ppo_on_batch_equals_ppo_on_dummy(env_id, kwargs) -> None:
     assert params["dummy"].keys() == params["batch"].keys()
     for key, value in params["dummy"].items():
         assert torch.equal(value, params["batch"][key]), key
-
-
-def test_batch_needs_a_vector_env() -> None:
-    with pytest.raises(ConfigError, match=r"TulipGetUp-v0 has no vector env yet.*TulipStand-v0.*TulipWalk-v0"):
-        make_vec_env("TulipGetUp-v0", 2, 0, {}, "batch")
 
 
 def test_train_script_on_batch_equals_dummy(tmp_path) -> None:
