@@ -203,10 +203,11 @@ def _quat_rows(q: np.ndarray) -> Rows:
             2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
 
 
-def _rot_rp(roll: np.ndarray, pitch: np.ndarray) -> Rows:
-    """R = Ry(pitch) Rx(roll): torso frame -> heading frame (yaw removed)."""
+def _rot_rp(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+    """R = Ry(pitch) Rx(roll): torso frame -> heading frame (yaw removed), row-major on a new
+    last axis: ``(..., 9)`` for angles ``(...)``."""
     cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
-    return (cp, sp * sr, sp * cr, 0.0, cr, -sr, -sp, cp * sr, cp * cr)
+    return np.stack([cp, sp * sr, sp * cr, np.zeros(cr.shape), cr, -sr, -sp, cp * sr, cp * cr], axis=-1)
 
 
 def _leg_columns() -> tuple[np.ndarray, np.ndarray]:
@@ -221,15 +222,15 @@ def _leg_columns() -> tuple[np.ndarray, np.ndarray]:
 _LEG_IDX, _Q_SET_ORDER = _leg_columns()
 
 
-def _legs_ik(target: tuple[np.ndarray, np.ndarray, np.ndarray], rot: Rows, foot_pitch: np.ndarray,
+def _legs_ik(target: tuple[np.ndarray, np.ndarray, np.ndarray], rot: np.ndarray, foot_pitch: np.ndarray,
              zmp_offset: np.ndarray, geom: LegGeometry) -> tuple[np.ndarray, np.ndarray]:
     """Both legs' IK for the ankles at ``target`` (x, y, z in the heading frame, (B, 2) each,
-    legs in ``P.SIDES`` order) with the torso at ``rot`` (entries (B, 2)): the target in the
+    legs in ``P.SIDES`` order) with the torso at ``rot`` ((B, 2, 9), row-major): the target in the
     torso frame is ``rot^T target - hip``, moved into the workspace, then solved with the
     soles at ``foot_pitch``; ``zmp_offset`` (B, 2) is added to the ankle pitches. Returns the
     12 driven setpoints (B, 12) (shoulders 0) and which rows had a target clamped (B,)."""
     tx, ty, tz = target
-    r = rot
+    r = [rot[..., k] for k in range(9)]
     px = r[0] * tx + r[3] * ty + r[6] * tz
     py = r[1] * tx + r[4] * ty + r[7] * tz - SIDE_SIGNS * geom.hip_offset_y
     pz = r[2] * tx + r[5] * ty + r[8] * tz
@@ -245,7 +246,7 @@ def standing_pose(params: "WalkParams", geometry: LegGeometry = LegGeometry()) -
     upright), (12,)."""
     check_workspace(geometry, *_IK_WORKSPACE)
     one, zero = np.ones((1, 2)), np.zeros((1, 2))
-    upright = (one, zero, zero, zero, one, zero, zero, zero, one)
+    upright = np.broadcast_to(np.eye(3).ravel(), (1, 2, 9))
     target = (zero, SIDE_SIGNS * params.start_width * one, -params.height * one)
     q_set, _ = _legs_ik(target, upright, zero, zero, geometry)
     return q_set[0]
@@ -309,13 +310,13 @@ class WalkController:
         return standing_pose(self.p, self.geom)
 
     # ------------------------------------------------------------------ helpers
-    def _feet_in_heading(self, q: np.ndarray, r: Rows) -> np.ndarray:
+    def _feet_in_heading(self, q: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """Both ankles in the heading frame from the joint angles q (B, 14): ``r (FK + hip)``
-        with the torso at r, (B, 2, 3)."""
+        with the torso at r ((B, 9), row-major), (B, 2, 3)."""
         ang = LegAngles(*(q[:, _LEG_IDX[:, k]] for k in range(len(_LEG))))
         foot = leg_fk(SIDE_SIGNS, ang, self.geom)
         x, y, z = foot[..., 0], foot[..., 1] + SIDE_SIGNS * self.geom.hip_offset_y, foot[..., 2]
-        r = [v if np.ndim(v) == 0 else v[:, None] for v in r]
+        r = [rot[:, k, None] for k in range(9)]
         return np.stack([r[0] * x + r[1] * y + r[2] * z, r[3] * x + r[4] * y + r[5] * z,
                          r[6] * x + r[7] * y + r[8] * z], axis=-1)
 
@@ -345,8 +346,9 @@ class WalkController:
                            (1 - a) * vf[:, 2] + a * (r_rp[6] * vx + r_rp[7] * vy + r_rp[8] * vz)], axis=-1)
         # swing leg: measured attitude (targets level in the world); stance leg: the desired
         # attitude (upright, pitch_ref), so the stance servos drive the torso to it
-        r_meas = _rot_rp(roll, pitch)
-        r_des = _rot_rp(-p.level_roll * roll, p.pitch_ref - p.level_pitch * (pitch - p.pitch_ref))
+        # (B, 2, 9): [:, 0] measured, [:, 1] desired
+        attitude = _rot_rp(np.stack([roll, -p.level_roll * roll], axis=-1),
+                           np.stack([pitch, p.pitch_ref - p.level_pitch * (pitch - p.pitch_ref)], axis=-1))
 
         # ---- 2. gait phase: touchdown or timeout switches the stance foot (not before the start)
         standing = s.time < p.start_time
@@ -363,7 +365,7 @@ class WalkController:
         phase = np.where(switch, 0.0, phase)
         lift, stance_td, zmp_int = self.lift, self.stance_td, self.zmp_int
         if switch.any():
-            lift = np.where(switch[:, None, None], self._feet_in_heading(s.q, r_meas), lift)
+            lift = np.where(switch[:, None, None], self._feet_in_heading(s.q, attitude[:, 0]), lift)
             stance_td = np.where(switch[:, None], lift[rows, stance], stance_td)
             zmp_int = np.where(switch, 0.0, zmp_int)
         ph = np.minimum(phase, 1.0)
@@ -395,7 +397,7 @@ class WalkController:
                   np.where(stand, SIDE_SIGNS * p.start_width,
                            np.where(is_stance, stance_t[1][:, None], swing_t[1][:, None])),
                   np.where(use_des, -p.height, swing_t[2][:, None]))
-        rot = tuple(np.where(use_des, np.reshape(d, (-1, 1)), np.reshape(m, (-1, 1))) for d, m in zip(r_des, r_meas))
+        rot = attitude[rows[:, None], use_des.astype(np.int64)]  # each leg's: (B, 2, 9)
         foot_pitch = np.where(use_des, -p.pitch_ref, -pitch[:, None])
         offset = np.where(is_stance & ~stand, zmp_int[:, None], 0.0)
         q_set, clamped = _legs_ik(target, rot, foot_pitch, offset, self.geom)
