@@ -34,4 +34,5 @@ _register("TulipStand-v0", "tulip_gym.envs.stand:TulipStandEnv",
           vector_entry_point="tulip_gym.vector:TulipStandVectorEnv")
 _register("TulipGetUp-v0", "tulip_gym.envs.getup:TulipGetUpEnv",
           vector_entry_point="tulip_gym.vector:TulipGetUpVectorEnv")
-_register("TulipWalk-v0", "tulip_gym.envs.walk:TulipWalkEnv")
+_register("TulipWalk-v0", "tulip_gym.envs.walk:TulipWalkEnv",
+          vector_entry_point="tulip_gym.vector:TulipWalkVectorEnv")

@@ -15,9 +15,10 @@ See ``docs/vector.md`` for the design and how the other tasks plug in.
 
 from tulip_gym.envs.getup import TulipGetUpEnv
 from tulip_gym.envs.stand import TulipStandEnv
+from tulip_gym.envs.walk import TulipWalkEnv
 from tulip_gym.vector.env import TulipVectorEnv
 
-__all__ = ["TulipVectorEnv", "TulipStandVectorEnv", "TulipGetUpVectorEnv", "SB3VecEnv"]
+__all__ = ["TulipVectorEnv", "TulipStandVectorEnv", "TulipGetUpVectorEnv", "TulipWalkVectorEnv", "SB3VecEnv"]
 
 
 class TulipStandVectorEnv(TulipVectorEnv):
@@ -31,6 +32,12 @@ class TulipGetUpVectorEnv(TulipVectorEnv):
     state machine per env, its PID gains per simulation."""
 
     env_class = TulipGetUpEnv
+
+
+class TulipWalkVectorEnv(TulipVectorEnv):
+    """TulipWalk-v0 as a vector env (``gym.make_vec("TulipWalk-v0", ...)``)."""
+
+    env_class = TulipWalkEnv
 
 
 def __getattr__(name: str):
