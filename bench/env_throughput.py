@@ -9,6 +9,10 @@ Measured (an env step = one control step of one robot; resets included where epi
 * ``raw``: :class:`~tulip_gym.vector.physics.BatchPhysics` (the vector env's own stepping on
   ``mujoco.batch.Batch``) of the same N and T with fixed controls, the start setpoints of the
   single env's first reset: the limit a vector env can reach here, MuJoCo alone;
+* ``x own physics``: the share of a vector env's time spent in its own ``physics.step()``
+  (:class:`PhysicsClock`), i.e. vector / raw physics of the very states and controls it
+  visited: the overhead above MuJoCo on the same work (a robot that walks or falls costs
+  MuJoCo more than the raw run's fixed standing controls);
 * ``Humanoid-v5``: its single env and SB3's ``DummyVecEnv`` / ``SubprocVecEnv`` (the
   Monitor-wrapped envs training builds, :func:`tulip_gym.rl.factory.make_vec_env`) at each
   N of ``--humanoid-sizes``; the fastest of them (by mean) is the peer "its best
@@ -55,6 +59,8 @@ import stable_baselines3  # noqa: F401  (imported before the first memory readin
 
 import tulip_gym
 from tulip_gym.envs import VECTOR_ENV_IDS
+from tulip_gym.rl.config import resolve_env_id
+from tulip_gym.rl.errors import ConfigError
 from tulip_gym.rl.factory import make_vec_env
 from tulip_gym.vector.physics import BatchPhysics
 
@@ -182,8 +188,29 @@ def _single(cfg: Config, calls: int, seed: int) -> tuple[Any, Callable[[int], No
     return env, step
 
 
+class PhysicsClock:
+    """Wall seconds a vector env spends inside its own ``physics.step()`` (the Batch rollout):
+    the physics of exactly the states and controls the env visits, so that vector / own
+    physics is the env's overhead above MuJoCo on the same work (the raw run's fixed
+    controls are cheaper physics than a walking or falling robot's)."""
+
+    def __init__(self, physics: BatchPhysics) -> None:
+        self.seconds = 0.0
+        step = physics.step
+
+        def timed():
+            start = time.perf_counter()
+            try:
+                return step()
+            finally:
+                self.seconds += time.perf_counter() - start
+
+        physics.step = timed  # this instance only
+
+
 def _vector(cfg: Config, calls: int, seed: int) -> tuple[Any, Callable[[int], None]]:
     envs = gym.make_vec(cfg.env_id, num_envs=cfg.n, vectorization_mode="vector_entry_point", nthread=cfg.threads)
+    envs.clock = PhysicsClock(envs.unwrapped.physics)
     envs.reset(seed=seed)
     actions = _draw(envs.single_action_space, cfg.actions, (WARMUP_CALLS + calls, cfg.n), seed)
     return envs, lambda i: envs.step(actions[i])
@@ -242,13 +269,17 @@ def run_round(configs: Sequence[Config], steps: int, seed: int) -> dict[str, dic
             dt = float(env.get_attr("dt")[0]) if cfg.vec else float(env.unwrapped.dt)
             out[cfg.label] = {"dt": dt, "rss_mib": rss, "rss_growth_mib": rss - before}
         elapsed = dict.fromkeys(out, 0.0)
+        in_physics = dict.fromkeys(out, 0.0)
         for k in range(SLICES):
-            for cfg, _, step, calls in built:
+            for cfg, env, step, calls in built:
                 first, end = (WARMUP_CALLS + calls * j // SLICES for j in (k, k + 1))
+                clock = getattr(env, "clock", None)
+                before = clock.seconds if clock else 0.0
                 start = time.perf_counter()
                 for i in range(first, end):
                     step(i)
                 elapsed[cfg.label] += time.perf_counter() - start
+                in_physics[cfg.label] += (clock.seconds - before) if clock else 0.0
     finally:
         for _, env, _, _ in built:
             env.close()
@@ -256,6 +287,8 @@ def run_round(configs: Sequence[Config], steps: int, seed: int) -> dict[str, dic
         r = out[cfg.label]
         rate = calls * cfg.n / elapsed[cfg.label]
         out[cfg.label] = {"steps_per_s": rate, "sim_per_wall": rate * r.pop("dt"), **r}
+        if cfg.kind == "vector":  # its own physics' share of its time: vector / own physics
+            out[cfg.label]["vs_own_physics"] = in_physics[cfg.label] / elapsed[cfg.label]
     return out
 
 
@@ -295,11 +328,14 @@ def _target_lines(env_id: str, results: dict[str, dict[str, list[float]]],
         for a in actions:
             label = Config("vector", env_id, n, t, a).label
             s, r = rel[label]["vs_single"], rel[label]["vs_raw"]
+            own = results[label]["vs_own_physics"]
             print(f"{label} / single {a}: {summary(s, 2)}x (target >= {TARGET_VS_SINGLE:.0f}x: "
                   f"{sum(x >= TARGET_VS_SINGLE for x in s)} of {len(s)} runs)")
             print(f"{label} / raw N={n} T={t}: {summary(r, 2)} (target >= {TARGET_VS_RAW}: "
                   f"{sum(x >= TARGET_VS_RAW for x in r)} of {len(r)} runs)")
-            out[a] = {"vs_single": s, "vs_raw": r}
+            print(f"{label} / its own physics (the same states and controls): {summary(own, 2)} "
+                  f"(target >= {TARGET_VS_RAW}: {sum(x >= TARGET_VS_RAW for x in own)} of {len(own)} runs)")
+            out[a] = {"vs_single": s, "vs_raw": r, "vs_own_physics": own}
         at_largest = [results[Config("vector", env_id, largest, tt, a).label] for tt in threads for a in actions]
         peak = max(max(r["rss_mib"]) for r in at_largest)
         own = max(max(r["rss_growth_mib"]) for r in at_largest)
@@ -335,6 +371,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", help="save the numbers to this file")
     args = parser.parse_args(argv)
+    try:
+        args.env = resolve_env_id(args.env)
+    except ConfigError as exc:
+        parser.error(f"--env: {exc}")
     if args.env not in tulip_gym.ENV_IDS:
         parser.error(f"--env {args.env!r} is not a Tulip env id; choose from {tulip_gym.ENV_IDS}")
     for name in ("runs", "steps", "sizes", "threads", "humanoid_sizes"):
@@ -360,7 +400,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     rel = ratios(configs, results, best)
     rows = {label: {**values, **rel.get(label, {})} for label, values in results.items()}
     columns = [("steps_per_s", "env steps/s", 0), ("sim_per_wall", "sim s / wall s", 1),
-               ("vs_single", "x single", 2), ("vs_raw", "x raw", 2), ("vs_humanoid", f"x {best}", 2),
+               ("vs_single", "x single", 2), ("vs_raw", "x raw", 2), ("vs_own_physics", "x own physics", 2),
+               ("vs_humanoid", f"x {best}", 2),
                ("rss_mib", "RSS MiB", 0), ("rss_growth_mib", "RSS growth MiB", 1)]
     print_tables(f"{args.env} env throughput, {REFERENCE_ENV} best: {best}", rows, columns, args.runs)
     targets = _target_lines(args.env, results, rel, args.sizes, args.threads, args.actions, vector)

@@ -74,15 +74,22 @@ TulipGetUp-v0:
     tempo_range: [0.7, 1.4]
 
 TulipWalk-v0:
-  # Trained with these settings (policies/TulipWalk-v0: best of 1.12M steps at 850k, ~800
-  # steps/s on one core): commands drawn from 0.4..0.7 m/s per episode, 10 N pushes every
-  # 2-4 s, residual scale 0.15 rad, a small initial std and orthogonal init (tiny initial
-  # actions: the policy starts on the gait controller), a low learning rate with a KL stop,
-  # as the walker falls within a second if disturbed.
+  # Batched (issue 12): 256 envs in one mujoco.batch.Batch (train/ppo.py's default vec env
+  # "auto" = batch), a rollout of 4096 steps (16 per env), minibatches of 1024, 5 epochs:
+  # bench/ppo_throughput.py --env TulipWalk printed 4,705 PPO steps/s for this against 3,966
+  # at 64 envs and about 1,100 on the single envs of the earlier config (2 envs, n_steps
+  # 2048, batch 256, 10 epochs). Learning rate 1e-4 with the KL stop, as before (3e-4 hit the
+  # KL stop in most updates and levelled off near return 1300: docs/training.md). Commands drawn from 0.4..0.7 m/s per episode, 10 N
+  # pushes every 2-4 s, residual scale 0.15 rad, a small initial std and orthogonal init (tiny
+  # initial actions: the policy starts on the gait controller), as the walker falls within a
+  # second if disturbed. The shipped policies/TulipWalk-v0 was trained with the earlier
+  # settings (its run's command.txt); docs/training.md compares the two against wall time.
   <<: *ppo_defaults
-  n_timesteps: !!float 1e6
-  n_steps: 2048
-  batch_size: 256
+  n_timesteps: !!float 5e6
+  n_envs: 256
+  n_steps: 16
+  batch_size: 1024
+  n_epochs: 5
   gamma: 0.995
   learning_rate: !!float 1e-4
   target_kl: 0.03
@@ -100,5 +107,6 @@ train_ppo:
   TulipGetUp-v0: *run_defaults
   TulipWalk-v0:
     <<: *run_defaults
-    eval_freq: 50000
-    save_freq: 100000
+    eval_freq: 200000
+    n_eval_episodes: 20
+    save_freq: 500000

@@ -9,7 +9,6 @@ import math
 import os
 import subprocess
 import sys
-import warnings
 
 import gymnasium as gym
 import mujoco

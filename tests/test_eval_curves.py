@@ -61,7 +61,7 @@ def test_wall_time_axis_groups_and_target(tmp_path_factory, tmp_path, capsys):
                                  "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     reach = wall[np.flatnonzero(returns >= target)[0]]
-    assert f"tiny: walltime" in printed and f"reaches {target:g} at {reach:.0f} s" in printed
+    assert "tiny: walltime" in printed and f"reaches {target:g} at {reach:.0f} s" in printed
     assert learning_curves.main(["--group", "tiny", str(res), "--target", str(target + 1e6),
                                  "--out", str(out)]) == 0
     assert "does not reach" in capsys.readouterr().out

@@ -10,7 +10,6 @@ from pathlib import Path
 import pytest
 from scripts import load_script
 
-import tulip_gym
 from tulip_gym.envs import VECTOR_ENV_IDS
 
 ppo_throughput = load_script("bench/ppo_throughput.py")
@@ -53,10 +52,11 @@ def test_benchmark_keeps_the_rollout_and_reports_consistent_ratios(capsys: pytes
 
 
 @pytest.mark.slow
-def test_batch_is_skipped_with_a_note_for_an_id_without_vector_env(capsys: pytest.CaptureFixture[str]) -> None:
-    missing = [i for i in tulip_gym.ENV_IDS if i not in VECTOR_ENV_IDS]
-    if not missing:
-        pytest.skip("every Tulip env has a vector env")
+def test_batch_is_skipped_with_a_note_for_an_id_without_vector_env(capsys: pytest.CaptureFixture[str],
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    # every Tulip task has a vector env today; a task added without one (the id taken out here)
+    missing = ["TulipStand-v0"]
+    monkeypatch.setattr(ppo_throughput, "VECTOR_ENV_IDS", [i for i in VECTOR_ENV_IDS if i not in missing])
     out = ppo_throughput.main(["--env", missing[0], "--runs", "1", "--n-envs", "2", "--vec-env", "batch", "dummy",
                                *TINY])
     assert f"note: {missing[0]} has no vector env yet" in capsys.readouterr().out

@@ -85,7 +85,9 @@ def test_config_has_entries_for_all_planned_envs() -> None:
         config.validate_entry(env_id, entry)
         assert entry["normalize"] is True and entry["eval_freq"] > 0 and entry["save_freq"] > 0, env_id
     assert entries["TulipGetUp-v0"]["action_log_std"] == {"routine_pace": -0.5}  # from its callback entry
-    assert entries["TulipWalk-v0"]["n_steps"] == 2048 and entries["TulipStand-v0"]["n_steps"] == 1024  # anchors
+    # an entry's own keys over the anchor's defaults: Walk's batched rollout, Stand's defaults
+    assert (entries["TulipWalk-v0"]["n_steps"], entries["TulipWalk-v0"]["n_envs"]) == (16, 256)
+    assert (entries["TulipStand-v0"]["n_steps"], entries["TulipStand-v0"]["n_envs"]) == (1024, 2)
 
 
 def test_config_entries_are_what_the_zoo_accepts() -> None:

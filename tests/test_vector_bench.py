@@ -58,6 +58,8 @@ def test_vector_env_run_prints_and_saves_consistent_figures(capsys: pytest.Captu
         rate = res[label]["steps_per_s"]
         assert r["vs_humanoid"] == pytest.approx([a / b for a, b in zip(rate, res[best]["steps_per_s"])])
         if label.startswith("vector"):
+            # the share of its time in its own physics.step(): a fraction, per run
+            assert all(0 < x < 1 for x in res[label]["vs_own_physics"])
             _, n, t, actions = label.split()
             assert r["vs_single"] == pytest.approx([a / b for a, b in zip(rate, res[f"single {actions}"]["steps_per_s"])])
             assert r["vs_raw"] == pytest.approx([a / b for a, b in zip(rate, res[f"raw {n} {t}"]["steps_per_s"])])
@@ -84,10 +86,11 @@ def test_vector_env_run_prints_and_saves_consistent_figures(capsys: pytest.Captu
     assert out["targets"]["rss_growth_mib_at_largest"] == max(max(r["rss_growth_mib"]) for r in largest)
 
 
-def test_an_id_without_vector_env_is_said_and_the_rest_measured(capsys: pytest.CaptureFixture[str]) -> None:
-    missing = [i for i in tulip_gym.ENV_IDS if i not in VECTOR_ENV_IDS]
-    if not missing:
-        pytest.skip("every Tulip env has a vector env")
+def test_an_id_without_vector_env_is_said_and_the_rest_measured(capsys: pytest.CaptureFixture[str],
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    # every Tulip task has a vector env today; a task added without one (the id taken out here)
+    missing = [tulip_gym.ENV_IDS[-1]]
+    monkeypatch.setattr(env_throughput, "VECTOR_ENV_IDS", [i for i in VECTOR_ENV_IDS if i not in missing])
     # repeated values name one configuration each
     out = env_throughput.main(["--env", missing[0], "--sizes", "2", "2", "--threads", "1", "1", "--actions", "random",
                                "random", "--runs", "1", "--steps", "8", "--humanoid-sizes", "2", "2",
@@ -153,3 +156,19 @@ def test_round_times_every_configuration_in_slices_taken_round_robin(monkeypatch
     assert closed == labels
     for lb in labels:
         assert out[lb]["sim_per_wall"] == pytest.approx(out[lb]["steps_per_s"] * 0.5)
+
+
+def test_physics_clock_counts_the_time_inside_physics_step() -> None:
+    import time
+
+    class Slow:
+        def step(self):
+            time.sleep(0.01)
+            return "result"
+
+    physics = Slow()
+    clock = env_throughput.PhysicsClock(physics)
+    start = time.perf_counter()
+    assert [physics.step() for _ in range(3)] == ["result"] * 3  # the step itself is unchanged
+    total = time.perf_counter() - start
+    assert 0.03 <= clock.seconds <= total

@@ -12,7 +12,7 @@ from gymnasium.vector import AutoresetMode
 
 import tulip_gym  # noqa: F401
 from tulip_gym.envs import VECTOR_ENV_IDS
-from tulip_gym.envs.rewards import _tolerance_scalar, tolerance
+from tulip_gym.envs.rewards import tolerance
 from tulip_gym.robot.physics import PhysicsStepper
 from tulip_gym.vector import TulipStandVectorEnv
 from tulip_gym.vector.physics import BatchPhysics, default_threads
@@ -145,11 +145,23 @@ def test_lowest_points_is_the_geom_loop_bitwise() -> None:
 
 @pytest.mark.parametrize("sigmoid", ["gaussian", "quadratic", "linear"])
 @pytest.mark.parametrize("bounds, margin", [((0.0, 1.0), 0.3), ((0.5, math.inf), 0.1), ((0.0, 0.0), 0.0)])
-def test_tolerance_array_is_the_scalar_within_one_rounding(sigmoid, bounds, margin) -> None:
+def test_tolerance_array_is_the_formula_within_one_rounding(sigmoid, bounds, margin) -> None:
+    """The array form against dm_control's formulas written out with libm per value."""
+    def reference(v: float) -> float:
+        lo, hi = bounds
+        d = lo - v if v < lo else (v - hi if v > hi else 0.0)
+        if margin == 0:
+            return float(d == 0)
+        z = d / margin
+        if sigmoid == "gaussian":
+            return math.exp(-(z * z) * math.log(1.0 / 0.1))
+        return max(0.0, 1.0 - 0.9 * z * z) if sigmoid == "quadratic" else max(0.0, 1.0 - 0.9 * z)
+
     x = np.random.default_rng(1).uniform(-2, 3, 5000)
     got = tolerance(x, bounds, margin, sigmoid)
-    want = np.array([_tolerance_scalar(v, *bounds, margin, sigmoid, 0.1) for v in x])
+    want = np.array([reference(v) for v in x])
     if sigmoid == "gaussian":  # NumPy's exp is not libm's: within one rounding
         np.testing.assert_allclose(got, want, rtol=2.3e-16, atol=0)
     else:
         assert np.array_equal(got, want)
+    assert tolerance(float(x[0]), bounds, margin, sigmoid) == got[0]  # one value: a float, the same

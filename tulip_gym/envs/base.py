@@ -1,10 +1,12 @@
 """TulipEnv: the base environment that owns physics, actuation, sensing and rendering.
 
-A task subclasses :class:`TulipEnv` and supplies, through a few hooks, only what makes it a
-task: its config (``self.config``, a :class:`~tulip_gym.envs.config.TaskConfig`: reward
-scales, margins, episode time), its start pose, its baseline setpoints (the scripted
-controller the policy acts on top of), extra observations, its per-step task state, one
-method per reward term (``_reward_<name>``), termination and episode metrics.
+A task subclasses :class:`TulipEnv` and supplies only what makes it a task: its config
+(``self.config``, a :class:`~tulip_gym.envs.config.TaskConfig`: reward scales, margins,
+episode time), its start pose, its default PID gains, and its math over a batch,
+``make_task()``: a :class:`~tulip_gym.envs.kernels.BatchedTask` (the baseline setpoints of
+the scripted controller the policy acts on, observation parts, task state, one function per
+reward term, termination, info and episode metrics) that this env runs as a batch of one and
+the vector env (:mod:`tulip_gym.vector`) as a batch of N.
 
 Action (all tasks): the 12 driven joints' setpoints in thesis order, float32 in [-1, 1],
 followed by the task's own entries where it has any (``action_names``; e.g. the get-up
@@ -171,15 +173,8 @@ class TulipEnv(MujocoEnv):
         self._core = EnvCore.zeros(1, self._n_action)  # this env's state: a batch of one
         self._frame = MjDataFrame(self.data)
         self._on_model_loaded()
-        #: the task's math over a batch (shared with the vector env), or None for a task
-        #: written with per-step hooks and ``_reward_<name>`` methods
-        self.task: BatchedTask | None = self.make_task()
-        scales = self.config.reward_scales
-        names = [] if self.task is not None else self._reward_term_names()
-        missing = [n for n in names if not hasattr(self, f"_reward_{n}")]
-        if missing:
-            raise NotImplementedError(f"{type(self).__name__} has no method for reward terms {missing}")
-        self._reward_fns = [(n, scales[n], getattr(self, f"_reward_{n}")) for n in names]
+        #: the task's math over a batch, this env a batch of one (the vector env builds one of N)
+        self.task: BatchedTask = self.make_task()
         obs = self._get_obs_dict()
         self._obs_layout = [(k, int(np.size(v))) for k, v in obs.items()]
         size = sum(n for _, n in self._obs_layout)
@@ -213,13 +208,11 @@ class TulipEnv(MujocoEnv):
         """Called once the model and ``self.robot`` exist, before the first observation: look
         up what the task reads every step (sensor addresses, site and geom ids)."""
 
-    def make_task(self, batch: int = 1) -> BatchedTask | None:
+    def make_task(self, batch: int = 1) -> BatchedTask:
         """The task's :class:`~tulip_gym.envs.kernels.BatchedTask` for ``batch`` envs of this
-        env's settings (this env uses one of one; the vector env builds one of N), or None
-        for a task written with the per-step hooks below. With a batched task the hooks
-        (reference, task observation, task state, reward terms, termination, info, metrics)
-        all go to it."""
-        return None
+        env's settings (this env uses one of one; the vector env builds one of N): its
+        reference, observation parts, state, reward terms, termination, info and metrics."""
+        raise NotImplementedError(f"{type(self).__name__} must define make_task()")
 
     def _task_action_names(self) -> tuple[str, ...]:
         """Names of task-level action entries that follow the 12 joint entries (default none)."""
@@ -227,8 +220,7 @@ class TulipEnv(MujocoEnv):
 
     def _apply_task_action(self, task_action: np.ndarray) -> None:
         """Use the task-level action entries; called before ``_reference`` each step."""
-        if self.task is not None:
-            self.task.apply_task_action(task_action[None])
+        self.task.apply_task_action(task_action[None])
 
     def _initial_qpos(self) -> np.ndarray:
         """The 14 joint angles of the start pose (thesis order): those of ``START_KEYFRAME``
@@ -241,65 +233,27 @@ class TulipEnv(MujocoEnv):
         return self._start_root_quat.copy()
 
     def _reference(self) -> tuple[np.ndarray, np.ndarray]:
-        """Baseline setpoints (q_ref, qd_ref) for the coming control step. Default: hold the
-        start pose."""
-        if self.task is not None:
-            q_ref, qd_ref = self.task.reference(self._frame, self._core)
-            return q_ref[0], qd_ref[0]
-        return self._initial_qpos()[:N_DRIVEN], np.zeros(N_DRIVEN)
+        """The task's baseline setpoints (q_ref, qd_ref) for the coming control step."""
+        q_ref, qd_ref = self.task.reference(self._frame, self._core)
+        return q_ref[0], qd_ref[0]
 
     def _task_obs(self) -> dict[str, np.ndarray]:
-        if self.task is not None and self.task.obs_layout:
-            vec = self._task_obs_vector()
-            cuts = np.cumsum([n for _, n in self.task.obs_layout])[:-1]
-            return dict(zip([k for k, _ in self.task.obs_layout], np.split(vec, cuts)))
-        return {}
+        """The task's observation parts by name (``task.obs_layout``)."""
+        if not self.task.obs_layout:
+            return {}
+        vec = self._task_obs_vector()
+        cuts = np.cumsum([n for _, n in self.task.obs_layout])[:-1]
+        return dict(zip([k for k, _ in self.task.obs_layout], np.split(vec, cuts)))
 
     def _task_obs_vector(self) -> np.ndarray:
-        """``_task_obs()`` flattened in order (a task may build it directly: it runs per step)."""
-        if self.task is not None:
-            return self.task.task_obs(self._frame, self._core)[0]
-        parts = [np.ravel(v) for v in self._task_obs().values()]
-        return np.concatenate(parts) if parts else np.zeros(0)
-
-    def _update_task_state(self) -> None:
-        """Update the task's own state from the new physics state (e.g. a success timer):
-        called once per step, after the physics and the fall test, before the reward and
-        the termination, which only read it."""
-        if self.task is not None:
-            self.task.update(self._frame, self._core, np.ones(1, dtype=bool))
-
-    def _reward_term_names(self) -> list[str]:
-        """The reward terms this env pays (default: every scale of its config)."""
-        return list(self.config.reward_scales)
-
-    def _reward_terms(self) -> dict[str, float]:
-        """The step's reward terms, ``scale * _reward_<name>()`` (their sum is the reward)."""
-        return {name: scale * term() for name, scale, term in self._reward_fns}
+        """``_task_obs()`` flattened in order."""
+        return self.task.task_obs(self._frame, self._core)[0]
 
     def _evaluate(self) -> tuple[dict[str, float], bool, dict[str, Any]]:
-        """The step's scaled reward terms, termination and info (after ``_update_task_state``):
-        one call of a batched task, else the per-term methods and hooks."""
-        if self.task is not None:
-            terms_b, terminated_b, info_b = self.task.evaluate(self._frame, self._core)
-            info = row_to_python(info_b)  # holds the terms as reward_<name>
-            return {n: info[f"reward_{n}"] for n in terms_b}, bool(terminated_b[0]), info
-        terms = self._reward_terms()
-        terminated = bool(self._terminated())
-        info: dict[str, Any] = {f"reward_{k}": float(v) for k, v in terms.items()}
-        info.update(self._step_info())
-        return terms, terminated, info
-
-    def _terminated(self) -> bool:
-        return self.fallen()
-
-    def _episode_metrics(self) -> dict[str, float]:
-        if self.task is not None:
-            return row_to_python(self.task.episode_metrics(self._frame, self._core))
-        return {}
-
-    def _on_reset(self) -> None:
-        """Called at the end of reset, before the first observation (reset task state)."""
+        """The step's scaled reward terms, termination and info: the task's, for this row."""
+        terms_b, terminated_b, info_b = self.task.evaluate(self._frame, self._core)
+        info = row_to_python(info_b)  # holds the terms as reward_<name>
+        return {n: info[f"reward_{n}"] for n in terms_b}, bool(terminated_b[0]), info
 
     # ------------------------------------------------------------------ shared helpers
     @property
@@ -436,15 +390,11 @@ class TulipEnv(MujocoEnv):
         # mj_resetData cleared xfrc_applied, a push of ours with it
         one = np.ones(1, dtype=bool)
         self.kernel.reset_rows(self._core, one, self.kernel.first_push([self.np_random], np.zeros(1, dtype=int)))
-        if self.task is not None:
-            if self.task.reset_reads_sensors:
-                mujoco.mj_forward(self.model, self.data)
-            q_ref, qd_ref = self.task.reset(self._frame, self._core, one, [self.np_random])
-            self._set_reference(q_ref[0], qd_ref[0])
-            self._write_task_gains()
-        else:
-            self._on_reset()
-            self._set_reference(*self._reference())
+        if self.task.reset_reads_sensors:
+            mujoco.mj_forward(self.model, self.data)
+        q_ref, qd_ref = self.task.reset(self._frame, self._core, one, [self.np_random])
+        self._set_reference(q_ref[0], qd_ref[0])
+        self._write_task_gains()
         c = self._core
         c.q_set, c.qd_set = c.q_ref.copy(), c.qd_ref.copy()
         self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
@@ -454,7 +404,7 @@ class TulipEnv(MujocoEnv):
     def _write_task_gains(self) -> None:
         """Give the servos the PID gains the batched task asks for (its ``servo_gains``), if
         it asks for a change in this env's row."""
-        gains = self.task.servo_gains() if self.task is not None else None
+        gains = self.task.servo_gains()
         if gains is not None and gains.rows[0]:
             self.servos.set_gains(PidGains(gains.kp[0], gains.ki[0], gains.kv[0]))
 
@@ -478,7 +428,7 @@ class TulipEnv(MujocoEnv):
         truncated = bool(c.steps[0] >= self.max_episode_steps)
         if physics.divergence[0] is not None:
             return self._diverged_step(physics.divergence[0], truncated)
-        self._update_task_state()
+        self.task.update(self._frame, self._core, np.ones(1, dtype=bool))
         terms, terminated, info = self._evaluate()
         reward = float(sum(terms.values()))
         if terminated or truncated:
@@ -501,17 +451,13 @@ class TulipEnv(MujocoEnv):
         info["episode_metrics"] = self.episode_metrics()
         return self._get_obs(), 0.0, True, truncated, info
 
-    def _step_info(self) -> dict[str, Any]:
-        fallen = self.kernel.fallen(self._frame, self._core)
-        return row_to_python(self.kernel.step_info(self._frame, self._core, fallen))
-
     def episode_metrics(self) -> dict[str, float]:
         """Metrics of the episode so far (tasks add theirs); evaluation reads these.
 
         ``energy`` is the integral of sum |tau qd| over the driven joints at the physics rate
         [J]; ``diverged`` is 1 when the episode ended because the simulation diverged."""
         out = row_to_python(self.kernel.episode_metrics(self._core))
-        out.update(self._episode_metrics())
+        out.update(row_to_python(self.task.episode_metrics(self._frame, self._core)))
         return out
 
     def _apply_disturbance(self) -> None:

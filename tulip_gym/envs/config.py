@@ -10,9 +10,9 @@ in one place. An env is built from its config, with Gymnasium-style keyword over
 
 ``w_<term>`` sets the scale of reward term ``<term>`` (``reward_scales``), any other config
 field by its name; the remaining keywords go to :class:`~tulip_gym.envs.base.TulipEnv`
-(physics, actions, pushes, rendering). A task computes each reward term in a method
-``_reward_<term>`` (an unscaled value: bounded shaping terms in [0, 1], costs <= 0), and the
-base env multiplies by the scales in one place.
+(physics, actions, pushes, rendering). A task computes each reward term in an array method
+``_term_<term>`` of its batched task (an unscaled value: bounded shaping terms in [0, 1],
+costs <= 0), multiplied by its scale in one place.
 """
 
 from __future__ import annotations

@@ -4,11 +4,9 @@ Every term maps a physical quantity to [0, 1] (1 inside the target band, decayin
 with a chosen width), so a task's reward is a weighted sum of bounded pieces whose weights
 are constructor arguments and whose values are reported one by one in ``info``.
 
-Arrays go through :func:`tolerance_array`, written in array operations only (``where``,
-``exp``, arithmetic: they mean the same in torch or JAX), which the batched tasks
-(:mod:`tulip_gym.envs.kernels`) call over their leading batch axis; a Python float goes
-through the scalar path, which the task not yet batched (walk) still calls per step.
-The two agree within one rounding of ``exp`` (NumPy's vector ``exp`` is not libm's).
+Written in array operations only (``where``, ``exp``, arithmetic: they mean the same in
+torch or JAX): the batched tasks (:mod:`tulip_gym.envs.kernels`) call a :class:`Tolerance`
+over their leading batch axis; :func:`tolerance` is the same for one value or array.
 """
 
 from __future__ import annotations
@@ -17,7 +15,7 @@ import math
 
 import numpy as np
 
-__all__ = ["tolerance", "tolerance_array", "Tolerance", "SIGMOIDS"]
+__all__ = ["tolerance", "Tolerance", "SIGMOIDS"]
 
 SIGMOIDS = ("gaussian", "quadratic", "linear")
 
@@ -30,32 +28,18 @@ def tolerance(
     value_at_margin: float = 0.1,
 ) -> float | np.ndarray:
     """1 where ``bounds[0] <= x <= bounds[1]``, falling to ``value_at_margin`` at ``margin``
-    outside the bounds.
+    outside the bounds (a float for a float ``x``, else an array of ``x``'s shape).
 
     gaussian: exp(-(d/margin)^2 ln(1/v)); quadratic: max(0, 1 - (1 - v)(d/margin)^2)
     (reaches 0 at d = margin / sqrt(1 - v)); linear: max(0, 1 - (1 - v) d/margin), where d is
     the distance to the nearer bound. ``margin = 0`` gives the indicator of the band.
     """
-    lo, hi = bounds
-    _check(lo, hi, margin, sigmoid, value_at_margin)
-    if isinstance(x, (float, int)) or np.ndim(x) == 0:  # per-step rewards: plain floats
-        return _tolerance_scalar(float(x), lo, hi, margin, sigmoid, value_at_margin)
-    return tolerance_array(np.asarray(x, dtype=float), bounds, margin, sigmoid, value_at_margin)
-
-
-def tolerance_array(
-    x: np.ndarray,
-    bounds: tuple[float, float] = (0.0, 0.0),
-    margin: float = 0.0,
-    sigmoid: str = "gaussian",
-    value_at_margin: float = 0.1,
-) -> np.ndarray:
-    """:func:`tolerance` of a float array, elementwise, in array operations only."""
-    return Tolerance(bounds, margin, sigmoid, value_at_margin)(x)
+    y = Tolerance(bounds, margin, sigmoid, value_at_margin)(np.asarray(x, dtype=float))
+    return float(y) if np.ndim(x) == 0 else y
 
 
 class Tolerance:
-    """:func:`tolerance_array` with its arguments checked once: a per-step reward term."""
+    """:func:`tolerance` with its arguments checked once: a per-step reward term."""
 
     def __init__(self, bounds: tuple[float, float] = (0.0, 0.0), margin: float = 0.0,
                  sigmoid: str = "gaussian", value_at_margin: float = 0.1) -> None:
@@ -91,16 +75,3 @@ def _check(lo: float, hi: float, margin: float, sigmoid: str, value_at_margin: f
         raise ValueError(f"tolerance: value_at_margin must be in (0, 1), got {value_at_margin}")
     if sigmoid not in SIGMOIDS:
         raise ValueError(f"tolerance: unknown sigmoid {sigmoid!r}; choose from {SIGMOIDS}")
-
-
-def _tolerance_scalar(x: float, lo: float, hi: float, margin: float, sigmoid: str,
-                      value_at_margin: float) -> float:
-    d = lo - x if x < lo else (x - hi if x > hi else 0.0)
-    if margin == 0:
-        return float(d == 0)
-    z = d / margin
-    if sigmoid == "gaussian":
-        return math.exp(-(z * z) * math.log(1.0 / value_at_margin))
-    if sigmoid == "quadratic":
-        return max(0.0, 1.0 - (1.0 - value_at_margin) * z * z)
-    return max(0.0, 1.0 - (1.0 - value_at_margin) * z)
