@@ -65,6 +65,8 @@ def assert_step_same(r1, r2, k: int) -> None:
     (dict(episode_time=2.0, reset_noise_scale=0.05), 250, 1.0),
     # absolute actions from scratch, hard pushes
     (dict(residual=False, push_force=300.0, push_interval=(0.2, 0.3), episode_time=0.6), 150, 1.0),
+    # the thermal motor model: peak torques, per-simulation torque limits
+    (dict(motor_model="thermal", episode_time=2.0, reset_noise_scale=0.05), 250, 1.0),
 ])
 def test_vector_env_equals_the_single_envs_over_episodes(kwargs, steps, scale) -> None:
     n = 5
@@ -78,6 +80,33 @@ def test_vector_env_equals_the_single_envs_over_episodes(kwargs, steps, scale) -
         assert_step_same(r1, r2, k)
         ended += int(np.sum(r1[2] | r1[3]))
     assert ended >= 2 * n  # several resets per env were compared
+    vec.close()
+    ref.close()
+
+
+def test_thermal_fallback_per_env_equals_the_single_envs() -> None:
+    """Envs 1 and 3 start hot (windings at their maximum): their torque limits fall back to
+    the continuous ones while the others run at the peak, per simulation, as the single envs."""
+    n = 4
+    vec, ref = make_pair(n, motor_model="thermal", episode_time=0.4)
+    assert_same(vec.reset(seed=7), ref.reset(seed=7), "reset")
+    hot_w, hot_h = 125.0, 120.0  # the winding loses 5 K / R_th1 to the housing, less than the peak heats
+    hot = [1, 3]
+    vec.unwrapped.core.winding_temp[hot] = hot_w
+    vec.unwrapped.core.housing_temp[hot] = hot_h
+    for i in hot:
+        ref.envs[i].unwrapped._core.winding_temp[0] = hot_w
+        ref.envs[i].unwrapped._core.housing_temp[0] = hot_h
+    rng = np.random.default_rng(7)
+    ratios = []
+    for k in range(40):
+        a = rng.uniform(-1, 1, (n, 12)).astype(np.float32)
+        r1, r2 = vec.step(a), ref.step(a)
+        assert_step_same(r1, r2, k)
+        if k == 0:
+            ratios = r1[4]["peak_torque_ratio"]
+    assert ratios[0] > 1.0 and ratios[2] > 1.0 and ratios[1] <= 1.0 and ratios[3] <= 1.0
+    np.testing.assert_array_equal(vec.unwrapped.winding_temp[0], ref.envs[0].unwrapped.winding_temp)
     vec.close()
     ref.close()
 

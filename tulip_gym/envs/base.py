@@ -21,6 +21,15 @@ routine's pace), each neutral at 0.
 The setpoints go to MuJoCo's native PID servos (:mod:`tulip_gym.control.pid`), which run at
 every physics step; the policy and baseline run every ``control_dt``.
 
+Motors (``motor_model``): ``"continuous"`` (default) clips each servo's torque at the motor's
+max continuous torque x gear ratio (§2.2, the model's fixed ``forcerange``); ``"thermal"``
+allows the peak torque (stall torque x ratio, clipped at the gearhead's intermittent rating)
+while the estimated winding temperature stays under its maximum, else the continuous limit
+(:mod:`tulip_gym.robot.motors`), written into the actuators' ``forcerange`` before each
+control step. The winding temperatures are estimated in both: ``info["winding_temp_max"]``
+(the hottest, deg C) and :attr:`TulipEnv.winding_temp` (per joint); ``peak_torque_ratio``
+stays relative to the continuous limit (above 1 where the thermal model allows more).
+
 The per-step math that does not depend on the task (setpoints, pushes, energy accounting,
 observation, fall test, info) is :class:`~tulip_gym.envs.kernels.TulipKernel`'s, array
 functions over a leading batch axis that this env calls with a batch of one (its ``MjData``
@@ -94,6 +103,7 @@ class TulipEnv(MujocoEnv):
         width: int = 640,
         height: int = 480,
         camera_name: str | None = "track",
+        motor_model: str = "continuous",
         **kwargs: Any,
     ) -> None:
         if not (timestep > 0 and control_dt > 0):
@@ -169,7 +179,7 @@ class TulipEnv(MujocoEnv):
         self.kernel = TulipKernel(self.robot, n_action=self._n_action, residual=residual,
                                   action_scale=self.action_scale, push_force=self.push_force,
                                   push_interval=self.push_interval, push_duration=self.push_duration,
-                                  dt=self.dt)
+                                  dt=self.dt, motor_model=motor_model)
         self._core = EnvCore.zeros(1, self._n_action)  # this env's state: a batch of one
         self._frame = MjDataFrame(self.data)
         self._on_model_loaded()
@@ -297,6 +307,16 @@ class TulipEnv(MujocoEnv):
                 "steps": int(c.steps[0])}
 
     @property
+    def motor_model(self) -> str:
+        """``"continuous"`` or ``"thermal"`` (see the module doc)."""
+        return self.kernel.motor_model
+
+    @property
+    def winding_temp(self) -> np.ndarray:
+        """The 12 driven motors' estimated winding temperatures [C] (thesis order)."""
+        return self._core.winding_temp[0].copy()
+
+    @property
     def observation_layout(self) -> ObsLayout:
         """Names and sizes of the observation's parts, in order."""
         assert self._obs_layout is not None
@@ -390,6 +410,7 @@ class TulipEnv(MujocoEnv):
         # mj_resetData cleared xfrc_applied, a push of ours with it
         one = np.ones(1, dtype=bool)
         self.kernel.reset_rows(self._core, one, self.kernel.first_push([self.np_random], np.zeros(1, dtype=int)))
+        self._write_torque_limit()
         if self.task.reset_reads_sensors:
             mujoco.mj_forward(self.model, self.data)
         q_ref, qd_ref = self.task.reset(self._frame, self._core, one, [self.np_random])
@@ -400,6 +421,16 @@ class TulipEnv(MujocoEnv):
         self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
         mujoco.mj_forward(self.model, self.data)
         return self._get_obs()
+
+    def _write_torque_limit(self) -> None:
+        """Give the servos the torque limit of the coming step (the thermal motor model's;
+        under ``continuous`` the model's ``forcerange`` stays as generated)."""
+        limit = self.kernel.torque_limit(self._core)
+        if limit is not None:
+            fr = self.model.actuator_forcerange
+            act = self.robot.actuator_ids
+            fr[act, 0] = -limit[0]
+            fr[act, 1] = limit[0]
 
     def _write_task_gains(self) -> None:
         """Give the servos the PID gains the batched task asks for (its ``servo_gains``), if
@@ -422,6 +453,7 @@ class TulipEnv(MujocoEnv):
         c.q_set, c.qd_set = k.setpoints(c, a[None, :N_DRIVEN])
         self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
         self._apply_disturbance()
+        self._write_torque_limit()
         physics = self._stepper.step()
         c.last_action = a[None]
         k.account(c, physics)

@@ -40,13 +40,19 @@ import numpy as np
 
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import TulipModel
+from tulip_gym.robot.motors import MotorThermal
 from tulip_gym.robot.physics import StepResult
 
 __all__ = ["Frame", "MjDataFrame", "EnvCore", "PushState", "TulipKernel", "BatchedTask", "ServoGains",
-           "draw_uniform", "row_to_python", "FRAME_FIELDS"]
+           "draw_uniform", "row_to_python", "FRAME_FIELDS", "MOTOR_MODELS"]
 
 N_DRIVEN = len(P.DRIVEN_JOINTS)
 N_JOINTS = len(P.JOINT_NAMES)
+
+#: The motor models an env may run: ``continuous`` clips at the motors' continuous torque
+#: (§2.2, the thesis' limit), ``thermal`` allows the peak while the windings stay cool
+#: (:mod:`tulip_gym.robot.motors`).
+MOTOR_MODELS = ("continuous", "thermal")
 
 #: The physics arrays a :class:`Frame` holds (MjData field names).
 FRAME_FIELDS = ("qpos", "qvel", "act", "ctrl", "xfrc_applied", "sensordata", "site_xpos", "site_xmat",
@@ -119,6 +125,8 @@ class EnvCore:
     t_step_start: np.ndarray  #: (B,) sim time at the start of the last step [s]
     diverged: np.ndarray  #: (B,) bool: the episode ended in a divergence
     push: PushState
+    winding_temp: np.ndarray  #: (B, 12) the motors' estimated winding temperatures [C]
+    housing_temp: np.ndarray  #: (B, 12) their housing temperatures [C]
 
     @classmethod
     def zeros(cls, batch: int, n_action: int) -> EnvCore:
@@ -127,7 +135,7 @@ class EnvCore:
                          z(batch, dtype=bool), z(batch, dtype=np.int64))
         return cls(z((batch, N_DRIVEN)), z((batch, N_DRIVEN)), z((batch, N_DRIVEN)), z((batch, N_DRIVEN)),
                    z((batch, n_action)), z(batch), z(batch), z(batch, dtype=np.int64), z(batch), z(batch),
-                   z(batch, dtype=bool), push)
+                   z(batch, dtype=bool), push, z((batch, N_DRIVEN)), z((batch, N_DRIVEN)))
 
 
 def draw_uniform(rngs: Sequence[np.random.Generator], ids: np.ndarray, low: float, high: float,
@@ -224,8 +232,14 @@ class TulipKernel:
 
     def __init__(self, robot: TulipModel, *, n_action: int, residual: bool, action_scale: np.ndarray,
                  push_force: float, push_interval: tuple[float, float], push_duration: float,
-                 dt: float) -> None:
+                 dt: float, motor_model: str = "continuous") -> None:
+        if motor_model not in MOTOR_MODELS:
+            raise ValueError(f"motor_model must be one of {MOTOR_MODELS}, got {motor_model!r}")
         self.robot = robot
+        self.motor_model = motor_model
+        #: the motors' thermal model, stepped every control step in either motor model (the
+        #: temperatures are reported in both); only ``thermal`` lets it set the torque limit
+        self.motors = MotorThermal(dt)
         self.n_action = n_action
         self.residual = residual
         self.action_scale = action_scale
@@ -335,8 +349,11 @@ class TulipKernel:
 
     # ------------------------------------------------------------------ physics bookkeeping
     def account(self, core: EnvCore, physics: StepResult) -> None:
-        """Episode energy (the work integrated at the physics rate), peak torque ratio, steps
-        and the step's mean absolute power."""
+        """Episode energy (the work integrated at the physics rate), peak torque ratio (of the
+        continuous limit, in either motor model), steps, the step's mean absolute power and the
+        motors' temperatures."""
+        core.winding_temp, core.housing_temp = self.motors.advance(core.winding_temp, core.housing_temp,
+                                                                   physics.mean_sq_torque)
         core.t_step_start = core.steps * self.dt
         core.power = physics.work / self.dt
         core.energy = core.energy + physics.work
@@ -344,9 +361,21 @@ class TulipKernel:
                                           physics.peak_torque_ratio, core.peak_torque_ratio)
         core.steps = core.steps + 1
 
+    def torque_limit(self, core: EnvCore) -> np.ndarray | None:
+        """(B, 12) the driven joints' torque limits for the coming step [Nm] under the thermal
+        motor model (:meth:`MotorThermal.limit <tulip_gym.robot.motors.MotorThermal.limit>`);
+        None under ``continuous``, whose limit is the model's fixed ``forcerange``."""
+        if self.motor_model == "continuous":
+            return None
+        return self.motors.limit(core.winding_temp, core.housing_temp)
+
     def reset_rows(self, core: EnvCore, mask: np.ndarray, first_push: np.ndarray) -> None:
-        """Start a new episode in the rows of ``mask``; ``first_push`` (B,): their first push time."""
+        """Start a new episode in the rows of ``mask``; ``first_push`` (B,): their first push
+        time. The motors start at ambient temperature (cold)."""
         zero = np.zeros(mask.shape)
+        cold = self.motors.ambient(core.winding_temp.shape)
+        core.winding_temp = _mask_rows(mask, cold, core.winding_temp)
+        core.housing_temp = _mask_rows(mask, cold, core.housing_temp)
         core.last_action = _mask_rows(mask, np.zeros(core.last_action.shape), core.last_action)
         core.energy = np.where(mask, zero, core.energy)
         core.peak_torque_ratio = np.where(mask, zero, core.peak_torque_ratio)
@@ -386,6 +415,7 @@ class TulipKernel:
             "diverged": np.zeros(fallen.shape, dtype=bool),
             "energy": core.energy,
             "peak_torque_ratio": core.peak_torque_ratio,
+            "winding_temp_max": core.winding_temp.max(-1),
         }
 
     def diverged_info(self, core: EnvCore) -> dict[str, np.ndarray]:
@@ -393,7 +423,7 @@ class TulipKernel:
         the time is that of the step's start (MuJoCo has reset the state)."""
         ones = np.ones(core.energy.shape, dtype=bool)
         return {"diverged": ones, "time": core.t_step_start, "fallen": ones, "energy": core.energy,
-                "peak_torque_ratio": core.peak_torque_ratio}
+                "peak_torque_ratio": core.peak_torque_ratio, "winding_temp_max": core.winding_temp.max(-1)}
 
     def episode_metrics(self, core: EnvCore) -> dict[str, np.ndarray]:
         """Metrics of the episodes so far, (B,) each (tasks add theirs): ``energy`` is the

@@ -220,6 +220,54 @@ ARMATURE = _q(
     "is real and steadies the servo at the physics rate",
 )
 
+# ---- Thermal motor model (optional, ``motor_model="thermal"``; §2.2, app. B) ----
+_RE25_CATALOGUE = ("maxon catalogue RE 25 20 W (the app. B sheet; its thermal lines 17-22 are garbled "
+                   "in the thesis text, whose surviving fragments '2.4 s', '910 s' agree)")
+MOTOR_STALL_TORQUE = _q("motor_stall_torque", {"RE30": 1.020, "RE25": 0.257}, "Nm",
+                        "app. B: stall torque, RE30 24 V (310007) 1020 mNm, RE25 24 V (302005) 257 mNm")
+MOTOR_RESISTANCE = _q("motor_resistance", {"RE30": 0.611, "RE25": 2.19}, "ohm",
+                      "app. B: terminal resistance of the same windings",
+                      "taken constant (its rise with the winding temperature, +0.39 %/K for copper, "
+                      "is left out: the model is P = R I^2 as in the thermal data's definition)")
+MOTOR_TORQUE_CONSTANT = _q("motor_torque_constant", {"RE30": 0.0259, "RE25": 0.0234}, "Nm/A",
+                           "app. B: torque constant 25.9 mNm/A (RE30), 23.4 mNm/A (RE25)")
+MOTOR_THERMAL_RESISTANCE = _q("motor_thermal_resistance", {"RE30": (6.0, 1.7), "RE25": (3.1, 14.0)},
+                              "K/W", "app. B (RE30 lines 17-18); RE25: " + _RE25_CATALOGUE,
+                              "(winding-housing R_th1, housing-ambient R_th2)")
+MOTOR_THERMAL_TIME_CONSTANT = _q("motor_thermal_time_constant", {"RE30": (16.2, 714.0),
+                                                                 "RE25": (12.4, 910.0)}, "s",
+                                 "app. B (RE30 lines 19-20; RE25 motor 910 s); RE25 winding: "
+                                 + _RE25_CATALOGUE, "(winding tau_w, motor tau_m)")
+MOTOR_MAX_WINDING_TEMP = _q("motor_max_winding_temp", 125.0, "degC",
+                            "app. B: max. permissible winding temperature +125 C (RE30 line 22; "
+                            "RE25 graphite-brush catalogue value)")
+AMBIENT_TEMP = _q("ambient_temp", 25.0, "degC", "assumption: app. B rates the continuous torque "
+                  "'during continuous operation at 25 C ambient' (the sheets' note); a room-"
+                  "temperature lab", "every episode starts with the motors at ambient (cold)")
+GEARHEAD_CONT_TORQUE = _q(
+    "gearhead_cont_torque",
+    _per_joint({"ankle_y": 6.0, "knee": 6.0, "hip_y": 6.0, "hip_x": 6.0, "hip_z": 2.0,
+                "shoulder": 2.0}),
+    "Nm",
+    "app. B: max continuous output torque of the planetary gearheads, 32 mm '0.75 - 6.0 Nm' "
+    "(on the RE30 joints) and 26 mm '0.5 - 2.0 Nm' (on the RE25 joints, see gear_ratio)",
+)
+GEARHEAD_INTERMITTENT_FACTOR = _q("gearhead_intermittent_factor", 1.25, "-",
+                                  "assumption: app. B prints only the continuous ratings; maxon "
+                                  "rates its planetary gearheads' intermittent output torque at "
+                                  "about 1.25 x the continuous one (GP 32 C: 6.0 -> 7.5 Nm)")
+PEAK_TORQUE_LIMIT = _q(
+    "peak_torque_limit",
+    {j: min(MOTOR_STALL_TORQUE.value[JOINT_MOTOR.value[j]] * GEAR_RATIO.value[j],
+            GEARHEAD_INTERMITTENT_FACTOR.value * GEARHEAD_CONT_TORQUE.value[j])
+     for j in DRIVEN_JOINTS},
+    "Nm",
+    "§2.2 ('the stall torque of a motor can be sustained shortly'): stall torque x gear ratio "
+    "(ideal gear, as torque_limit), clipped at the gearhead's intermittent rating (derived)",
+    "the thermal motor model's limit while the winding stays cool: 7.5 Nm on the RE30 joints, "
+    "2.5 Nm on hip_z and shoulder (all gearhead-bound)",
+)
+
 # --------------------------------------------------------------------------------------
 # PID (eq. 2.13, app. E.4)
 # --------------------------------------------------------------------------------------

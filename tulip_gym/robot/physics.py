@@ -14,7 +14,11 @@ things are done the same way:
   i.e. the integral of the absolute mechanical power, both signs counted (the motors cannot
   recover energy). Sampling ``|tau qd|`` once per control step instead under-counts it
   by about 17 % on the get-up (the power peaks between samples).
-* **Peak torque** over every substep, as a fraction of each motor's torque limit.
+* **Peak torque** over every substep, as a fraction of each motor's torque limit (the
+  continuous one, ``torque_limit``, whatever limit the actuators run under: under the thermal
+  motor model the ratio may exceed 1).
+* **Mean squared torque** per joint over the substeps, what heats the motors
+  (:mod:`tulip_gym.robot.motors`).
 * **Divergence.** When the accelerations, velocities or positions turn non-finite or huge,
   MuJoCo warns (``mjWARN_BADQACC`` / ``BADQVEL`` / ``BADQPOS``) and resets the state to the
   model's default (time back to 0, the robot in ``qpos0``). Continuing from that silently
@@ -51,6 +55,7 @@ class StepResult:
 
     work: np.ndarray  #: (B,) integral of sum |tau qd| over the step [J]
     peak_torque_ratio: np.ndarray  #: (B,) max over substeps and joints of |tau| / torque limit
+    mean_sq_torque: np.ndarray  #: (B, n) mean over the substeps of each driven joint's tau^2 [Nm^2]
     substeps: np.ndarray  #: (B,) physics steps actually taken (fewer than asked after a divergence)
     #: (B,) None, or what diverged (the MuJoCo warning, or "non-finite state")
     divergence: tuple[str | None, ...]
@@ -80,8 +85,9 @@ def check_actuators(actuator_ids: np.ndarray, torque_limit: np.ndarray, nstep: i
 
 
 def step_totals(force: np.ndarray, vel: np.ndarray, timestep: float, inv_limit: np.ndarray,
-                short: dict[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Work [J] and peak torque ratio of each simulation's control step, ``(B,)`` each.
+                short: dict[int, int] | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Work [J] and peak torque ratio of each simulation's control step, ``(B,)`` each, and
+    each driven joint's mean tau^2 over the substeps [Nm^2], ``(B, n)``.
 
     ``force``, ``vel``: ``(B, nstep, n)`` C-contiguous records of the driven actuators' force
     and velocity after each substep. ``short`` maps the rows that took fewer substeps (a
@@ -89,11 +95,13 @@ def step_totals(force: np.ndarray, vel: np.ndarray, timestep: float, inv_limit: 
     nsim = force.shape[0]
     work = np.abs(force * vel).reshape(nsim, -1).sum(-1) * timestep
     peak = (np.abs(force).max(axis=1) * inv_limit).max(-1)
+    mean_sq = (force * force).mean(axis=1)
     for b, n in (short or {}).items():  # diverged: only the substeps taken
         f = force[b, :n]
         work[b] = float(np.abs(f * vel[b, :n]).sum()) * timestep
         peak[b] = float((np.abs(f).max(axis=0) * inv_limit).max()) if n else 0.0
-    return work, peak
+        mean_sq[b] = (f * f).mean(axis=0) if n else 0.0
+    return work, peak, mean_sq
 
 
 def divergence_cause(now: np.ndarray, before: np.ndarray) -> str:
@@ -143,6 +151,6 @@ class PhysicsStepper:
             divergence = "non-finite state"
         if divergence is None and np.any(d.warning.number[_WARN_IDX] != warn0):
             divergence = divergence_cause(d.warning.number[_WARN_IDX], warn0)
-        work, peak = step_totals(self._force, self._vel, m.opt.timestep, self._inv_limit,
-                                 {0: n} if n < self.nstep else None)
-        return StepResult(work, peak, np.array([n]), (divergence,))
+        work, peak, mean_sq = step_totals(self._force, self._vel, m.opt.timestep, self._inv_limit,
+                                          {0: n} if n < self.nstep else None)
+        return StepResult(work, peak, mean_sq, np.array([n]), (divergence,))

@@ -116,6 +116,13 @@ class TulipVectorEnv(gym.vector.VectorEnv):
     max_episode_steps = property(lambda self: self.template.max_episode_steps)
     episode_time = property(lambda self: self.template.episode_time)
     config = property(lambda self: self.template.config)
+    motor_model = property(lambda self: self.template.motor_model)
+
+    @property
+    def winding_temp(self) -> np.ndarray:
+        """(num_envs, 12) the motors' estimated winding temperatures [C] (the single env's
+        ``winding_temp`` per row)."""
+        return self.core.winding_temp.copy()
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
@@ -158,6 +165,7 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         new = k.push(c, f.time, torso, self._rngs)
         if new is not torso:
             torso[...] = new
+        self._write_torque_limit()
         physics = self.physics.step()
         c.last_action = a
         k.account(c, physics)
@@ -240,6 +248,7 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         first_push = np.zeros(self.num_envs)
         first_push[ids] = k.first_push(self._rngs, ids)
         k.reset_rows(c, mask, first_push)
+        self._write_torque_limit()
         if self.task.reset_reads_sensors:
             self.physics.forward(ids)
         q_ref, qd_ref = self.task.reset(f, c, mask, self._rngs)
@@ -251,6 +260,13 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         f.ctrl[np.ix_(ids, self._ctrl_vel)] = c.qd_set[ids]
         self.physics.forward(ids)
         self._obs = k.observation(f, c, self.task.task_obs(f, c))
+
+    def _write_torque_limit(self) -> None:
+        """Give the batch's servos the coming step's torque limits (the thermal motor model's;
+        under ``continuous`` the model's ``forcerange`` stays)."""
+        limit = self.kernel.torque_limit(self.core)
+        if limit is not None:
+            self.physics.set_torque_limit(limit)
 
     def _write_task_gains(self) -> None:
         """Give the batch's servos the PID gains the task asks for (its ``servo_gains``)."""

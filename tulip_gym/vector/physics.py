@@ -101,6 +101,7 @@ class BatchPhysics:
         self._timestep = float(model.opt.timestep)
         self._gainprm: np.ndarray | None = None  # per-simulation servo gains, once set_gains expands them
         self._biasprm: np.ndarray | None = None
+        self._forcerange: np.ndarray | None = None  # per-simulation torque limits, once set_torque_limit expands them
 
     @property
     def nthread(self) -> int:
@@ -135,8 +136,8 @@ class BatchPhysics:
         substeps = np.full(self.nsim, self.nstep)
         for i, n in short.items():
             substeps[i] = n
-        work, peak = step_totals(force, vel, self._timestep, self._inv_limit, short)
-        return StepResult(work, peak, substeps, tuple(divergence))
+        work, peak, mean_sq = step_totals(force, vel, self._timestep, self._inv_limit, short)
+        return StepResult(work, peak, mean_sq, substeps, tuple(divergence))
 
     def _substeps(self, ids: np.ndarray, force: np.ndarray, vel: np.ndarray,
                   warn0: np.ndarray) -> tuple[dict[int, int], list[str | None]]:
@@ -182,6 +183,17 @@ class BatchPhysics:
         self._biasprm[sel + (1,)] = -kp[ids]
         self._biasprm[sel + (2,)] = -kv[ids]
         self._gainprm[sel + (0,)] = ki[ids]
+
+    # ------------------------------------------------------------------ torque limits
+    def set_torque_limit(self, limit: np.ndarray) -> None:
+        """Give the driven servos of every simulation the torque limits ``limit`` ((nsim, 12)
+        [Nm]) as their ``forcerange`` (-limit, limit), the field the single env writes in its
+        model (the thermal motor model's limit per control step)."""
+        if self._forcerange is None:
+            self._forcerange = self.batch.expand("actuator_forcerange")
+        act = self.robot.actuator_ids
+        self._forcerange[:, act, 0] = -limit
+        self._forcerange[:, act, 1] = limit
 
     # ------------------------------------------------------------------ resets
     def reset(self, ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
