@@ -229,7 +229,7 @@ class TulipEnv(MujocoEnv):
         return ()
 
     def _apply_task_action(self, task_action: np.ndarray) -> None:
-        """Use the task-level action entries; called before ``_reference`` each step."""
+        """Use the task-level action entries; called before the task's ``reference`` each step."""
         self.task.apply_task_action(task_action[None])
 
     def _initial_qpos(self) -> np.ndarray:
@@ -241,11 +241,6 @@ class TulipEnv(MujocoEnv):
     def _initial_root_quat(self) -> np.ndarray:
         """The root orientation of the start pose (``START_KEYFRAME``'s)."""
         return self._start_root_quat.copy()
-
-    def _reference(self) -> tuple[np.ndarray, np.ndarray]:
-        """The task's baseline setpoints (q_ref, qd_ref) for the coming control step."""
-        q_ref, qd_ref = self.task.reference(self._frame, self._core)
-        return q_ref[0], qd_ref[0]
 
     def _task_obs(self) -> dict[str, np.ndarray]:
         """The task's observation parts by name (``task.obs_layout``)."""
@@ -276,10 +271,6 @@ class TulipEnv(MujocoEnv):
         return self._core.q_ref[0]
 
     @property
-    def _qd_ref(self) -> np.ndarray:
-        return self._core.qd_ref[0]
-
-    @property
     def _q_set(self) -> np.ndarray:
         return self._core.q_set[0]
 
@@ -294,17 +285,6 @@ class TulipEnv(MujocoEnv):
     @property
     def _push_until(self) -> float:
         return float(self._core.push.until[0])
-
-    @property
-    def _diverged(self) -> bool:
-        return bool(self._core.diverged[0])
-
-    @property
-    def _episode(self) -> dict[str, Any]:
-        """The episode's sums so far: energy [J], peak torque ratio, steps."""
-        c = self._core
-        return {"energy": float(c.energy[0]), "peak_torque_ratio": float(c.peak_torque_ratio[0]),
-                "steps": int(c.steps[0])}
 
     @property
     def motor_model(self) -> str:
@@ -413,10 +393,9 @@ class TulipEnv(MujocoEnv):
         self._write_torque_limit()
         if self.task.reset_reads_sensors:
             mujoco.mj_forward(self.model, self.data)
-        q_ref, qd_ref = self.task.reset(self._frame, self._core, one, [self.np_random])
-        self._set_reference(q_ref[0], qd_ref[0])
-        self._write_task_gains()
         c = self._core
+        c.q_ref, c.qd_ref = self.task.reset(self._frame, c, one, [self.np_random])
+        self._write_task_gains()
         c.q_set, c.qd_set = c.q_ref.copy(), c.qd_ref.copy()
         self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
         mujoco.mj_forward(self.model, self.data)
@@ -439,16 +418,12 @@ class TulipEnv(MujocoEnv):
         if gains is not None and gains.rows[0]:
             self.servos.set_gains(PidGains(gains.kp[0], gains.ki[0], gains.kv[0]))
 
-    def _set_reference(self, q_ref: np.ndarray, qd_ref: np.ndarray) -> None:
-        c = self._core
-        c.q_ref, c.qd_ref = np.reshape(q_ref, (1, N_DRIVEN)), np.reshape(qd_ref, (1, N_DRIVEN))
-
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = self._validate_action(action)
         if self._n_action > N_DRIVEN:
             self._apply_task_action(a[N_DRIVEN:])
         c, k = self._core, self.kernel
-        self._set_reference(*self._reference())
+        c.q_ref, c.qd_ref = self.task.reference(self._frame, c)  # the baseline's setpoints, (1, 12)
         self._write_task_gains()
         c.q_set, c.qd_set = k.setpoints(c, a[None, :N_DRIVEN])
         self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
