@@ -30,6 +30,10 @@ control step. The winding temperatures are estimated in both: ``info["winding_te
 (the hottest, deg C) and :attr:`TulipEnv.winding_temp` (per joint); ``peak_torque_ratio``
 stays relative to the continuous limit (above 1 where the thermal model allows more).
 
+Model perturbations (``perturbation``, a :class:`~tulip_gym.robot.perturb.ModelPerturbation`
+or a mapping of its fields): floor friction and body masses scaled, applied to the model as it
+is loaded, before anything reads it (the vector env's batch copies this perturbed model).
+
 The per-step math that does not depend on the task (setpoints, pushes, energy accounting,
 observation, fall test, info) is :class:`~tulip_gym.envs.kernels.TulipKernel`'s, array
 functions over a leading batch axis that this env calls with a batch of one (its ``MjData``
@@ -44,6 +48,7 @@ import math
 import os
 import sys
 import warnings
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -57,6 +62,7 @@ from tulip_gym.envs.kernels import BatchedTask, EnvCore, MjDataFrame, TulipKerne
 from tulip_gym.envs.servos import ServoBank
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import SCENE_XML, TulipModel
+from tulip_gym.robot.perturb import ModelPerturbation
 from tulip_gym.robot.physics import PhysicsStepper
 
 __all__ = ["TulipEnv", "ObsLayout"]
@@ -104,6 +110,7 @@ class TulipEnv(MujocoEnv):
         height: int = 480,
         camera_name: str | None = "track",
         motor_model: str = "continuous",
+        perturbation: ModelPerturbation | Mapping[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
         if not (timestep > 0 and control_dt > 0):
@@ -146,6 +153,8 @@ class TulipEnv(MujocoEnv):
         self.push_interval = (float(push_interval[0]), float(push_interval[1]))
         self.push_duration = float(push_duration)
         self._timestep = float(timestep)
+        #: how this env's model differs from the generated one (applied as it is loaded)
+        self.perturbation = ModelPerturbation.coerce(perturbation)
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / control_dt))}
         self._obs_layout: ObsLayout | None = None
         self._render_ok = False  # the first render() created its OpenGL context
@@ -194,6 +203,7 @@ class TulipEnv(MujocoEnv):
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
         model, data = super()._initialize_simulation()
         model.opt.timestep = self._timestep
+        self.perturbation.apply(model)
         return model, data
 
     def render(self) -> np.ndarray | None:

@@ -117,6 +117,7 @@ class TulipVectorEnv(gym.vector.VectorEnv):
     episode_time = property(lambda self: self.template.episode_time)
     config = property(lambda self: self.template.config)
     motor_model = property(lambda self: self.template.motor_model)
+    perturbation = property(lambda self: self.template.perturbation)
 
     @property
     def winding_temp(self) -> np.ndarray:
