@@ -24,7 +24,9 @@ time average; dt the control step, 0.02 s):
   episode (the vector env resets it in that step); its last state is read from the episode's
   final observation (``torso_height`` and ``gravity_in_torso`` are that state's imu site), its
   fall time is that step's end. A row that ends for another reason (a diverged simulation) is
-  ``ended`` and no survivor either. ``survivors`` = seeds neither fallen nor ended.
+  ``ended`` and no survivor either. ``survivors`` = seeds neither fallen nor ended,
+  ``survival`` their fraction (the push and perturbation targets' ">= 8/10" is ``survival``
+  >= 0.8, for any number of seeds).
 * **Commanded heading** psi(t) = torso yaw at t = 0 + the integral of the yaw-rate command
   (stepwise constant per control step); the **heading frame** has x along psi, y to its left.
 * **Velocity** in the heading frame: the COM's displacement over each control step projected
@@ -80,6 +82,7 @@ FIGURES: dict[str, tuple[str, str]] = {
     "falls": ("", "seeds that fell (torso height or tilt from state)"),
     "ended": ("", "seeds whose episode ended without a fall (diverged)"),
     "survivors": ("", "seeds neither fallen nor ended"),
+    "survival": ("", "survivors / seeds"),
     "speed": ("m/s", "mean forward COM velocity in the commanded heading over [t0, T], mean over survivors"),
     "speed_error": ("m/s", "mean over survivors of |speed - command|"),
     "speed_error_1s": ("m/s", "mean over survivors and 1 s windows of |window speed - command|"),
@@ -464,6 +467,7 @@ def summarize_trace(case: WalkCase, tr: Trace) -> tuple[dict[str, np.ndarray], d
 
     figures = {
         "falls": float(tr.fell.sum()), "ended": float(tr.ended.sum()), "survivors": float(survivor.sum()),
+        "survival": float(survivor.mean()),
         **{name: over_survivors(name) for name in ("speed", "speed_error", "speed_error_1s", "lateral_speed",
                                                     "lateral_error", "yaw_rate", "yaw_rate_error")},
         "heading_drift": over_survivors("heading_drift", np.max),
@@ -532,14 +536,14 @@ def _issue13_cases() -> tuple[WalkCase, ...]:
                         ("push_front", (-push_force, 0.0, 0.0)), ("push_behind", (push_force, 0.0, 0.0))):
         cases.append(WalkCase(name, (0.3, 0.0, 0.0), duration=15.0,
                               push=ScriptedPush(force, push_time, push_duration),
-                              targets=(Target("survivors", ">=", 8),), reported=("speed",)))
+                              targets=(Target("survival", ">=", 0.8),), reported=("survivors", "speed")))
     cases.append(WalkCase("friction_0.6", (0.3, 0.0, 0.0), duration=15.0,
-                          perturbation=ModelPerturbation(floor_friction=0.6), targets=(Target("survivors", ">=", 10),),
-                          reported=("speed",)))
+                          perturbation=ModelPerturbation(floor_friction=0.6), targets=(Target("survival", ">=", 1.0),),
+                          reported=("survivors", "speed")))
     for scale in (0.85, 1.15):
         cases.append(WalkCase(f"torso_mass_{scale:g}", (0.3, 0.0, 0.0), duration=15.0,
                               perturbation=ModelPerturbation(body_mass={"torso": scale}),
-                              targets=(Target("survivors", ">=", 8),), reported=("speed",)))
+                              targets=(Target("survival", ">=", 0.8),), reported=("survivors", "speed")))
     cases.append(WalkCase("thermal_0.694", (0.694, 0.0, 0.0), motor_model="thermal",
                           targets=(no_fall, Target("speed", ">=", 0.62)), reported=("winding_temp_peak",)))
     return tuple(cases)
