@@ -18,6 +18,7 @@ from gymnasium.vector import AutoresetMode
 from test_vector_equivalence import assert_same, assert_step_same
 
 import tulip_gym  # noqa: F401
+from tulip_gym.robot.perturb import ModelPerturbation
 
 
 def make_pair(n: int, nthread: int = 2, **kwargs):
@@ -37,6 +38,8 @@ def make_pair(n: int, nthread: int = 2, **kwargs):
     (1, dict(push_force=150.0, push_interval=(0.2, 0.4), episode_time=0.8), 150, 0.2),
     # absolute actions from scratch
     (3, dict(residual=False, episode_time=0.6), 90, 0.5),
+    # a perturbed model (the batch simulates the template's perturbed model)
+    (3, dict(perturbation=ModelPerturbation(floor_friction=0.6, body_mass={"torso": 1.15}), episode_time=1.0), 100, 0.3),
 ])
 def test_walk_vector_env_equals_the_single_envs_over_episodes(n, kwargs, steps, scale) -> None:
     vec, ref = make_pair(n, **kwargs)
