@@ -109,8 +109,12 @@ def torso_pose(frame: Frame, imu_site: int) -> tuple[np.ndarray, np.ndarray, np.
     """(B,) each: the torso's height [m] (its imu site, at the torso's COM), the tilt of its z
     axis from the vertical [rad] and the yaw of its x axis [rad], from the frame's state."""
     rot = frame.site_xmat[:, imu_site]  # (B, 9), row-major
-    tilt = np.arccos(np.clip(rot[:, 8], -1.0, 1.0))
-    return frame.site_xpos[:, imu_site, 2], tilt, np.arctan2(rot[:, 3], rot[:, 0])
+    return frame.site_xpos[:, imu_site, 2], _tilt(rot[:, 8]), np.arctan2(rot[:, 3], rot[:, 0])
+
+
+def _tilt(r22: np.ndarray) -> np.ndarray:
+    """The tilt of the torso's z axis from the vertical [rad] from its rotation's R[2, 2]."""
+    return np.arccos(np.clip(r22, -1.0, 1.0))
 
 
 def fallen_state(height: np.ndarray, tilt: np.ndarray) -> np.ndarray:
@@ -415,9 +419,9 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int]) -> Trace:
         height, tilt, yaw_now = torso_pose(f, imu)
         if done.any():  # their state is the final observation's (the frame holds the next episode)
             final = np.stack([o if o is not None else np.full(obs.shape[1], np.nan) for o in info["final_obs"]])
-            r22 = -final[:, offset["gravity_in_torso"] + 2]
+            r22 = -final[:, offset["gravity_in_torso"] + 2]  # gravity_in_torso = -(row 2 of R)
             height = np.where(done, final[:, offset["torso_height"]], height)
-            tilt = np.where(done, np.arccos(np.clip(r22, -1.0, 1.0)), tilt)
+            tilt = np.where(done, _tilt(r22), tilt)
             if push is not None:
                 push.reset_rows(done)
         down = live & fallen_state(height, tilt)
