@@ -42,6 +42,7 @@ import gymnasium as gym
 import numpy as np
 
 import tulip_gym
+from tulip_gym.control.walk import COMMAND_RANGE
 
 MAX_PUSH = 300.0  #: N, the env's own pushes and the fuzzer's forces
 MAX_TORQUE = 20.0  #: N m, the fuzzer's torques on the torso
@@ -59,7 +60,8 @@ def _env_kwargs(env_id: str, rng: np.random.Generator) -> dict[str, Any]:
     if env_id.startswith("TulipGetUp") and kwargs["residual"] and rng.random() < 0.5:
         kwargs["tempo_range"] = (0.5, 2.0)
     if env_id.startswith("TulipWalk"):
-        kwargs["command_speed"] = float(rng.uniform(0.0, 1.2))
+        (vx, vy, yaw) = COMMAND_RANGE
+        kwargs["command"] = (float(rng.uniform(*vx)), float(rng.uniform(*vy)), float(rng.uniform(*yaw)))
     return kwargs
 
 

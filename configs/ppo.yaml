@@ -79,7 +79,7 @@ TulipWalk-v0:
   # bench/ppo_throughput.py --env TulipWalk printed 4,705 PPO steps/s for this against 3,966
   # at 64 envs and about 1,100 on the single envs of the earlier config (2 envs, n_steps
   # 2048, batch 256, 10 epochs). Learning rate 1e-4 with the KL stop, as before (3e-4 hit the
-  # KL stop in most updates and levelled off near return 1300: docs/training.md). Commands drawn from 0.4..0.7 m/s per episode, 10 N
+  # KL stop in most updates and levelled off near return 1300: docs/training.md). Forward commands drawn from 0.4..0.7 m/s per episode, 10 N
   # pushes every 2-4 s, residual scale 0.15 rad, a small initial std and orthogonal init (tiny
   # initial actions: the policy starts on the gait controller), as the walker falls within a
   # second if disturbed. The shipped policies/TulipWalk-v0 was trained with the earlier
@@ -95,7 +95,7 @@ TulipWalk-v0:
   target_kl: 0.03
   policy_kwargs: "dict(log_std_init=-2.0, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
   env_kwargs:
-    command_speed: [0.4, 0.7]
+    command: [[0.4, 0.7], 0.0, 0.0]
     action_scale: 0.15
     push_force: 10.0
 

@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
               "camera_name": "track"}
     tasks = [
         ("getup", "TulipGetUp-v0", {}, args.getup_every, None, "scripted routine"),
-        ("walk", "TulipWalk-v0", {"command_speed": args.walk_speed, "push_force": 0.0},
+        ("walk", "TulipWalk-v0", {"command": (args.walk_speed, 0.0, 0.0), "push_force": 0.0},
          args.walk_every, args.walk_seconds, "gait controller"),
     ]
     written = []

@@ -28,8 +28,8 @@ HELD_OUT_SEED = 1000
 #: name -> (shipped policy folder, env kwargs applied to the baseline and the policy alike;
 #: they override the training settings, so every table names its pushes)
 TABLES: dict[str, tuple[str, dict]] = {
-    "walk_0694": ("TulipWalk-v0", {"command_speed": 0.694, "push_force": 0.0}),
-    "walk_0694_push10": ("TulipWalk-v0", {"command_speed": 0.694, "push_force": 10.0}),
+    "walk_0694": ("TulipWalk-v0", {"command": (0.694, 0.0, 0.0), "push_force": 0.0}),
+    "walk_0694_push10": ("TulipWalk-v0", {"command": (0.694, 0.0, 0.0), "push_force": 10.0}),
     "getup": ("TulipGetUp-v0", {}),
 }
 

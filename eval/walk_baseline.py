@@ -1,7 +1,7 @@
 """Run the ZMP gait controller alone (TulipWalk-v0, zero residual) over N seeds.
 
-    python eval/walk_baseline.py --episodes 10 --seed 0 --speed 0.4 --out out/walk_baseline
-    python eval/walk_baseline.py --episodes 10 --speed 0.694 --out out/walk_0694
+    python eval/walk_baseline.py --episodes 10 --seed 0 --command 0.4 0 0 --out out/walk_baseline
+    python eval/walk_baseline.py --episodes 10 --command 0.694 0 0 --out out/walk_0694
 
 Prints the metrics table (mean ± std over episodes; episode k starts from
 ``reset(seed=seed + k)``, reset noise on) and writes into ``--out``:
@@ -102,7 +102,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--speed", type=float, default=P.WALK_SPEED.value, help="command [m/s]")
+    ap.add_argument("--command", type=float, nargs=3, default=[P.WALK_SPEED.value, 0.0, 0.0],
+                    metavar=("VX", "VY", "YAW_RATE"), help="command [m/s, m/s, rad/s]")
     ap.add_argument("--duration", type=float, default=None, help="episode length [s] (20)")
     ap.add_argument("--out", type=Path, default=Path("out/walk_baseline"))
     ap.add_argument("--no-plots", action="store_true")
@@ -110,7 +111,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.episodes < 1:
         ap.error("--episodes must be >= 1")
     args.out.mkdir(parents=True, exist_ok=True)
-    kwargs: dict[str, Any] = {"command_speed": args.speed}
+    kwargs: dict[str, Any] = {"command": tuple(args.command)}
     if args.duration is not None:
         kwargs["episode_time"] = args.duration
     env = gym.make("TulipWalk-v0", **kwargs)
@@ -122,14 +123,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
               f"distance {m['distance']:.2f} m, fall {int(m['fall'])}, "
               f"CoT {m['cost_of_transport']:.3f}, steps {int(m['footsteps'])}", flush=True)
     table = summarize(rows)
-    header = (f"TulipWalk-v0 gait controller alone, command {args.speed} m/s, "
+    header = (f"TulipWalk-v0 gait controller alone, command (vx, vy, yaw_rate) = {tuple(args.command)}, "
               f"{args.episodes} episodes from seed {args.seed}, falls "
               f"{int(sum(r['fall'] for r in rows))}/{args.episodes}")
     env.close()
     print(header)
     print(table)
     (args.out / "metrics.md").write_text(header + "\n\n" + table + "\n")
-    files = [] if args.no_plots else _plots(first_trace, args.out, args.speed)
+    files = [] if args.no_plots else _plots(first_trace, args.out, args.command[0])
     for f in files:
         print(f"wrote {f}")
     return {"rows": rows, "table": table, "files": files}

@@ -32,9 +32,9 @@ def test_keyword_overrides_reach_the_config_and_the_base_env() -> None:
 
 
 def test_a_config_object_and_overrides_combine() -> None:
-    cfg = WalkConfig(episode_time=4.0, command_speed=0.3)
+    cfg = WalkConfig(episode_time=4.0, command=(0.3, 0.0, 0.0))
     base = gym.make("TulipWalk-v0", config=cfg, w_alive=2.0).unwrapped
-    assert base.config.episode_time == 4.0 and base.command_speed == 0.3
+    assert base.config.episode_time == 4.0 and base.command.tolist() == [0.3, 0.0, 0.0]
     assert base.config.reward_scales["alive"] == 2.0
 
 

@@ -30,7 +30,7 @@ def make_pair(n: int, nthread: int = 2, **kwargs):
 
 @pytest.mark.parametrize("n, kwargs, steps, scale", [
     # speed commands drawn per episode, pushes, short episodes: resets by truncation and falls
-    (3, dict(command_speed=(0.2, 0.6), push_force=60.0, push_interval=(0.3, 0.6), episode_time=1.0), 200, 0.3),
+    (3, dict(command=((0.2, 0.6), (-0.1, 0.1), (-0.4, 0.4)), push_force=60.0, push_interval=(0.3, 0.6), episode_time=1.0), 200, 0.3),
     # large random residuals: falls (terminations, clamped IK targets) mixed with truncations
     (3, dict(episode_time=2.0, reset_noise_scale=0.05), 200, 1.0),
     # one env, hard pushes
@@ -66,7 +66,7 @@ def test_walk_vector_env_equals_the_single_envs_over_episodes(n, kwargs, steps, 
 
 def test_walk_partial_resets_seed_lists_and_thread_counts() -> None:
     """A seed list, a reset of some envs (``reset_mask``) mid-episode, 2 threads vs 1."""
-    n, kw = 3, dict(command_speed=(0.3, 0.5), episode_time=0.8, push_force=30.0, push_interval=(0.3, 0.5))
+    n, kw = 3, dict(command=((0.3, 0.5), (-0.05, 0.05), (-0.3, 0.3)), episode_time=0.8, push_force=30.0, push_interval=(0.3, 0.5))
     vec, ref = make_pair(n, **kw)
     one, _ = make_pair(n, nthread=1, **kw)
     seeds = [11, 4, 0]
@@ -87,7 +87,7 @@ def test_walk_partial_resets_seed_lists_and_thread_counts() -> None:
 
 def test_walk_divergence_ends_the_same_episode() -> None:
     n = 3
-    vec, ref = make_pair(n, command_speed=(0.3, 0.5))
+    vec, ref = make_pair(n, command=((0.3, 0.5), (-0.05, 0.05), (-0.3, 0.3)))
     vec.reset(seed=2)
     ref.reset(seed=2)
     zero = np.zeros((n, 12), np.float32)
@@ -110,7 +110,7 @@ def test_walk_vector_env_equals_the_single_envs_over_full_episodes() -> None:
     """The baseline walking whole 20 s episodes (a speed command per episode) and into the
     next one: long enough for any last-bit difference to grow into a visible one."""
     n = 3
-    vec, ref = make_pair(n, command_speed=(0.3, 0.5))
+    vec, ref = make_pair(n, command=((0.3, 0.5), (-0.05, 0.05), (-0.3, 0.3)))
     assert_same(vec.reset(seed=21), ref.reset(seed=21), "reset")
     zero = np.zeros((n, 12), np.float32)
     truncated = 0

@@ -13,7 +13,7 @@ pytestmark = pytest.mark.slow  # integration tier: tiny trainings
 
 @pytest.mark.parametrize("env_id, kwargs", [
     ("TulipStand-v0", {"push_force": 20.0, "episode_time": 1.0}),
-    ("TulipWalk-v0", {"push_force": 20.0, "episode_time": 1.0, "command_speed": (0.3, 0.5)}),
+    ("TulipWalk-v0", {"push_force": 20.0, "episode_time": 1.0, "command": ((0.3, 0.5), 0.0, 0.0)}),
 ])
 def test_ppo_on_batch_equals_ppo_on_dummy(env_id, kwargs) -> None:
     """Same seeds, same config: every policy and value parameter bitwise equal after 768 steps

@@ -21,7 +21,7 @@ def test_zero_action_reproduces_the_controller() -> None:
     env = TulipWalkEnv()
     env.reset(seed=3)
     twin = WalkController(env.walk_params, control_dt=env.dt)
-    twin.set_speed(env.command_speed)
+    twin.set_command(env.command)
     twin(walk_state(env.robot, env.data))  # the call the env makes in reset()
     zero = np.zeros(12, dtype=np.float32)
     for _ in range(150):
@@ -43,7 +43,7 @@ def test_rewards_observations_and_metrics() -> None:
     env = gym.make("TulipWalk-v0")
     obs, _ = env.reset(seed=0)
     layout = dict(env.unwrapped.observation_layout)
-    for name, size in (("gait_phase", 2), ("command", 1), ("zmp_ref", 1), ("zmp", 2),
+    for name, size in (("gait_phase", 2), ("command", 3), ("zmp_ref", 1), ("zmp", 2),
                        ("stance", 1), ("zmp_margin", 1)):
         assert layout[name] == size
     model, data = env.unwrapped.model, env.unwrapped.data
@@ -77,22 +77,29 @@ def test_episode_end_reports_metrics() -> None:
 
 
 def test_options_and_validation() -> None:
-    env = TulipWalkEnv(command_speed=(0.2, 0.5), push_force=20.0, push_interval=(0.2, 0.3),
+    env = TulipWalkEnv(command=((0.2, 0.5), (-0.1, 0.1), 0.2), push_force=20.0, push_interval=(0.2, 0.3),
                        residual=False, action_scale=0.1)
-    speeds = set()
+    commands = set()
     for seed in range(3):
         env.reset(seed=seed)
-        speeds.add(round(env.command_speed, 6))
-        assert 0.2 <= env.command_speed <= 0.5
+        cmd = env.command
+        commands.add(tuple(np.round(cmd, 6)))
+        assert 0.2 <= cmd[0] <= 0.5 and -0.1 <= cmd[1] <= 0.1 and cmd[2] == 0.2
         for _ in range(30):
             env.step(env.baseline_action())
-    assert len(speeds) == 3
+    assert len(commands) == 3
     assert env.episode_metrics()  # pushes happened without errors
     assert env._pushes > 0
-    with pytest.raises(ValueError):
-        TulipWalkEnv(command_speed=-0.1)
-    with pytest.raises(ValueError):
-        TulipWalkEnv(command_speed=(0.5, 0.2))
+    with pytest.raises(ValueError, match="vx must be in"):
+        TulipWalkEnv(command=(-0.5, 0.0, 0.0))
+    with pytest.raises(ValueError, match="lo <= hi"):
+        TulipWalkEnv(command=((0.5, 0.2), 0.0, 0.0))
+    with pytest.raises(ValueError, match="yaw_rate"):
+        TulipWalkEnv(command=(0.3, 0.0, 2.0))
+    with pytest.raises(ValueError, match=r"\(vx, vy, yaw_rate\)"):
+        TulipWalkEnv(command=0.3)
+    with pytest.raises(ValueError, match="vy must be in"):
+        env.set_command(0.3, 1.0, 0.0)
     with pytest.raises(ValueError):
         TulipWalkEnv(push_force=-1.0)
     with pytest.raises(ValueError):
@@ -169,7 +176,7 @@ def test_info_and_observation_entries() -> None:
     the stance code follows the controller's stance foot, the command is the episode's."""
     from tulip_gym.control.walk import STANCE_DOUBLE, STANCE_LEFT, STANCE_RIGHT
 
-    env = TulipWalkEnv(command_speed=(0.3, 0.5))
+    env = TulipWalkEnv(command=((0.3, 0.5), 0.05, -0.2))
     obs, _ = env.reset(seed=2)
     layout = env.observation_layout
     cut = np.cumsum([0] + [n for _, n in layout])
@@ -179,8 +186,8 @@ def test_info_and_observation_entries() -> None:
     for _ in range(60):
         obs, _, _, _, info = env.step(np.zeros(12, dtype=np.float32))
         assert type(info["stance"]) is int and type(info["ik_clamped"]) is bool
-        assert type(info["command"]) is float and info["command"] == env.command_speed
-        assert obs[part["stance"]][0] == info["stance"] and obs[part["command"]][0] == info["command"]
+        assert info["command"].shape == (3,) and np.array_equal(info["command"], env.command)
+        assert obs[part["stance"]][0] == info["stance"] and np.array_equal(obs[part["command"]], info["command"])
         np.testing.assert_allclose(obs[part["gait_phase"]], [np.sin(2 * np.pi * info["phase"]),
                                                              np.cos(2 * np.pi * info["phase"])], atol=1e-15)
         stances.add(info["stance"])
@@ -188,7 +195,12 @@ def test_info_and_observation_entries() -> None:
             side = 0 if info["stance"] == STANCE_LEFT else 1
             assert int(env.controller.stance[0]) == side
     assert stances == {STANCE_DOUBLE, STANCE_LEFT, STANCE_RIGHT}
-    assert 0.3 <= env.command_speed <= 0.5
+    assert 0.3 <= env.command[0] <= 0.5 and env.command[1] == 0.05 and env.command[2] == -0.2
+    env.set_command(0.1, -0.05, 0.3)  # holds until the next reset
+    _, _, _, _, info = env.step(np.zeros(12, dtype=np.float32))
+    np.testing.assert_array_equal(info["command"], [0.1, -0.05, 0.3])
+    env.reset(seed=2)
+    assert 0.3 <= env.command[0] <= 0.5 and env.command[1] == 0.05
 
 
 def test_fall_test_reads_the_current_state_outside_step() -> None:
@@ -207,21 +219,22 @@ def test_fall_test_reads_the_current_state_outside_step() -> None:
 
 
 def test_batched_controller_is_each_row_alone() -> None:
-    """A controller of 3 rows (per-row speeds) fed the stacked sensor states of 3 walking
+    """A controller of 3 rows (per-row commands) fed the stacked sensor states of 3 walking
     envs gives each env's own controller's outputs and state bit for bit; a call with a
     mask leaves the other rows' state alone."""
     from tulip_gym.control.walk import WalkState
 
-    envs = [TulipWalkEnv(command_speed=(0.25, 0.55), push_force=40.0, push_interval=(0.4, 0.8)) for _ in range(3)]
+    envs = [TulipWalkEnv(command=((0.25, 0.55), (-0.1, 0.1), (-0.3, 0.3)), push_force=40.0, push_interval=(0.4, 0.8))
+            for _ in range(3)]
     for seed, env in enumerate(envs):
         env.reset(seed=seed)
-    speeds = np.array([env.command_speed for env in envs])
-    assert len(set(speeds.tolist())) == 3
+    commands = np.array([env.command for env in envs])
+    assert len(set(commands[:, 0].tolist())) == 3
     batch = WalkController(envs[0].walk_params, control_dt=envs[0].dt, batch=3)
     singles = [WalkController(env.walk_params, control_dt=env.dt) for env in envs]
-    batch.set_speed(speeds)
-    for c, v in zip(singles, speeds):
-        c.set_speed(v)
+    batch.set_command(commands)
+    for c, v in zip(singles, commands):
+        c.set_command(v)
     rng = np.random.default_rng(0)
     fields = ("q_set", "stance", "phase", "zmp_ref", "zmp_meas", "ik_clamped")
     for k in range(120):
@@ -238,12 +251,12 @@ def test_batched_controller_is_each_row_alone() -> None:
             one = c(s)
             for name in fields:
                 np.testing.assert_array_equal(getattr(out, name)[i], getattr(one, name)[0], err_msg=f"{name} {k}")
-            for name in ("stance", "steps", "zmp_int", "v_filt", "lift", "t_switch"):
+            for name in ("stance", "steps", "zmp_int", "v_filt", "lift", "t_switch", "heading", "v_int"):
                 np.testing.assert_array_equal(getattr(batch, name)[i], getattr(c, name)[0])
         for env in envs:
             env.step(rng.uniform(-0.1, 0.1, 12).astype(np.float32))
     assert batch.steps.min() > 3
-    with pytest.raises(ValueError, match="speed command"):
-        batch.set_speed(np.array([0.3, 2.0, 0.3]))
+    with pytest.raises(ValueError, match="vx must be in"):
+        batch.set_command(np.array([[0.3, 0, 0], [2.0, 0, 0], [0.3, 0, 0]]))
     with pytest.raises(ValueError, match="runs 3 robots"):
         batch(states[0])

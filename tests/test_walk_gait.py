@@ -81,19 +81,6 @@ def test_spring_potential_flattest() -> None:
     assert fd == pytest.approx(analytic, rel=1e-6)
 
 
-def test_walk_reference_fits_foot_and_motor() -> None:
-    for speed, step in ((0.694, 0.5), (0.4, P.WALK_STEP_TIME.value), (0.25, 0.3)):
-        z = np.array([G.zmp_reference_walk(ph, speed, step) for ph in np.linspace(0, 1, 201)])
-        cap = P.TORQUE_LIMIT.value["left_ankle_y"] / (P.TOTAL_MASS.value * 9.81)
-        assert z.min() >= max(G.ZMP_BOUNDS[0], -cap) - 1e-12
-        assert z.max() <= min(G.ZMP_BOUNDS[1], cap) + 1e-12
-        assert z.min() < -0.01 and z.max() > 0.01  # heel first, then toe (eq. 14's shape)
-        assert np.argmin(z) < np.argmax(z)
-    assert G.zmp_reference_walk(0.3, 0.0, 0.4) == 0.0
-    with pytest.raises(ValueError):
-        G.zmp_reference_walk(1.5, 0.4, 0.4)
-
-
 def test_bad_design_inputs() -> None:
     with pytest.raises(ValueError):
         G.design_gait(-0.1, 0.5, splay=0.1)

@@ -43,15 +43,13 @@ Table I, reproduced (``tests/test_walk_gait.py``), and where it is inconsistent:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
 from tulip_gym.robot import params as P
 
 __all__ = ["GaitDesign", "design_gait", "moment_coefficients", "ankle_moment", "zmp_reference",
-           "spring_potential", "flattest_spring", "zmp_reference_walk", "zmp_profile", "walk_profile",
-           "ZMP_BOUNDS"]
+           "spring_potential", "flattest_spring", "profile_extremes", "ZMP_BOUNDS"]
 
 #: ZMP x range under the stance foot relative to the ankle: heel and toe distance (§IV-B).
 ZMP_BOUNDS: tuple[float, float] = (-P.HEEL_TO_ANKLE.value,
@@ -150,55 +148,3 @@ def profile_extremes(a: float, b: float, step_time: float, n: int = 2001) -> tup
     """Min and max of eq. 14 over one step [N m]."""
     m = ankle_moment(np.linspace(0, step_time, n), a, b, step_time)
     return float(np.min(m)), float(np.max(m))
-
-
-def zmp_reference_walk(phase: float | np.ndarray, speed: float, step_time: float,
-                       torque_limit: float = P.TORQUE_LIMIT.value["left_ankle_y"],
-                       splay: float = P.GAIT_SPLAY.value) -> float | np.ndarray:
-    """The ZMP reference the walking controller tracks at ``phase`` (0..1, a float or an
-    array) of a step [m].
-
-    The shape of eq. 14 for the gait designed at (speed, step_time), scaled by one factor so
-    that it stays inside the foot (``ZMP_BOUNDS``) and within what the ankle pitch motor can
-    deliver at full body weight (``torque_limit / (m g)``). Zero at zero speed. The
-    controller evaluates it per env as :func:`zmp_profile` of :func:`walk_profile`.
-    """
-    if not np.all((0 <= np.asarray(phase)) & (np.asarray(phase) <= 1)):
-        raise ValueError(f"phase must be in [0, 1], got {phase}")
-    out = np.asarray(zmp_profile(np.asarray(phase, dtype=float),
-                                 *walk_profile(speed, step_time, torque_limit, splay), step_time))
-    return float(out) if out.ndim == 0 else out
-
-
-def zmp_profile(phase: np.ndarray, a: np.ndarray, b: np.ndarray, scale: np.ndarray,
-                step_time: float) -> np.ndarray:
-    """``scale M(phase T) / (m g)``: the ZMP reference for the profile (a, b, scale) of
-    :func:`walk_profile`, elementwise over arrays (one profile per env) [m]."""
-    w = P.TOTAL_MASS.value * P.GRAVITY.value
-    return scale * ankle_moment(phase * step_time, a, b, step_time) / w
-
-
-def walk_profile(speed: float, step_time: float, torque_limit: float = P.TORQUE_LIMIT.value["left_ankle_y"],
-                 splay: float = P.GAIT_SPLAY.value) -> tuple[float, float, float]:
-    """(a, b, scale) of the controller's ZMP reference at (speed, step_time) (see
-    :func:`zmp_reference_walk`); (0, 0, 0) at zero speed (no reference)."""
-    if speed <= 0:
-        return 0.0, 0.0, 0.0
-    return _walk_profile(float(speed), float(step_time), float(torque_limit), float(splay))
-
-
-@lru_cache(maxsize=64)
-def _walk_profile(speed: float, step_time: float, torque_limit: float,
-                  splay: float) -> tuple[float, float, float]:
-    """(a, b, scale) of the controller's ZMP reference (see :func:`zmp_reference_walk`)."""
-    d = design_gait(speed, step_time, splay=splay)
-    lo, hi = profile_extremes(d.a, d.b, step_time)
-    w = P.TOTAL_MASS.value * P.GRAVITY.value
-    cap = torque_limit / w
-    lo_b, hi_b = max(ZMP_BOUNDS[0], -cap), min(ZMP_BOUNDS[1], cap)
-    scale = 1.0
-    if lo < 0:
-        scale = min(scale, lo_b * w / lo)
-    if hi > 0:
-        scale = min(scale, hi_b * w / hi)
-    return d.a, d.b, scale

@@ -151,8 +151,10 @@ def draw_uniform(rngs: Sequence[np.random.Generator], ids: np.ndarray, low: floa
 
 
 def row_to_python(values: dict[str, Any], row: int = 0) -> dict[str, Any]:
-    """Row ``row`` of a dict of ``(B,)`` arrays (nested dicts too) as Python scalars."""
-    return {k: row_to_python(v, row) if isinstance(v, dict) else v.item(row) for k, v in values.items()}
+    """Row ``row`` of a dict of ``(B,)`` arrays (nested dicts too) as Python scalars; of a
+    ``(B, ...)`` array as a copy of its row (an array)."""
+    return {k: row_to_python(v, row) if isinstance(v, dict) else v.item(row) if v.ndim == 1 else v[row].copy()
+            for k, v in values.items()}
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""TulipWalk-v0: walk at a commanded speed on top of the ZMP gait controller.
+"""TulipWalk-v0: walk at a commanded velocity on top of the ZMP gait controller.
 
 The baseline is :class:`~tulip_gym.control.walk.WalkController` (ch. 4 gait, footstep plan,
 ZMP tracking); the action is a residual on its setpoints (``q_set = q_ref + action_scale a``,
@@ -7,14 +7,14 @@ scratch. The controller reads only what the robot senses (joint angles, IMU, ank
 force/torque sensors, foot contact), built here from the MuJoCo sensors.
 
 Observation = the base observation + ``gait_phase`` (sin, cos), ``stance`` (+1 left, -1
-right, 0 double), ``command`` (speed [m/s]), ``zmp_ref`` (x, stance foot frame), ``zmp``
+right, 0 double), ``command`` (vx, vy [m/s], yaw_rate [rad/s]), ``zmp_ref`` (x, stance foot frame), ``zmp``
 (measured x, y of the stance foot, eq. 8; zeros when unloaded) and ``zmp_margin`` [m].
 
 Reward: ``scale x term`` per term (scales and margins in :class:`WalkConfig`), each reported
 as ``info["reward_<name>"]``:
 
-* ``velocity``  tolerance(v_x - command, margin ``velocity_margin``), v_x the robot's COM
-  velocity (the ``robot_com_vel`` sensor)
+* ``velocity``  tolerance(|v - (vx, vy)|, margin ``velocity_margin``), v the robot's
+  horizontal COM velocity (the ``robot_com_vel`` sensor) in the torso's heading frame
 * ``zmp``       tolerance(zmp_x - zmp_ref, margin ``zmp_margin_scale``)
 * ``margin``    tolerance(signed distance of the ZMP inside the support polygon,
   [``zmp_margin_target``, inf), margin ``zmp_margin_scale``)
@@ -23,7 +23,12 @@ as ``info["reward_<name>"]``:
 * ``energy``    - mean sum |tau qd| over the step [W]
 * ``residual``  - mean squared action
 
-A fall terminates. Info per step: the reward terms, the base entries, ``command`` [m/s],
+The command: ``command=(vx, vy, yaw_rate)``, each entry a number or a (lo, hi) range drawn
+per episode, inside the controller's ``COMMAND_RANGE`` (:mod:`tulip_gym.control.walk`);
+``set_command(vx, vy, yaw_rate)`` changes it during an episode (it holds until the next
+reset, which draws again from ``command``).
+
+A fall terminates. Info per step: the reward terms, the base entries, ``command`` ((3,)),
 ``stance`` (int: +1 left, -1 right, 0 double support at the start; the controller's
 ``STANCE_*`` codes, ``STANCE_NAMES`` names them), ``phase`` (0..1 of the step),
 ``zmp_ref`` and ``zmp_meas`` (the controller's, stance foot x [m]; NaN unloaded),
@@ -51,15 +56,31 @@ import numpy as np
 
 from tulip_gym.control import zmp as Z
 from tulip_gym.control.pid import PidGains
-from tulip_gym.control.walk import (STANCE_DOUBLE, STANCE_NAMES, STANCE_RIGHT, WalkController, WalkOutput, WalkParams,
-                                    WalkState, standing_pose)
+from tulip_gym.control.walk import (COMMAND_NAMES, STANCE_DOUBLE, STANCE_NAMES, STANCE_RIGHT,
+                                    WalkController, WalkOutput, WalkParams, WalkState, check_command, standing_pose)
 from tulip_gym.envs.base import N_DRIVEN, TulipEnv
 from tulip_gym.envs.config import TaskConfig, split_config
 from tulip_gym.envs.kernels import BatchedTask, EnvCore, Frame, MjDataFrame, TulipKernel, draw_uniform
 from tulip_gym.envs.rewards import Tolerance
 from tulip_gym.robot import params as P
 
-__all__ = ["TulipWalkEnv", "WalkConfig", "WalkSensors", "WalkTask", "WalkTrace", "walk_state"]
+__all__ = ["TulipWalkEnv", "WalkConfig", "WalkSensors", "WalkTask", "WalkTrace", "walk_state", "command_ranges"]
+
+
+def command_ranges(command: Sequence[float | Sequence[float]]) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi), (3,) each, of a command ``(vx, vy, yaw_rate)`` whose entries are numbers or
+    (lo, hi) ranges; refused (ValueError naming the entry) unless lo <= hi inside the
+    controller's ``COMMAND_RANGE``."""
+    if isinstance(command, str) or not isinstance(command, (Sequence, np.ndarray)) or len(command) != len(COMMAND_NAMES):
+        raise ValueError(f"command must be (vx, vy, yaw_rate), each a number or a (lo, hi) range; got {command!r}")
+    lo, hi = np.empty(3), np.empty(3)
+    for k, (name, entry) in enumerate(zip(COMMAND_NAMES, command)):
+        pair = (entry, entry) if np.isscalar(entry) else tuple(entry)
+        if len(pair) != 2 or not pair[0] <= pair[1]:
+            raise ValueError(f"command {name} must be a number or a range lo <= hi, got {entry!r}")
+        lo[k], hi[k] = float(pair[0]), float(pair[1])
+    check_command(lo), check_command(hi)
+    return lo, hi
 
 
 @dataclass(frozen=True)
@@ -69,8 +90,9 @@ class WalkConfig(TaskConfig):
     episode_time: float = P.WALK_EPISODE_TIME.value
     reward_scales: dict[str, float] = field(default_factory=lambda: dict(
         velocity=1.0, zmp=0.3, margin=0.3, upright=0.5, alive=0.5, energy=0.002, residual=0.05))
-    #: [m/s] a number, or a (lo, hi) range drawn per episode
-    command_speed: float | tuple[float, float] = P.WALK_SPEED.value
+    #: (vx [m/s], vy [m/s], yaw_rate [rad/s]) in the heading frame, each a number or a (lo, hi)
+    #: range drawn per episode
+    command: tuple[float | tuple[float, float], ...] = (P.WALK_SPEED.value, 0.0, 0.0)
     velocity_margin: float = 0.2  #: [m/s] speed error where ``velocity`` is 0.1
     zmp_margin_scale: float = 0.03  #: [m] ZMP error (and margin shortfall) where the terms are 0.1
     zmp_margin_target: float = 0.01  #: [m] ZMP margin inside the support polygon that pays fully
@@ -78,6 +100,7 @@ class WalkConfig(TaskConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        command_ranges(self.command)  # validates
         for name in ("velocity_margin", "zmp_margin_scale", "upright_margin"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
@@ -132,18 +155,20 @@ class WalkTask(BatchedTask):
     episode's ZMP margin sum and count. The measured ZMP is computed once per physics state
     (the update, the reward, the info and the observation all read it)."""
 
-    obs_layout = (("gait_phase", 2), ("stance", 1), ("command", 1), ("zmp_ref", 1), ("zmp", 2), ("zmp_margin", 1))
+    obs_layout = (("gait_phase", 2), ("stance", 1), ("command", 3), ("zmp_ref", 1), ("zmp", 2), ("zmp_margin", 1))
     reset_reads_sensors = True  # the controller's first call and the COM's start read them
 
     def __init__(self, config: WalkConfig, kernel: TulipKernel, walk_params: WalkParams,
-                 speed_range: tuple[float, float], batch: int) -> None:
+                 batch: int) -> None:
         self.config = config
         self.kernel = kernel
-        self.speed_range = speed_range
+        #: (lo, hi) of each command entry, (3,) each (``config.command``)
+        self.command_range = command_ranges(config.command)
         self.walk_params = walk_params
         r = kernel.robot
         #: the gait controller of every env (a batch of ``batch``)
-        self.controller = WalkController(walk_params, control_dt=kernel.dt, batch=batch)
+        self.controller = WalkController(walk_params, control_dt=kernel.dt, batch=batch,
+                                         command=tuple(self.command_range[0]))
         self.sensors = WalkSensors(r)
         sl = r.sensor_slice
         self._force = np.array([np.arange(sl(f"{s}_ankle_force").start, sl(f"{s}_ankle_force").stop) for s in P.SIDES])
@@ -151,7 +176,8 @@ class WalkTask(BatchedTask):
                                  for s in P.SIDES])
         self._touch = np.array([sl(f"{s}_foot_touch").start for s in P.SIDES])
         self._com_x = sl("robot_com").start
-        self._com_vel_x = sl("robot_com_vel").start
+        self._com_vel_xy = np.arange(sl("robot_com_vel").start, sl("robot_com_vel").start + 2)
+        self._torso_quat = np.arange(sl("torso_quat").start, sl("torso_quat").stop)
         self._ankle_site = np.array([r.ankle_site[s] for s in P.SIDES])
         self._sole_geom = np.array([r.sole_geom[s] for s in P.SIDES])
         self._sole_half = r.model.geom_size[self._sole_geom].copy()  # (2, 3)
@@ -180,17 +206,17 @@ class WalkTask(BatchedTask):
     # ------------------------------------------------------------------ BatchedTask
     def reset(self, frame: Frame, core: EnvCore, mask: np.ndarray,
               rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
-        """Start the controller in the rows of ``mask`` at a speed command (drawn per env
-        from ``command_speed``'s range, after the base env's draws); the controller's first
-        call (double support) gives the first setpoints."""
-        lo, hi = self.speed_range
-        speed = np.full(mask.shape, lo)
-        if hi != lo:
-            ids = np.flatnonzero(mask)
-            speed[ids] = draw_uniform(rngs, ids, lo, hi)
+        """Start the controller in the rows of ``mask`` at a command (each entry drawn per env
+        from its range in ``config.command``, in order, after the base env's draws); the
+        controller's first call (double support) gives the first setpoints."""
+        lo, hi = self.command_range
+        command = np.broadcast_to(lo, (mask.shape[0], 3)).copy()
+        ids = np.flatnonzero(mask)
+        for k in np.flatnonzero(hi != lo):
+            command[ids, k] = draw_uniform(rngs, ids, lo[k], hi[k])
         ctl = self.controller
         ctl.reset(mask)
-        ctl.set_speed(speed, mask)
+        ctl.set_command(command, mask)
         self.x0 = np.where(mask, frame.sensordata[:, self._com_x], self.x0)
         self.margin_sum = np.where(mask, 0.0, self.margin_sum)
         self.margin_n = np.where(mask, 0, self.margin_n)
@@ -225,13 +251,13 @@ class WalkTask(BatchedTask):
         info = {f"reward_{n}": v for n, v in terms.items()}
         info.update(k.step_info(frame, core, fallen))
         out = self.out
-        info.update(command=self.controller.speed, stance=out.stance, phase=out.phase, zmp_ref=out.zmp_ref,
+        info.update(command=self.controller.command.copy(), stance=out.stance, phase=out.phase, zmp_ref=out.zmp_ref,
                     zmp_meas=out.zmp_meas, zmp_margin=zmp.margin, pushes=core.push.count,
                     ik_clamped=out.ik_clamped)
         return terms, fallen, info
 
     def task_obs(self, frame: Frame, core: EnvCore) -> np.ndarray:
-        """(B, 8): gait phase (sin, cos), stance code, command, ZMP reference, the stance
+        """(B, 10): gait phase (sin, cos), stance code, command (3), ZMP reference, the stance
         foot's measured ZMP (x, y; the left foot's in double support; zeros when it carries
         less than ``touch_force``) and the margin (0 when undefined)."""
         out, zmp = self.out, self.measured_zmp(frame)
@@ -240,8 +266,9 @@ class WalkTask(BatchedTask):
         zx, zy = zmp.foot_x[self._rows, side], zmp.foot_y[self._rows, side]
         ok = (zmp.foot_fn[self._rows, side] >= self.walk_params.touch_force) & np.isfinite(zx) & np.isfinite(zy)
         margin = zmp.margin
-        return np.stack([np.sin(angle), np.cos(angle), 1.0 * out.stance, self.controller.speed, out.zmp_ref,
-                         np.where(ok, zx, 0.0), np.where(ok, zy, 0.0),
+        cmd = self.controller.command
+        return np.stack([np.sin(angle), np.cos(angle), 1.0 * out.stance, cmd[:, 0], cmd[:, 1], cmd[:, 2],
+                         out.zmp_ref, np.where(ok, zx, 0.0), np.where(ok, zy, 0.0),
                          np.where(np.isfinite(margin), margin, 0.0)], axis=-1)
 
     def episode_metrics(self, frame: Frame, core: EnvCore) -> dict[str, np.ndarray]:
@@ -288,11 +315,22 @@ class WalkTask(BatchedTask):
                                     self._sole_half)
         return MeasuredZmp(zx, zy, fn, world, total, Z.support_margin_xy(world, corners, loaded))
 
+    def velocity_error(self, frame: Frame) -> np.ndarray:
+        """(B, 2): the COM's horizontal velocity in the torso's heading frame minus the
+        command's (vx, vy) [m/s]."""
+        q = frame.sensordata[:, self._torso_quat]
+        w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        c, s = np.cos(yaw), np.sin(yaw)
+        v = frame.sensordata[:, self._com_vel_xy]
+        cmd = self.controller.command
+        return np.stack([c * v[:, 0] + s * v[:, 1] - cmd[:, 0], -s * v[:, 0] + c * v[:, 1] - cmd[:, 1]], axis=-1)
+
     # ------------------------------------------------------------------ reward terms (unscaled)
     # each (frame, core, fallen, tilt, zmp) -> (B,); fallen, tilt and zmp are the step's, computed once
     def _term_velocity(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                        zmp: MeasuredZmp) -> np.ndarray:
-        return self._velocity(frame.sensordata[:, self._com_vel_x] - self.controller.speed)
+        return self._velocity(np.hypot(*self.velocity_error(frame).T))
 
     def _term_zmp(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                   zmp: MeasuredZmp) -> np.ndarray:
@@ -326,7 +364,8 @@ def _fields(out: WalkOutput) -> tuple[np.ndarray, ...]:
 
 
 class TulipWalkEnv(TulipEnv):
-    """Walk forward at ``command_speed`` (a number, or a (lo, hi) range drawn per episode).
+    """Walk at ``command`` = (vx, vy, yaw_rate) (each a number, or a (lo, hi) range drawn per
+    episode); :meth:`set_command` changes it during an episode.
 
     The task's math is :class:`WalkTask` (``self.task``), over this env as a batch of one;
     ``self.controller`` is its gait controller (one row)."""
@@ -334,17 +373,10 @@ class TulipWalkEnv(TulipEnv):
     def __init__(self, *, config: WalkConfig | None = None, walk_params: WalkParams | None = None,
                  **kwargs: Any) -> None:
         """``config``: a :class:`WalkConfig`; keywords ``w_<term>`` and config field names
-        (``command_speed``, ``velocity_margin``, ...) override it, the rest go to
+        (``command``, ``velocity_margin``, ...) override it, the rest go to
         :class:`~tulip_gym.envs.base.TulipEnv`. ``walk_params``: the gait controller's."""
         self.config, kwargs = split_config(WalkConfig(), config, kwargs)
-        command_speed = self.config.command_speed
-        lo, hi = (command_speed, command_speed) if np.isscalar(command_speed) else command_speed
-        lo, hi = float(lo), float(hi)
-        if not 0 <= lo <= hi:
-            raise ValueError(f"command_speed must be >= 0 or a range lo <= hi, got {command_speed}")
-        WalkParams(speed=hi)  # validates the range's top
-        self.speed_range = (lo, hi)
-        self.walk_params = walk_params or WalkParams.from_table(speed=lo)
+        self.walk_params = walk_params or WalkParams.from_table()
         self._stand_q = standing_pose(self.walk_params)
         super().__init__(**kwargs)
 
@@ -358,7 +390,7 @@ class TulipWalkEnv(TulipEnv):
         return q
 
     def make_task(self, batch: int = 1) -> WalkTask:
-        return WalkTask(self.config, self.kernel, self.walk_params, self.speed_range, batch)
+        return WalkTask(self.config, self.kernel, self.walk_params, batch)
 
     @property
     def controller(self) -> WalkController:
@@ -366,9 +398,14 @@ class TulipWalkEnv(TulipEnv):
         return self.task.controller
 
     @property
-    def command_speed(self) -> float:
-        """This episode's speed command [m/s]."""
-        return float(self.task.controller.speed[0])
+    def command(self) -> np.ndarray:
+        """This episode's command (vx, vy, yaw_rate) now, (3,) [m/s, m/s, rad/s]."""
+        return self.task.controller.command[0].copy()
+
+    def set_command(self, vx: float, vy: float = 0.0, yaw_rate: float = 0.0) -> None:
+        """Change the command from the next step on, until the next reset (validated:
+        ``COMMAND_RANGE`` of :mod:`tulip_gym.control.walk`)."""
+        self.task.controller.set_command((vx, vy, yaw_rate))
 
     def zmp_world(self) -> tuple[np.ndarray, float, float]:
         """Measured ZMP in the world (x, y), total normal force, and its signed margin inside

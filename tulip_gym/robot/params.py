@@ -446,7 +446,6 @@ WALK_HEIGHT = _q("walk_height", 0.4237, "m", _WALK_TUNED, "hip above ankle while
 WALK_CLEARANCE = _q("walk_clearance", 0.0275, "m", _WALK_TUNED, "swing foot lift")
 WALK_DY = _q("walk_dy", 0.14, "m", _WALK_TUNED, "lateral placement of the swing ankle from "
              "the pelvis (thesis' com_y + dy rule; table I has dy = 0.06 m from the COM)")
-WALK_K_X = _q("walk_k_x", 0.140, "s", _WALK_TUNED, "Raibert gain: foot ahead by k_x (v - v_cmd)")
 WALK_K_Y = _q("walk_k_y", 0.1442, "-", _WALK_TUNED, "fraction of the lateral capture-point "
               "offset v_y / omega added to the placement")
 WALK_ATTITUDE_GAIN = _q("walk_attitude_gain", (-0.3715, -0.5429), "-", _WALK_TUNED,
@@ -458,6 +457,8 @@ WALK_SWAY = _q("walk_sway", -0.2235, "-", _WALK_TUNED, "stance ankle's lateral o
 WALK_PITCH_REF = _q("walk_pitch_ref", 0.0905, "rad", _WALK_TUNED, "forward torso lean")
 WALK_SWING_BLEND = _q("walk_swing_blend", 0.5, "-", _WALK_TUNED, "fraction of the step in "
                       "which the swing foot reaches its horizontal target")
+WALK_SWING_DELAY = _q("walk_swing_delay", 0.0, "-", _WALK_TUNED, "fraction of the step after a touchdown "
+                      "in which the swing foot stays where it was (double support)")
 WALK_GAINS = _q("walk_gains", (69.68, 5.0), "(Nm/rad, Nm s/rad)", _WALK_TUNED,
                 "(kp, kv) of the leg servos while walking; ki = 0; shoulders keep stand_gains")
 WALK_START_WIDTH = _q("walk_start_width", 0.0984, "m", _WALK_TUNED, "ankle offset from the "
@@ -478,6 +479,28 @@ WALK_IK_WORKSPACE = _q("walk_ik_workspace", (0.99, 0.05), "(-, m)", "assumption:
                        "targets beyond 0.99 of the straight leg are pulled in (a straight knee is "
                        "singular), targets less than 5 cm below the hip (a torso knocked far "
                        "over) lowered: control/ik.py clamp_to_workspace")
+WALK_COMMAND_RANGE = _q("walk_command_range", ((-0.2, 0.8), (-0.15, 0.15), (-0.6, 0.6)), "(m/s, m/s, rad/s)",
+                        "assumption: the commands (vx, vy, yaw_rate) the gait controller accepts",
+                        "covers issue 13's targets (forward 0.1-0.45 m/s continuous, the thesis' 0.694 "
+                        "with the thermal motor model, lateral +-0.1, yaw +-0.5) with room for random commands")
+WALK_COM_HEIGHT = _q("walk_com_height", 0.41, "m", "model: the robot's COM above the floor in the start pose "
+                     "(0.410 m, MuJoCo subtree COM)", "z_c of the LIPM, omega = sqrt(g / z_c) (control/planner.py)")
+WALK_ZMP_NOMINAL = _q("walk_zmp_nominal", 0.0, "m", _WALK_TUNED, "the ZMP reference: ahead of the stance "
+                      "ankle, constant over a step (control/planner.py)")
+WALK_ZMP_BOUNDS = _q("walk_zmp_bounds", (-0.035, 0.035), "m", "assumption: the feasible ZMP reference, "
+                     "relative to the stance ankle", "inside the foot (heel -0.05, toe +0.13) and within the ankle "
+                     "pitch motor's continuous torque at the robot's weight (5.61 N m / (11.6 kg g) = 0.049 m), "
+                     "with 14 mm kept for the tracking error")
+WALK_K_X = _q("walk_k_x", 0.140, "s", _WALK_TUNED, "Raibert gain: the swing foot lands k_x (v - v_cmd) "
+               "further ahead (the capture point's velocity term, 1 / omega = 0.20 s, scaled)")
+WALK_K_I = _q("walk_k_i", 0.0, "-", _WALK_TUNED, "speed integral: the propulsion's speed grows by k_i "
+              "(v_cmd - v) at every touchdown")
+WALK_SPEED_INT_MAX = _q("walk_speed_int_max", 0.3, "m/s", "assumption: bound of the speed integral "
+                        "(anti-windup)")
+WALK_K_VY = _q("walk_k_vy", 1.0, "-", _WALK_TUNED, "the swing foot's lateral target moves by k_vy vy T for a "
+               "lateral command vy")
+WALK_YAW_LEAD = _q("walk_yaw_lead", 0.5, "-", "assumption: the swing foot lands turned yaw_lead yaw_rate T "
+                   "ahead of the heading (0.5: symmetric about the stance)")
 WALK_K_ZMP = _q("walk_k_zmp", 0.1711, "rad/(m s)", _WALK_TUNED, "integral gain of the "
                 "stance ankle pitch on the ZMP error zmp_ref - zmp_meas")
 

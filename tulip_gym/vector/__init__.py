@@ -13,6 +13,8 @@ The tasks with a batched kernel are registered with Gymnasium's vector entry poi
 See ``docs/vector.md`` for the design and how the other tasks plug in.
 """
 
+import numpy as np
+
 from tulip_gym.envs.getup import TulipGetUpEnv
 from tulip_gym.envs.stand import TulipStandEnv
 from tulip_gym.envs.walk import TulipWalkEnv
@@ -38,6 +40,24 @@ class TulipWalkVectorEnv(TulipVectorEnv):
     """TulipWalk-v0 as a vector env (``gym.make_vec("TulipWalk-v0", ...)``)."""
 
     env_class = TulipWalkEnv
+
+    @property
+    def command(self) -> np.ndarray:
+        """Every env's command (vx, vy, yaw_rate) now, (N, 3) [m/s, m/s, rad/s]."""
+        return self.task.controller.command.copy()
+
+    def set_command(self, vx: float | np.ndarray, vy: float | np.ndarray = 0.0, yaw_rate: float | np.ndarray = 0.0,
+                    mask: np.ndarray | None = None) -> None:
+        """Change the command of the envs of ``mask`` (all if None) from the next step on,
+        until their next reset; each entry a number or (N,) per env (validated:
+        ``COMMAND_RANGE`` of :mod:`tulip_gym.control.walk`)."""
+        n = self.num_envs
+        cmd = np.stack([np.broadcast_to(np.asarray(c, dtype=float), (n,)) for c in (vx, vy, yaw_rate)], axis=-1)
+        if mask is not None:
+            mask = np.asarray(mask, dtype=bool)
+            if mask.shape != (n,):
+                raise ValueError(f"mask must be ({n},) bools, got shape {mask.shape}")
+        self.task.controller.set_command(cmd, mask)
 
 
 def __getattr__(name: str):

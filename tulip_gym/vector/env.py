@@ -307,7 +307,7 @@ class TulipVectorEnv(gym.vector.VectorEnv):
 
 
 def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, Any]:
-    """Gymnasium's vector info of (N,) ``values`` present in the rows of ``mask``: each key
+    """Gymnasium's vector info of (N, ...) ``values`` present in the rows of ``mask``: each key
     with its values there (zero elsewhere, as SyncVectorEnv leaves them) and its mask ``_key``;
     no keys when ``mask`` is empty."""
     out: dict[str, Any] = {}
@@ -316,6 +316,7 @@ def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, Any]:
     every = mask.all()
     for key, value in values.items():
         value = np.asarray(value)  # copied either way: some are live views of the batch
-        out[key] = value.copy() if every else np.where(mask, value, np.zeros((), dtype=value.dtype))
+        rows = np.reshape(mask, mask.shape + (1,) * (value.ndim - 1))
+        out[key] = value.copy() if every else np.where(rows, value, np.zeros((), dtype=value.dtype))
         out[f"_{key}"] = mask.copy()
     return out
