@@ -23,9 +23,9 @@ import gymnasium as gym
 import numpy as np
 
 import tulip_gym  # noqa: F401  (registers the environments)
-from tulip_gym.envs.walk import WalkTrace
 from tulip_gym.policy import run_episode
 from tulip_gym.robot import params as P
+from tulip_gym.viz.walk_plots import GaitTrace, plot_footprints, plot_zmp, single_support, zmp_rms
 
 __all__ = ["main", "summarize"]
 
@@ -42,7 +42,7 @@ def summarize(rows: list[dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
-def _plots(trace: WalkTrace, out: Path, speed: float) -> list[Path]:
+def _plots(trace: GaitTrace, out: Path, speed: float) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -54,32 +54,18 @@ def _plots(trace: WalkTrace, out: Path, speed: float) -> list[Path]:
     sel = (t > 2.0) & (t < 2.0 + 6 * P.WALK_STEP_TIME.value)
     fig, ax = plt.subplots(figsize=(8, 3.5))
     zr, zm = np.array(trace.zmp_ref), np.array(trace.zmp_meas)
-    ax.plot(t[sel], zr[sel], label="ZMP reference (eq. 14, scaled)")
-    ax.plot(t[sel], zm[sel], label="measured ZMP (eq. 8)")
-    for b in (P.HEEL_TO_ANKLE.value * -1, P.FOOT_SIZE.value[0] - P.HEEL_TO_ANKLE.value):
-        ax.axhline(b, color="k", ls=":", lw=0.8)
-    ax.set_xlabel("t [s]"), ax.set_ylabel("zmp_x in the stance foot [m]")
-    ax.set_title(f"Stance-foot ZMP, command {speed} m/s"), ax.legend(loc="upper right")
+    loaded = trace.loaded()
+    single = single_support(loaded, trace.stance)
+    plot_zmp(ax, t[sel], zr[sel], zm[sel], loaded[sel], single[sel])
+    rms = zmp_rms(zm[sel], zr[sel], single[sel])
+    ax.set_title(f"Stance-foot ZMP, command {speed} m/s, RMS error over single support {100 * rms:.1f} cm")
+    ax.legend(loc="upper right", fontsize=7)
     fig.tight_layout(), fig.savefig(out / "zmp.png", dpi=120), plt.close(fig)
     files.append(out / "zmp.png")
     # footprints and COM path from above
     fig, ax = plt.subplots(figsize=(9, 3.5))
-    com = np.array(trace.com)
-    ax.plot(com[:, 0], com[:, 1], "k-", lw=1, label="COM")
-    fl, fw = P.FOOT_SIZE.value
-    back = P.HEEL_TO_ANKLE.value
-    colors = {"left": "tab:blue", "right": "tab:red"}
-    for side in P.SIDES:
-        was = False
-        for xy, force in zip(trace.foot_xy, trace.foot_force):
-            x, y = xy[side]
-            on = force[side] > P.WALK_TOUCH_FORCE.value
-            if on and not was:
-                ax.add_patch(plt.Rectangle((x - back, y - fw / 2), fl, fw, fill=False,
-                                           ec=colors[side], lw=0.8))
-            was = on
-        ax.plot([], [], color=colors[side], label=f"{side} footprints")
-    ax.set_aspect("equal"), ax.set_xlabel("x [m]"), ax.set_ylabel("y [m]"), ax.legend(loc="best")
+    plot_footprints(ax, trace)
+    ax.legend(loc="best")
     ax.set_title("Footprints at touchdown and the COM path, seen from above")
     fig.tight_layout(), fig.savefig(out / "footprints.png", dpi=120), plt.close(fig)
     files.append(out / "footprints.png")
@@ -114,7 +100,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.duration is not None:
         kwargs["episode_time"] = args.duration
     env = gym.make("TulipWalk-v0", **kwargs)
-    rows, first_trace = [], WalkTrace()
+    rows, first_trace = [], GaitTrace()
     for k in range(args.episodes):
         m = run_episode(env, None, args.seed + k, on_step=first_trace if k == 0 else None).metrics
         rows.append(m)

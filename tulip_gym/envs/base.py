@@ -297,6 +297,19 @@ class TulipEnv(MujocoEnv):
         return self._core.winding_temp[0].copy()
 
     @property
+    def substep_torque(self) -> np.ndarray:
+        """(frame_skip, 12) the driven joints' torques [Nm] after each physics substep of the
+        last control step (thesis order): the physics-rate record the energy and the motors'
+        heating are computed from."""
+        return self._stepper.substep_force
+
+    @property
+    def servo_torque_limit(self) -> np.ndarray:
+        """(12,) the torque limits [Nm] the servos ran the last control step under (the
+        actuators' ``forcerange``: the continuous limit, or the thermal model's of that step)."""
+        return self.model.actuator_forcerange[self.robot.actuator_ids, 1].copy()
+
+    @property
     def observation_layout(self) -> ObsLayout:
         """Names and sizes of the observation's parts, in order."""
         assert self._obs_layout is not None

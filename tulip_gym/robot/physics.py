@@ -129,6 +129,12 @@ class PhysicsStepper:
         self._force = np.zeros((1, self.nstep, n))
         self._vel = np.zeros((1, self.nstep, n))
 
+    @property
+    def substep_force(self) -> np.ndarray:
+        """(nstep, n) the driven actuators' force [N m] after each substep of the last
+        :meth:`step` (a copy; zeros before the first, stale rows past a divergence)."""
+        return self._force[0].copy()
+
     def step(self) -> StepResult:
         """Take ``nstep`` physics steps (fewer if the simulation diverges)."""
         m, d, sel = self.model, self.data, self._sel
