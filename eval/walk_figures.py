@@ -210,6 +210,9 @@ def _animation(rec: Any, base: Any, path: Path) -> Path:
     from tulip_gym.viz.video import draw_label, write_animation
 
     dt = base.dt
+    if not rec.frames:
+        raise ValueError(f"the run ended before its first animation frame (every {ANIMATION_EVERY} steps): "
+                         f"a longer --duration, or --no-animation")
     steps = np.asarray(rec.steps)
     keep = steps * dt >= steps[-1] * dt - ANIMATION_TIME
     frames = [draw_label(f, ["gait controller", f"{ZMP_COMMAND[0]} m/s, t = {s * dt:4.1f} s"], font_size=12)
