@@ -273,3 +273,11 @@ def test_cli_runs_a_case(tmp_path) -> None:
                                                         "zmp_rms"}
     # the controller walks forward at 0.3 m/s, slower than commanded but forward
     assert 0.0 < case["figures"]["speed"] < 0.4
+
+
+def test_a_command_schedule_reaches_the_controller() -> None:
+    """Straight for 1 s, then turning at 0.5 rad/s: the torso turns (measured from state)."""
+    case = WalkCase("turn", ((0.0, (0.1, 0.0, 0.0)), (1.0, (0.1, 0.0, 0.5))), duration=4.0, transient=2.0)
+    r = run_case(case, [0], nthread=1)
+    assert r.figures["survivors"] == 1
+    assert r.figures["yaw_rate"] > 0.25

@@ -272,7 +272,7 @@ class WalkCase:
             raise ValueError(f"case {self.name!r}: the command schedule runs past the duration ({self.duration} s)")
         if self.motor_model not in MOTOR_MODELS:
             raise ValueError(f"case {self.name!r}: motor_model must be one of {MOTOR_MODELS}, got {self.motor_model!r}")
-        owned = sorted({"command", "command_speed", "episode_time", "perturbation", "motor_model", "walk_params",
+        owned = sorted({"command", "episode_time", "perturbation", "motor_model", "walk_params",
                         "config"} & set(self.env_kwargs))
         if owned:
             raise ValueError(f"case {self.name!r}: env_kwargs {owned} are set by the case's own fields")
@@ -331,10 +331,7 @@ class CaseResult:
 # ---------------------------------------------------------------------- running a case
 def _command_kwargs(command: Command) -> dict[str, Any]:
     """TulipWalk-v0's keywords for a constant command."""
-    vx, vy, rate = command  # TODO(merge main): {"command": tuple(command)} once main's "walk commands" lands
-    if vy or rate:
-        raise NotImplementedError("lateral and turning commands need main's command interface ('walk commands')")
-    return {"command_speed": vx}
+    return {"command": tuple(command)}
 
 
 def make_case_env(case: WalkCase, num_envs: int, walk_params: WalkParams | None = None,
