@@ -2,7 +2,7 @@
 strategy over ``SEARCH_SPACE``, each candidate scored on the vector env from MuJoCo state.
 
     python eval/tune_walk.py --generations 30 --out out/tune_walk.json
-    python eval/tune_walk.py --start out/tune_walk.json --pushes 30,0 -30,0 0,30 0,-30
+    python eval/tune_walk.py --start out/tune_walk.json --push 30,0 --push=-30,0 --push 0,30 --push=0,-30
 
 Prints each generation's best and mean score and writes the best parameters (JSON: the
 searched fields, the objective, the score) to ``--out`` after every generation, so an
@@ -14,15 +14,11 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
-import sys
 import time
 from functools import partial
 from pathlib import Path
 
-if __package__ in (None, ""):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from tulip_gym.tuning import SEARCH_SPACE, DiagonalES, WalkObjective, evaluate, table_start  # noqa: E402
+from tulip_gym.tuning import SEARCH_SPACE, DiagonalES, WalkObjective, evaluate, table_start
 
 
 def _force(text: str) -> tuple[float, float]:
@@ -42,7 +38,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--speeds", type=float, nargs="+", default=list(WalkObjective.speeds))
     ap.add_argument("--seeds", type=int, nargs="+", default=list(WalkObjective.seeds), help="episode seeds")
     ap.add_argument("--duration", type=float, default=WalkObjective.duration)
-    ap.add_argument("--pushes", type=_force, nargs="*", default=[], help="FX,FY [N]: rows pushed for 0.1 s")
+    ap.add_argument("--push", type=_force, action="append", default=[], metavar="FX,FY",
+                    help="rows pushed by (FX, FY) N for 0.1 s (repeat; a negative one as --push=-30,0)")
+    ap.add_argument("--zmp-weight", type=float, default=0.0, help="score lost per cm of ZMP RMS error")
     ap.add_argument("--start", type=Path, help="a previous --out JSON to start from (default: the table's values)")
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out/tune_walk.json"))
@@ -51,7 +49,7 @@ def main(argv: list[str] | None = None) -> dict:
     if args.start:
         start.update(json.loads(args.start.read_text())["params"])
     objective = WalkObjective(speeds=tuple(args.speeds), seeds=tuple(args.seeds), duration=args.duration,
-                              pushes=tuple(args.pushes))
+                              pushes=tuple(args.push), zmp_weight=args.zmp_weight)
     es = DiagonalES(SEARCH_SPACE, start, sigma=args.sigma, popsize=args.popsize, seed=args.seed)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     with mp.get_context("fork").Pool(args.processes) as pool:
@@ -66,7 +64,7 @@ def main(argv: list[str] | None = None) -> dict:
                   f"{time.time() - t0:.0f} s", flush=True)
             result = {"score": es.best[0], "params": es.best[1], "objective": {
                 "speeds": objective.speeds, "seeds": objective.seeds, "duration": objective.duration,
-                "pushes": objective.pushes}, "generation": g}
+                "pushes": objective.pushes, "zmp_weight": objective.zmp_weight}, "generation": g}
             args.out.write_text(json.dumps(result, indent=1))
     print(json.dumps(result["params"], indent=1))
     return result

@@ -82,26 +82,6 @@ def _walk_params(pairs: Sequence[str]) -> Any:
     return WalkParams.from_table(**overrides)
 
 
-def _command_kwargs(command: Command) -> dict[str, Any]:
-    """The env keyword holding ``command``: ``command=(vx, vy, yaw_rate)``; before the
-    command interface, ``command_speed=vx`` (forward only)."""
-    from tulip_gym.envs.walk import WalkConfig
-
-    if "command" in {f.name for f in dataclasses.fields(WalkConfig)}:
-        return {"command": tuple(command)}
-    return {"command_speed": command[0]}
-
-
-def _set_command(env: Any, command: Command) -> None:
-    """``env.unwrapped.set_command(vx, vy, yaw_rate)``; before the command interface, the
-    controller's forward speed alone."""
-    base = env.unwrapped
-    if hasattr(base, "set_command"):
-        base.set_command(*command)
-    else:
-        base.controller.set_speed(np.array([command[0]]))
-
-
 class CommandSchedule:
     """A step hook that gives the env the command of ``schedule`` ((start [s], command), by
     start) in force at the coming step's time; the first entry is the env's own."""
@@ -116,7 +96,7 @@ class CommandSchedule:
     def __call__(self, env: Any, action: Any = None, reward: float = 0.0, info: Any = None) -> None:
         k = int(np.searchsorted([s for s, _ in self.schedule], env.unwrapped.time + 1e-9, side="right")) - 1
         if k != self._current:
-            _set_command(env, self.schedule[k][1])
+            env.unwrapped.set_command(*self.schedule[k][1])
             self._current = k
 
 
@@ -141,7 +121,7 @@ def _run(command: Command, seconds: float, seed: int, walk_params: Any,
     from tulip_gym.viz.walk_plots import GaitTrace
 
     steps = max(1, int(round(seconds / P.CONTROL_DT.value)))
-    env = gym.make("TulipWalk-v0", **_command_kwargs(command), episode_time=steps * P.CONTROL_DT.value,
+    env = gym.make("TulipWalk-v0", command=tuple(command), episode_time=steps * P.CONTROL_DT.value,
                    push_force=0.0, walk_params=walk_params, **env_kwargs)
     trace = GaitTrace()
     extra = None if make_hook is None else make_hook(env)

@@ -84,7 +84,7 @@ def table(results: list[CaseResult]) -> str:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", nargs="+", default=None, metavar="NAME", help="cases to run (default: all)")
-    ap.add_argument("--seeds", default=HELD_OUT_SEEDS, help=f"seeds, e.g. 1000-1009 (default, held out) or 3,5,8")
+    ap.add_argument("--seeds", default=HELD_OUT_SEEDS, help="seeds, e.g. 1000-1009 (default, held out) or 3,5,8")
     ap.add_argument("-p", dest="params", action="append", default=[], metavar="NAME=VALUE",
                     help="override a WalkParams field (repeatable)")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")

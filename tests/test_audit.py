@@ -196,8 +196,12 @@ def _trace(case: WalkCase, speeds: np.ndarray, yaw_rate: float, dt: float) -> Tr
     stance = np.tile([1.0, -1.0, 0.0], steps)[:steps, None]
     zmp_ref = np.full((steps, 1), 0.02)
     zmp_meas = np.full((steps, 1), 0.05)  # 3 cm off wherever single support is measured
+    zmp_meas[1::3] = 0.5  # the right stance steps: the left foot still loaded (not single support)
+    loaded = np.zeros((steps, 1, 2), dtype=bool)
+    loaded[0::3, 0, 0] = True  # left stance, left foot alone on the ground
+    loaded[1::3, 0, :] = True  # right stance, both feet loaded: double support by the sensors
     return Trace(com, yaw, np.zeros((steps + 1, 1)), case.commands(steps, dt), zmp_meas, zmp_ref, stance,
-                 np.full((steps, 1), 30.0), np.zeros(1, dtype=bool), np.zeros(1, dtype=bool), np.full(1, np.nan), dt)
+                 loaded, np.full((steps, 1), 30.0), np.zeros(1, dtype=bool), np.zeros(1, dtype=bool), np.full(1, np.nan), dt)
 
 
 def test_velocity_figures_of_a_hand_computed_walk() -> None:

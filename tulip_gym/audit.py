@@ -42,8 +42,9 @@ time average; dt the control step, 0.02 s):
   command |yaw(T) - yaw(0)|).
 * ``com_displacement``: |COM_xy(T) - COM_xy(0)|, max over survivors [m].
 * ``zmp_rms``: sqrt of the mean of (zmp_meas - zmp_ref)^2 over every survivor's control steps
-  in single support (``stance`` left or right) at t >= t0 with a measured ZMP (a loaded stance
-  foot), sampled at the control rate (50 Hz): each step's pair as the controller had it at the
+  in single support (the controller's stance foot's touch sensor at ``walk_touch_force`` or
+  more after the step, the other foot's below) at t >= t0 with a measured ZMP, sampled at the
+  control rate (50 Hz): each step's pair as the controller had it at the
   step's start (the sagittal ZMP of the stance foot from its ankle sensors, eq. 8, and the
   reference it set); ``zmp_unloaded`` the fraction of those single-support steps without a
   measurement.
@@ -66,7 +67,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from tulip_gym.control.walk import STANCE_DOUBLE, WalkParams
+from tulip_gym.control.walk import STANCE_DOUBLE, STANCE_RIGHT, WalkParams
 from tulip_gym.envs.kernels import MOTOR_MODELS, Frame
 from tulip_gym.robot import params as P
 from tulip_gym.robot.perturb import ModelPerturbation
@@ -363,6 +364,7 @@ class Trace:
     zmp_meas: np.ndarray  #: (K, B) [m]
     zmp_ref: np.ndarray  #: (K, B) [m]
     stance: np.ndarray  #: (K, B) stance code
+    loaded: np.ndarray  #: (K, B, 2) bool: each foot's touch sensor at WALK_TOUCH_FORCE or more (left, right)
     winding: np.ndarray  #: (K, B) hottest winding [C]
     fell: np.ndarray  #: (B,) bool
     ended: np.ndarray  #: (B,) bool: ended without a fall
@@ -384,6 +386,7 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int]) -> Trace:
     t, n, dt = v.template, len(seeds), float(v.dt)
     steps = round(case.duration / dt)
     imu, com_idx = t.robot.imu_site, t.robot.sensor_slice("robot_com").start
+    touch = np.array([t.robot.sensor_slice(f"{side}_foot_touch").start for side in P.SIDES])
     layout = dict(t.observation_layout)
     names = [k for k, _ in t.observation_layout]
     offset = {k: sum(layout[m] for m in names[:names.index(k)]) for k in ("torso_height", "gravity_in_torso")}
@@ -393,6 +396,7 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int]) -> Trace:
     yaw = np.full((steps + 1, n), np.nan)
     heading = np.empty((steps + 1, n))
     zmp_meas, zmp_ref, stance, winding = (np.full((steps, n), np.nan) for _ in range(4))
+    loaded = np.zeros((steps, n, 2), dtype=bool)
     fell, ended_other = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
     end_time = np.full(n, np.nan)
 
@@ -414,6 +418,7 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int]) -> Trace:
                          (winding, "winding_temp_max")):
             arr[k] = np.where(live, _step_value(info, key, done), np.nan)
         height, tilt, yaw_now = torso_pose(f, imu)
+        loaded[k] = (live & ~done)[:, None] & (f.sensordata[:, touch] >= P.WALK_TOUCH_FORCE.value)
         if done.any():  # their state is the final observation's (the frame holds the next episode)
             final = np.stack([o if o is not None else np.full(obs.shape[1], np.nan) for o in info["final_obs"]])
             r22 = -final[:, offset["gravity_in_torso"] + 2]  # gravity_in_torso = -(row 2 of R)
@@ -430,7 +435,8 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int]) -> Trace:
         yaw[k + 1] = np.where(live, yaw[k] + _wrap(yaw_now - yaw[k]), np.nan)
         if not live.any():
             break
-    return Trace(com, yaw, heading, commands, zmp_meas, zmp_ref, stance, winding, fell, ended_other, end_time, dt)
+    return Trace(com, yaw, heading, commands, zmp_meas, zmp_ref, stance, loaded, winding, fell, ended_other,
+                 end_time, dt)
 
 
 def summarize_trace(case: WalkCase, tr: Trace) -> tuple[dict[str, np.ndarray], dict[str, float]]:
@@ -459,7 +465,12 @@ def summarize_trace(case: WalkCase, tr: Trace) -> tuple[dict[str, np.ndarray], d
         "com_displacement": np.linalg.norm(tr.com[-1] - tr.com[0], axis=-1),
         "winding_temp_peak": np.nanmax(tr.winding, axis=0, initial=-np.inf),
     }
-    single = (tr.stance != STANCE_DOUBLE) & np.isfinite(tr.stance) & survivor[None] & (np.arange(steps) >= k0)[:, None]
+    # single support from the touch sensors: the controller's stance foot loaded, the other not
+    side = np.where(tr.stance == STANCE_RIGHT, 1, 0)
+    stance_loaded = np.take_along_axis(tr.loaded, side[..., None], axis=-1)[..., 0]
+    other_loaded = np.take_along_axis(tr.loaded, 1 - side[..., None], axis=-1)[..., 0]
+    single = ((tr.stance != STANCE_DOUBLE) & np.isfinite(tr.stance) & stance_loaded & ~other_loaded
+              & survivor[None] & (np.arange(steps) >= k0)[:, None])
     measured = single & np.isfinite(tr.zmp_meas)
     err = (tr.zmp_meas - tr.zmp_ref)[measured]
 

@@ -14,20 +14,23 @@ Structure (per control step, ``control_dt``):
 2. **Gait phase**: a step lasts ``step_time``; the swing foot becomes the stance foot at
    touchdown (foot force above ``touch_force`` after ``min_swing`` of the step) or at the
    latest at ``max_swing`` of the step. At every touchdown a speed integral adds
-   ``k_i (vx - v_x)`` to the propulsion's speed (bounded by ``speed_int_max``).
+   ``k_i (vx - v_x)`` to the propulsion's speed (bounded by ``speed_int_max``), and the step's
+   propulsion is set: ``L = (vx + integral + k_v (v_x - vx)) T``.
 3. **Sagittal COM plan** (:mod:`.planner`): the ZMP reference is constant over a step
    (``zmp_nominal`` ahead of the stance ankle, inside the feasible ``walk_zmp_bounds``: under
    the foot and within the ankle motor's torque); the COM's motion over the stance ankle is
-   the periodic linear-inverted-pendulum solution for that ZMP and steps
-   ``L = (vx + integral) T`` (planner eq. 2): fast at the touchdowns, slow over the ankle,
+   the periodic linear-inverted-pendulum solution for that ZMP and steps ``L`` (planner
+   eq. 2): fast at the touchdowns, slow over the ankle,
    where a constant-speed motion would need the ZMP to sweep the foot.
 4. **Footstep plan** (where the swing foot lands, in H relative to the pelvis):
 
-   * sagittal, ``x = L / 2 + k_x (v_x - vx)``: the planned step, moved by the velocity error
+   * sagittal, ``x = (vx + integral) T / 2 + k_x (v_x - vx)``: the planned step, moved by the velocity error
      (Raibert 1986; the capture point's velocity term ``dv / omega`` of the LIPM, scaled);
    * lateral, the thesis' rule "swing foot at com_y + dy" (ch. 4 §IV-A) plus a fraction of
-     the capture-point offset ``(v_y - vy) / omega`` (Pratt et al. 2006), shifted by
-     ``k_vy vy T`` for a lateral command.
+     the capture-point offset ``(v_y - vy) / omega`` of the lateral velocity error (Pratt et
+     al. 2006); a lateral command moves the stance ankle sideways at ``k_vy vy`` (lateral
+     propulsion, as the sagittal: shifting the placement instead moved the robot the
+     other way, the passive ankle rolling it back over the sway).
 
    **Swing foot trajectory**: it stays where it was for ``swing_delay`` of the step (double
    support), then a cosine blend to the target (reached at ``swing_blend``) and a sine lift
@@ -141,7 +144,8 @@ class WalkOutput:
     stance: np.ndarray  #: (B,) int: STANCE_LEFT, STANCE_RIGHT or STANCE_DOUBLE
     phase: np.ndarray  #: (B,) progress of the step, 0..1
     zmp_ref: np.ndarray  #: (B,) ZMP reference (the step plan's), stance foot x [m]
-    zmp_meas: np.ndarray  #: (B,) measured ZMP x of the stance foot (left in double support) [m]; NaN unloaded
+    zmp_meas: np.ndarray  #: (B,) measured ZMP x of the stance foot (left in double support) [m]; NaN when it
+    #: carries less than ``touch_force`` (eq. 8 divides by the normal force)
     ik_clamped: np.ndarray  #: (B,) bool: an ankle target had to be moved into the leg's workspace
 
 
@@ -158,6 +162,7 @@ class WalkParams:
     k_vy: float = P.WALK_K_VY.value
     k_x: float = P.WALK_K_X.value
     k_i: float = P.WALK_K_I.value
+    k_v: float = P.WALK_K_V.value
     speed_int_max: float = P.WALK_SPEED_INT_MAX.value
     zmp_nominal: float = P.WALK_ZMP_NOMINAL.value
     level_roll: float = P.WALK_ATTITUDE_GAIN.value[0]
@@ -339,6 +344,7 @@ class WalkController:
             "lift": np.zeros((b, 2, 3)),  # both ankles in the heading frame at the last lift-off
             "stance_td": np.zeros((b, 3)),  # the stance ankle at its touchdown (heading frame)
             "v_int": np.zeros(b),  # the speed integral added to the propulsion's speed [m/s]
+            "length": np.zeros(b),  # this step's propulsion: how far the stance ankle moves back [m]
             "heading": np.zeros(b),  # the desired heading (world yaw) [rad]
             "foot_yaw": np.zeros(b),  # the stance foot's world yaw, at its touchdown [rad]
             "lift_yaw": np.zeros(b),  # the swing foot's yaw relative to the torso at lift-off [rad]
@@ -407,7 +413,7 @@ class WalkController:
         phase = np.where(switch, 0.0, phase)
         heading = np.where(standing, yaw, self.heading + yaw_rate * self.control_dt)
         hip_yaw = SIDE_SIGNS * s.q[:, _HIP_Z]  # (B, 2) each foot's yaw relative to the torso
-        lift, stance_td, zmp_int, v_int = self.lift, self.stance_td, self.zmp_int, self.v_int
+        lift, stance_td, zmp_int, v_int, length = self.lift, self.stance_td, self.zmp_int, self.v_int, self.length
         foot_yaw, lift_yaw = self.foot_yaw, self.lift_yaw
         if switch.any():
             sw = switch[:, None]
@@ -421,15 +427,18 @@ class WalkController:
             # into the propulsion, bounded by speed_int_max (anti-windup)
             v_int = np.where(swap, np.clip(v_int + p.k_i * (vx_cmd - v_filt[:, 0]), -p.speed_int_max,
                                            p.speed_int_max), v_int)
+            # the step's propulsion (planner eq. 2's L), set at its touchdown: the command plus
+            # the integral, plus k_v of the velocity error (a pushed body keeps part of its push
+            # instead of being braked by the stance servos, and the footstep catches it)
+            length = np.where(switch, (vx_cmd + v_int + p.k_v * (v_filt[:, 0] - vx_cmd)) * T, length)
         ph = np.minimum(phase, 1.0)
         elapsed = s.time - t_switch
 
         # ---- 3.-5. the stance ankle along the periodic LIPM COM motion, the swing foot to the
         # Raibert / capture-point placement
-        length = (vx_cmd + v_int) * T  # the propulsion's step length
         moved, _ = PL.periodic_com(np.minimum(elapsed, T * p.max_swing), length, w, T)
-        x_t = length / 2 + p.k_x * (v_filt[:, 0] - vx_cmd)
-        y_t = SIDE_SIGNS[swing] * p.dy + p.k_vy * vy_cmd * T + p.k_y * (v_filt[:, 1] - vy_cmd) / w
+        x_t = (vx_cmd + v_int) * T / 2 + p.k_x * (v_filt[:, 0] - vx_cmd)
+        y_t = SIDE_SIGNS[swing] * p.dy + p.k_y * (v_filt[:, 1] - vy_cmd) / w
         # horizontal: a cosine from swing_delay (the end of the double support) to swing_blend of the step
         blend = 0.5 - 0.5 * np.cos(np.pi * np.clip((ph - p.swing_delay) / (p.swing_blend - p.swing_delay), 0.0, 1.0))
         l0 = lift[rows, swing]
@@ -437,7 +446,10 @@ class WalkController:
         lift_ph = np.clip((ph - p.swing_delay) / (1.0 - p.swing_delay), 0.0, 1.0)
         swing_t = (l0[:, 0] + (x_t - l0[:, 0]) * blend, l0[:, 1] + (y_t - l0[:, 1]) * blend,
                    -p.height + p.clearance * np.sin(np.pi * lift_ph))
-        stance_t = (stance_td[:, 0] - moved, stance_td[:, 1] * (1 - p.sway * ph))
+        # the stance ankle: back along the planned COM motion; sideways, the sway and the
+        # lateral propulsion at k_vy vy
+        stance_t = (stance_td[:, 0] - moved,
+                    stance_td[:, 1] * (1 - p.sway * ph) - p.k_vy * vy_cmd * np.minimum(elapsed, T * p.max_swing))
         # heading: the stance foot's yaw relative to the torso that turns the torso to the
         # desired heading; the swing foot turns to lead it at touchdown
         stance_yaw = _wrap(foot_yaw - heading)
@@ -446,8 +458,9 @@ class WalkController:
 
         # ---- 6. ZMP reference (the plan's) and its tracking by the stance ankle pitch
         zx_feet, _ = Z.ankle_zmp_xy(s.ankle_force, s.ankle_torque)
-        zm = np.where(standing, zx_feet[:, 0], zx_feet[rows, stance])
-        integrate = ~standing & (s.foot_force[rows, stance] > p.touch_force) & np.isfinite(zm)
+        loaded = s.foot_force[rows, np.where(standing, 0, stance)] > p.touch_force
+        zm = np.where(loaded, np.where(standing, zx_feet[:, 0], zx_feet[rows, stance]), np.nan)
+        integrate = ~standing & np.isfinite(zm)
         zmp_int = np.where(integrate, zmp_int + p.k_zmp * (zmp_ref - zm) * self.control_dt, zmp_int)
 
         # ---- 7.-8. both legs' targets and IK: before the start both stand at the start width
@@ -464,7 +477,7 @@ class WalkController:
         leg_yaw = np.where(stand, 0.0, np.where(is_stance, stance_yaw[:, None], swing_yaw[:, None]))
         q_set, clamped = _legs_ik(target, rot, foot_pitch, offset, leg_yaw, self.geom)
         self._commit(mask, v_filt=v_filt, stance=stance, steps=steps, started=started, t_switch=t_switch,
-                     lift=lift, stance_td=stance_td, v_int=v_int, heading=heading, foot_yaw=foot_yaw,
+                     lift=lift, stance_td=stance_td, v_int=v_int, length=length, heading=heading, foot_yaw=foot_yaw,
                      lift_yaw=lift_yaw, zmp_int=zmp_int, ik_clamped=clamped)
         return WalkOutput(q_set, np.zeros(q_set.shape), np.where(standing, STANCE_DOUBLE, 1 - 2 * stance),
                           np.where(standing, 0.0, ph), np.where(standing, 0.0, zmp_ref), zm, clamped)

@@ -435,43 +435,43 @@ GAIT_SPLAY = _q("gait_splay", 10 * DEG, "rad", "ch. 4 table I (phi_s)",
                 "leg splay of the compass-walker design, eq. 11")
 GAIT_TABLE_MOMENT = _q("gait_table_moment", (1.115, -13.95), "N m", "ch. 4 §IV-B (eq. 14: a, b)")
 GAIT_TABLE_DY = _q("gait_table_dy", 0.06, "m", "ch. 4 table I (dy: swing foot at com_y + dy)")
-_WALK_TUNED = ("assumption: tuned in simulation (docs/walking.md: random search over the "
-               "gait controller's parameters, 20 s flat-ground episodes); the thesis never ran "
-               "its gait (ch. 5)")
+_WALK_TUNED = ("assumption: tuned in simulation (python eval/tune_walk.py: an evolution strategy "
+               "over the gait controller's parameters on the vector env, docs/walking.md); the thesis "
+               "never ran its gait (ch. 5)")
 WALK_SPEED = _q("walk_speed", 0.42, "m/s", "assumption: TulipWalk-v0's default command; the "
                 "controller walks it on all seeds (docs/walking.md), the thesis' 0.694 m/s not")
-WALK_STEP_TIME = _q("walk_step_time", 0.292, "s", _WALK_TUNED, "table I has 0.5 s")
-WALK_HEIGHT = _q("walk_height", 0.4237, "m", _WALK_TUNED, "hip above ankle while walking "
+WALK_STEP_TIME = _q("walk_step_time", 0.2312, "s", _WALK_TUNED, "table I has 0.5 s")
+WALK_HEIGHT = _q("walk_height", 0.4287, "m", _WALK_TUNED, "hip above ankle while walking "
                  "(0.44 m straight): knees slightly bent")
-WALK_CLEARANCE = _q("walk_clearance", 0.0275, "m", _WALK_TUNED, "swing foot lift")
-WALK_DY = _q("walk_dy", 0.14, "m", _WALK_TUNED, "lateral placement of the swing ankle from "
+WALK_CLEARANCE = _q("walk_clearance", 0.03747, "m", _WALK_TUNED, "swing foot lift")
+WALK_DY = _q("walk_dy", 0.1166, "m", _WALK_TUNED, "lateral placement of the swing ankle from "
              "the pelvis (thesis' com_y + dy rule; table I has dy = 0.06 m from the COM)")
-WALK_K_Y = _q("walk_k_y", 0.1442, "-", _WALK_TUNED, "fraction of the lateral capture-point "
+WALK_K_Y = _q("walk_k_y", 0.09743, "-", _WALK_TUNED, "fraction of the lateral capture-point "
               "offset v_y / omega added to the placement")
-WALK_ATTITUDE_GAIN = _q("walk_attitude_gain", (-0.3715, -0.5429), "-", _WALK_TUNED,
+WALK_ATTITUDE_GAIN = _q("walk_attitude_gain", (-0.4673, -0.4573), "-", _WALK_TUNED,
                         "(roll, pitch): the stance leg is solved for the torso at "
                         "-gain x measured attitude; 0 = drive it back to upright exactly, "
                         "< 0 = over-correct (more torso feedback)")
-WALK_SWAY = _q("walk_sway", -0.2235, "-", _WALK_TUNED, "stance ankle's lateral offset scales by "
+WALK_SWAY = _q("walk_sway", -0.5359, "-", _WALK_TUNED, "stance ankle's lateral offset scales by "
                "(1 - sway x phase): hip roll steering the body over the passive ankle")
-WALK_PITCH_REF = _q("walk_pitch_ref", 0.0905, "rad", _WALK_TUNED, "forward torso lean")
-WALK_SWING_BLEND = _q("walk_swing_blend", 0.5, "-", _WALK_TUNED, "fraction of the step in "
+WALK_PITCH_REF = _q("walk_pitch_ref", 0.1106, "rad", _WALK_TUNED, "forward torso lean")
+WALK_SWING_BLEND = _q("walk_swing_blend", 0.3681, "-", _WALK_TUNED, "fraction of the step in "
                       "which the swing foot reaches its horizontal target")
-WALK_SWING_DELAY = _q("walk_swing_delay", 0.0, "-", _WALK_TUNED, "fraction of the step after a touchdown "
+WALK_SWING_DELAY = _q("walk_swing_delay", 0.01953, "-", _WALK_TUNED, "fraction of the step after a touchdown "
                       "in which the swing foot stays where it was (double support)")
-WALK_GAINS = _q("walk_gains", (69.68, 5.0), "(Nm/rad, Nm s/rad)", _WALK_TUNED,
+WALK_GAINS = _q("walk_gains", (103.8, 7.29), "(Nm/rad, Nm s/rad)", _WALK_TUNED,
                 "(kp, kv) of the leg servos while walking; ki = 0; shoulders keep stand_gains")
 WALK_START_WIDTH = _q("walk_start_width", 0.0984, "m", _WALK_TUNED, "ankle offset from the "
                       "pelvis centre in the start pose (double support)")
 WALK_START_TIME = _q("walk_start_time", 0.3, "s", "assumption: settle in double support "
                      "before the first step")
-WALK_SWING_WINDOW = _q("walk_swing_window", (0.7879, 1.2), "-", _WALK_TUNED + " (min); "
+WALK_SWING_WINDOW = _q("walk_swing_window", (0.9363, 1.2), "-", _WALK_TUNED + " (min); "
                        "assumption (max)", "a touchdown ends the step after min x step_time; "
                        "the step ends at max x step_time at the latest")
 WALK_TOUCH_FORCE = _q("walk_touch_force", 5.0, "N", "assumption: foot on the ground when its "
                       "touch sensor reads >= 5 N (4 % of the weight)")
-WALK_VEL_FILTER = _q("walk_vel_filter", 0.3, "-", "assumption: first-order low-pass factor "
-                     "per control step on the velocimeter (time constant ~ 50 ms)")
+WALK_VEL_FILTER = _q("walk_vel_filter", 0.2085, "-", _WALK_TUNED, "first-order low-pass factor "
+                     "per control step on the velocimeter (time constant ~ 80 ms)")
 WALK_EPISODE_TIME = _q("walk_episode_time", 20.0, "s", "assumption (task): TulipWalk-v0 "
                        "episodes last 20 s (1000 control steps)")
 WALK_IK_WORKSPACE = _q("walk_ik_workspace", (0.99, 0.05), "(-, m)", "assumption: (reach "
@@ -485,23 +485,25 @@ WALK_COMMAND_RANGE = _q("walk_command_range", ((-0.2, 0.8), (-0.15, 0.15), (-0.6
                         "with the thermal motor model, lateral +-0.1, yaw +-0.5) with room for random commands")
 WALK_COM_HEIGHT = _q("walk_com_height", 0.41, "m", "model: the robot's COM above the floor in the start pose "
                      "(0.410 m, MuJoCo subtree COM)", "z_c of the LIPM, omega = sqrt(g / z_c) (control/planner.py)")
-WALK_ZMP_NOMINAL = _q("walk_zmp_nominal", 0.0, "m", _WALK_TUNED, "the ZMP reference: ahead of the stance "
+WALK_ZMP_NOMINAL = _q("walk_zmp_nominal", -0.01023, "m", _WALK_TUNED, "the ZMP reference: ahead of the stance "
                       "ankle, constant over a step (control/planner.py)")
 WALK_ZMP_BOUNDS = _q("walk_zmp_bounds", (-0.035, 0.035), "m", "assumption: the feasible ZMP reference, "
                      "relative to the stance ankle", "inside the foot (heel -0.05, toe +0.13) and within the ankle "
                      "pitch motor's continuous torque at the robot's weight (5.61 N m / (11.6 kg g) = 0.049 m), "
                      "with 14 mm kept for the tracking error")
-WALK_K_X = _q("walk_k_x", 0.140, "s", _WALK_TUNED, "Raibert gain: the swing foot lands k_x (v - v_cmd) "
+WALK_K_X = _q("walk_k_x", 0.12, "s", _WALK_TUNED, "Raibert gain: the swing foot lands k_x (v - v_cmd) "
                "further ahead (the capture point's velocity term, 1 / omega = 0.20 s, scaled)")
-WALK_K_I = _q("walk_k_i", 0.0, "-", _WALK_TUNED, "speed integral: the propulsion's speed grows by k_i "
+WALK_K_I = _q("walk_k_i", 0.03497, "-", _WALK_TUNED, "speed integral: the propulsion's speed grows by k_i "
               "(v_cmd - v) at every touchdown")
+WALK_K_V = _q("walk_k_v", 0.0, "-", _WALK_TUNED, "share of the velocity error at a touchdown kept in the "
+              "step's propulsion (a push is not braked by the stance servos)")
 WALK_SPEED_INT_MAX = _q("walk_speed_int_max", 0.3, "m/s", "assumption: bound of the speed integral "
                         "(anti-windup)")
-WALK_K_VY = _q("walk_k_vy", 1.0, "-", _WALK_TUNED, "the swing foot's lateral target moves by k_vy vy T for a "
-               "lateral command vy")
+WALK_K_VY = _q("walk_k_vy", 1.8, "-", _WALK_TUNED, "a lateral command vy moves the stance ankle sideways "
+               "relative to the pelvis at k_vy vy (the servos track about two thirds of it)")
 WALK_YAW_LEAD = _q("walk_yaw_lead", 0.5, "-", "assumption: the swing foot lands turned yaw_lead yaw_rate T "
                    "ahead of the heading (0.5: symmetric about the stance)")
-WALK_K_ZMP = _q("walk_k_zmp", 0.1711, "rad/(m s)", _WALK_TUNED, "integral gain of the "
+WALK_K_ZMP = _q("walk_k_zmp", 0.3043, "rad/(m s)", _WALK_TUNED, "integral gain of the "
                 "stance ankle pitch on the ZMP error zmp_ref - zmp_meas")
 
 
