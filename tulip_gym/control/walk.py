@@ -144,8 +144,7 @@ class WalkOutput:
     stance: np.ndarray  #: (B,) int: STANCE_LEFT, STANCE_RIGHT or STANCE_DOUBLE
     phase: np.ndarray  #: (B,) progress of the step, 0..1
     zmp_ref: np.ndarray  #: (B,) ZMP reference (the step plan's), stance foot x [m]
-    zmp_meas: np.ndarray  #: (B,) measured ZMP x of the stance foot (left in double support) [m]; NaN when it
-    #: carries less than ``touch_force`` (eq. 8 divides by the normal force)
+    zmp_meas: np.ndarray  #: (B,) measured ZMP x of the stance foot (left in double support) [m]; NaN unloaded
     ik_clamped: np.ndarray  #: (B,) bool: an ankle target had to be moved into the leg's workspace
 
 
@@ -458,9 +457,8 @@ class WalkController:
 
         # ---- 6. ZMP reference (the plan's) and its tracking by the stance ankle pitch
         zx_feet, _ = Z.ankle_zmp_xy(s.ankle_force, s.ankle_torque)
-        loaded = s.foot_force[rows, np.where(standing, 0, stance)] > p.touch_force
-        zm = np.where(loaded, np.where(standing, zx_feet[:, 0], zx_feet[rows, stance]), np.nan)
-        integrate = ~standing & np.isfinite(zm)
+        zm = np.where(standing, zx_feet[:, 0], zx_feet[rows, stance])
+        integrate = ~standing & (s.foot_force[rows, stance] > p.touch_force) & np.isfinite(zm)
         zmp_int = np.where(integrate, zmp_int + p.k_zmp * (zmp_ref - zm) * self.control_dt, zmp_int)
 
         # ---- 7.-8. both legs' targets and IK: before the start both stand at the start width

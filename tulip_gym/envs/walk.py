@@ -31,7 +31,9 @@ reset, which draws again from ``command``).
 A fall terminates. Info per step: the reward terms, the base entries, ``command`` ((3,)),
 ``stance`` (int: +1 left, -1 right, 0 double support at the start; the controller's
 ``STANCE_*`` codes, ``STANCE_NAMES`` names them), ``phase`` (0..1 of the step),
-``zmp_ref`` and ``zmp_meas`` (the controller's, stance foot x [m]; NaN unloaded),
+``zmp_ref`` (the controller's reference for the step, stance foot x [m]) and ``zmp_meas``
+(the stance foot's sagittal ZMP after the step, eq. 8 from its ankle sensor; NaN when the
+foot carries less than ``touch_force``),
 ``zmp_margin`` [m] (NaN with no foot loaded), ``pushes`` and ``ik_clamped`` (True on a step
 where the controller had to pull an ankle target into the leg's workspace: the torso knocked
 far over, the fall test usually follows). Episode metrics (``info`` at the end and
@@ -252,7 +254,7 @@ class WalkTask(BatchedTask):
         info.update(k.step_info(frame, core, fallen))
         out = self.out
         info.update(command=self.controller.command.copy(), stance=out.stance, phase=out.phase, zmp_ref=out.zmp_ref,
-                    zmp_meas=out.zmp_meas, zmp_margin=zmp.margin, pushes=core.push.count,
+                    zmp_meas=self._zmp_x(frame), zmp_margin=zmp.margin, pushes=core.push.count,
                     ik_clamped=out.ik_clamped)
         return terms, fallen, info
 
@@ -262,14 +264,22 @@ class WalkTask(BatchedTask):
         less than ``touch_force``) and the margin (0 when undefined)."""
         out, zmp = self.out, self.measured_zmp(frame)
         angle = 2 * np.pi * out.phase
-        side = np.where(out.stance == STANCE_RIGHT, 1, 0)
-        zx, zy = zmp.foot_x[self._rows, side], zmp.foot_y[self._rows, side]
-        ok = (zmp.foot_fn[self._rows, side] >= self.walk_params.touch_force) & np.isfinite(zx) & np.isfinite(zy)
+        zx, zy, ok = self.stance_zmp(frame)
         margin = zmp.margin
         cmd = self.controller.command
         return np.stack([np.sin(angle), np.cos(angle), 1.0 * out.stance, cmd[:, 0], cmd[:, 1], cmd[:, 2],
                          out.zmp_ref, np.where(ok, zx, 0.0), np.where(ok, zy, 0.0),
                          np.where(np.isfinite(margin), margin, 0.0)], axis=-1)
+
+    def stance_zmp(self, frame: Frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The stance foot's measured ZMP (x, y) in its frame (eq. 8; the left foot's in double
+        support) now, and where it is defined (the foot carries ``touch_force`` or more), (B,)
+        each."""
+        zmp = self.measured_zmp(frame)
+        side = np.where(self.out.stance == STANCE_RIGHT, 1, 0)
+        zx, zy = zmp.foot_x[self._rows, side], zmp.foot_y[self._rows, side]
+        ok = (zmp.foot_fn[self._rows, side] >= self.walk_params.touch_force) & np.isfinite(zx) & np.isfinite(zy)
+        return zx, zy, ok
 
     def episode_metrics(self, frame: Frame, core: EnvCore) -> dict[str, np.ndarray]:
         """The task's episode metrics, (B,) each (see the module doc)."""
@@ -286,6 +296,11 @@ class WalkTask(BatchedTask):
         }
 
     # ------------------------------------------------------------------ the measured ZMP
+    def _zmp_x(self, frame: Frame) -> np.ndarray:
+        """(B,) the stance foot's measured sagittal ZMP after the step (NaN where undefined)."""
+        zx, _, ok = self.stance_zmp(frame)
+        return np.where(ok, zx, np.nan)
+
     def measured_zmp(self, frame: Frame) -> MeasuredZmp:
         """The ZMP from the ankle sensors (eq. 8 per foot), in the world force-weighted over
         the loaded feet (touch sensor at ``touch_force`` or more and a positive normal
@@ -335,7 +350,8 @@ class WalkTask(BatchedTask):
     def _term_zmp(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                   zmp: MeasuredZmp) -> np.ndarray:
         out = self.out
-        return np.where(np.isfinite(out.zmp_meas), self._zmp_error(out.zmp_meas - out.zmp_ref), 0.0)
+        zx = self._zmp_x(frame)
+        return np.where(np.isfinite(zx), self._zmp_error(zx - out.zmp_ref), 0.0)
 
     def _term_margin(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                      zmp: MeasuredZmp) -> np.ndarray:
