@@ -110,10 +110,11 @@ def test_walk_divergence_ends_the_same_episode() -> None:
 
 @pytest.mark.slow
 def test_walk_vector_env_equals_the_single_envs_over_full_episodes() -> None:
-    """The baseline walking whole 20 s episodes (a speed command per episode) and into the
-    next one: long enough for any last-bit difference to grow into a visible one."""
+    """The baseline walking whole 20 s episodes (a command per episode: forward, lateral and
+    turning) and into the next one: long enough for any last-bit difference to grow into a
+    visible one."""
     n = 3
-    vec, ref = make_pair(n, command=((0.3, 0.5), (-0.05, 0.05), (-0.3, 0.3)))
+    vec, ref = make_pair(n, command=((0.2, 0.35), (-0.05, 0.05), (-0.3, 0.3)))
     assert_same(vec.reset(seed=21), ref.reset(seed=21), "reset")
     zero = np.zeros((n, 12), np.float32)
     truncated = 0

@@ -495,12 +495,15 @@ WALK_K_X = _q("walk_k_x", 0.12, "s", _WALK_TUNED, "Raibert gain: the swing foot 
                "further ahead (the capture point's velocity term, 1 / omega = 0.20 s, scaled)")
 WALK_K_I = _q("walk_k_i", 0.03497, "-", _WALK_TUNED, "speed integral: the propulsion's speed grows by k_i "
               "(v_cmd - v) at every touchdown")
-WALK_K_V = _q("walk_k_v", 0.0, "-", _WALK_TUNED, "share of the velocity error at a touchdown kept in the "
-              "step's propulsion (a push is not braked by the stance servos)")
+WALK_K_V = _q("walk_k_v", 0.0, "-", "assumption: off; added after the search that set the other rows, "
+              "0.5 by hand kept 0/10 frontal pushes and cut the speed at 0.45 m/s (docs/walk_targets.md)",
+              "share of the velocity error at a touchdown kept in the step's propulsion (a push is "
+              "not braked by the stance servos)")
 WALK_SPEED_INT_MAX = _q("walk_speed_int_max", 0.3, "m/s", "assumption: bound of the speed integral "
                         "(anti-windup)")
-WALK_K_VY = _q("walk_k_vy", 1.8, "-", _WALK_TUNED, "a lateral command vy moves the stance ankle sideways "
-               "relative to the pelvis at k_vy vy (the servos track about two thirds of it)")
+WALK_K_VY = _q("walk_k_vy", 1.8, "-", "assumption: set by hand (1.5 gave 0.086 / -0.078 m/s lateral speed "
+               "for +-0.1 m/s commands with an earlier tuning)", "a lateral command vy moves the stance ankle "
+               "sideways relative to the pelvis at k_vy vy (the servos track about half of it)")
 WALK_YAW_LEAD = _q("walk_yaw_lead", 0.5, "-", "assumption: the swing foot lands turned yaw_lead yaw_rate T "
                    "ahead of the heading (0.5: symmetric about the stance)")
 WALK_K_ZMP = _q("walk_k_zmp", 0.3043, "rad/(m s)", _WALK_TUNED, "integral gain of the "
