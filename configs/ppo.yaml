@@ -99,14 +99,33 @@ TulipWalk-v0:
     action_scale: 0.15
     push_force: 10.0
 
+TulipWalk-v1:
+  # Command tracking (tulip_gym/envs/joystick.py): the batched PPO settings of TulipWalk-v0;
+  # commands from the task's own ranges, resampled every 4-8 s, 10 N pushes. Not tuned yet
+  # (issue 14: the randomization, terrain and sensed-only observation come next).
+  <<: *ppo_defaults
+  n_timesteps: !!float 2e7
+  n_envs: 256
+  n_steps: 16
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.995
+  learning_rate: !!float 1e-4
+  target_kl: 0.03
+  policy_kwargs: "dict(log_std_init=-2.0, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  env_kwargs:
+    action_scale: 0.15
+    push_force: 10.0
+
 train_ppo:
   TulipStand-v0: &run_defaults
     eval_freq: 20000
     n_eval_episodes: 5
     save_freq: 50000
   TulipGetUp-v0: *run_defaults
-  TulipWalk-v0:
+  TulipWalk-v0: &walk_run
     <<: *run_defaults
     eval_freq: 200000
     n_eval_episodes: 20
     save_freq: 500000
+  TulipWalk-v1: *walk_run

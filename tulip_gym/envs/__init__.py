@@ -36,3 +36,5 @@ _register("TulipGetUp-v0", "tulip_gym.envs.getup:TulipGetUpEnv",
           vector_entry_point="tulip_gym.vector:TulipGetUpVectorEnv")
 _register("TulipWalk-v0", "tulip_gym.envs.walk:TulipWalkEnv",
           vector_entry_point="tulip_gym.vector:TulipWalkVectorEnv")
+_register("TulipWalk-v1", "tulip_gym.envs.joystick:TulipJoystickEnv",
+          vector_entry_point="tulip_gym.vector:TulipJoystickVectorEnv")

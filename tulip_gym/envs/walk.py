@@ -386,12 +386,15 @@ class TulipWalkEnv(TulipEnv):
     The task's math is :class:`WalkTask` (``self.task``), over this env as a batch of one;
     ``self.controller`` is its gait controller (one row)."""
 
+    #: the task config's class (a subclass's task may extend WalkConfig)
+    CONFIG: type[WalkConfig] = WalkConfig
+
     def __init__(self, *, config: WalkConfig | None = None, walk_params: WalkParams | None = None,
                  **kwargs: Any) -> None:
-        """``config``: a :class:`WalkConfig`; keywords ``w_<term>`` and config field names
-        (``command``, ``velocity_margin``, ...) override it, the rest go to
+        """``config``: a :class:`WalkConfig` (``CONFIG``); keywords ``w_<term>`` and config field
+        names (``command``, ``velocity_margin``, ...) override it, the rest go to
         :class:`~tulip_gym.envs.base.TulipEnv`. ``walk_params``: the gait controller's."""
-        self.config, kwargs = split_config(WalkConfig(), config, kwargs)
+        self.config, kwargs = split_config(self.CONFIG(), config, kwargs)
         self.walk_params = walk_params or WalkParams.from_table()
         self._stand_q = standing_pose(self.walk_params)
         super().__init__(**kwargs)

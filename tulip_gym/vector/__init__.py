@@ -16,11 +16,13 @@ See ``docs/vector.md`` for the design and how the other tasks plug in.
 import numpy as np
 
 from tulip_gym.envs.getup import TulipGetUpEnv
+from tulip_gym.envs.joystick import TulipJoystickEnv
 from tulip_gym.envs.stand import TulipStandEnv
 from tulip_gym.envs.walk import TulipWalkEnv
 from tulip_gym.vector.env import TulipVectorEnv
 
-__all__ = ["TulipVectorEnv", "TulipStandVectorEnv", "TulipGetUpVectorEnv", "TulipWalkVectorEnv", "SB3VecEnv"]
+__all__ = ["TulipVectorEnv", "TulipStandVectorEnv", "TulipGetUpVectorEnv", "TulipWalkVectorEnv",
+           "TulipJoystickVectorEnv", "SB3VecEnv"]
 
 
 class TulipStandVectorEnv(TulipVectorEnv):
@@ -58,6 +60,13 @@ class TulipWalkVectorEnv(TulipVectorEnv):
             if mask.shape != (n,):
                 raise ValueError(f"mask must be ({n},) bools, got shape {mask.shape}")
         self.task.controller.set_command(cmd, mask)
+
+
+class TulipJoystickVectorEnv(TulipWalkVectorEnv):
+    """TulipWalk-v1 as a vector env (``gym.make_vec("TulipWalk-v1", ...)``): a command schedule
+    per env."""
+
+    env_class = TulipJoystickEnv
 
 
 def __getattr__(name: str):

@@ -1,0 +1,115 @@
+"""TulipWalk-v1 (tulip_gym/envs/joystick.py): the command schedule, the joystick reward terms
+against MuJoCo state, the vector env against the single envs."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+from test_vector_equivalence import assert_same, assert_step_same
+
+import tulip_gym  # noqa: F401
+from tulip_gym.envs.joystick import MAX_SEGMENTS, JoystickConfig, TulipJoystickEnv
+
+ZERO = np.zeros(12, dtype=np.float32)
+
+
+def test_schedule_is_drawn_per_episode_and_followed() -> None:
+    """Segment starts every 4-8 s from 0, commands inside their ranges, the same for the
+    same seed and not for another; the controller's command switches at the segment's start."""
+    env = TulipJoystickEnv(episode_time=12.0, resample_interval=(1.0, 2.0))
+    env.reset(seed=5)
+    t, cmd = env.task.schedule_t[0].copy(), env.task.schedule_cmd[0].copy()
+    finite = t[np.isfinite(t)]
+    assert finite[0] == 0.0 and np.all(np.diff(finite) >= 1.0 - 1e-12) and np.all(np.diff(finite) <= 2.0 + 1e-12)
+    assert finite[-1] < 12.0 and len(finite) >= 6
+    lo, hi = np.array([(0.0, -0.1, -0.5)]), np.array([(0.694, 0.1, 0.5)])
+    assert np.all((cmd[: len(finite)] >= lo) & (cmd[: len(finite)] <= hi))
+    env.reset(seed=5)
+    np.testing.assert_array_equal(env.task.schedule_t[0], t)
+    env.reset(seed=6)
+    assert not np.array_equal(env.task.schedule_cmd[0], cmd)
+    env.reset(seed=5)
+    seen = []
+    for _ in range(int(4.0 / env.dt)):
+        _, _, _, _, info = env.step(ZERO)
+        seen.append((env.time, info["command"].copy()))
+    second = finite[1]
+    before = [c for tt, c in seen if tt < second - 0.03]
+    after = [c for tt, c in seen if tt > second + 0.03]
+    np.testing.assert_array_equal(before[-1], cmd[0])
+    np.testing.assert_array_equal(after[0], cmd[1])
+
+
+def test_zero_and_fixed_commands() -> None:
+    env = TulipJoystickEnv(zero_command_prob=1.0, resample_interval=(2.0, 3.0))
+    env.reset(seed=0)
+    later = env.task.schedule_cmd[0, 1:][np.isfinite(env.task.schedule_t[0, 1:])]
+    assert len(later) >= 5 and np.all(later == 0.0)
+    fixed = TulipJoystickEnv(command=(0.3, 0.05, -0.2))
+    fixed.reset(seed=0)
+    assert np.isinf(fixed.task.schedule_t[0, 1:]).all()
+    np.testing.assert_array_equal(fixed.command, [0.3, 0.05, -0.2])
+
+
+def test_reward_terms_against_mujoco_state() -> None:
+    """The tracking kernels computed here from MuJoCo's own COM velocity and the torso's
+    angular velocity; every cost <= 0; shaping terms in [0, 1]."""
+    env = TulipJoystickEnv(command=(0.3, 0.0, 0.2))
+    env.reset(seed=1)
+    c = env.config
+    m, d = env.model, env.data
+    for k in range(120):
+        _, _, _, _, info = env.step(ZERO)
+        vel = np.zeros(6)
+        mujoco.mj_subtreeVel(m, d)
+        v = d.subtree_linvel[env.robot.torso_id][:2]
+        R = d.xmat[env.robot.torso_id].reshape(3, 3)
+        yaw = np.arctan2(R[1, 0], R[0, 0])
+        vh = np.array([np.cos(yaw) * v[0] + np.sin(yaw) * v[1], -np.sin(yaw) * v[0] + np.cos(yaw) * v[1]])
+        expect = np.exp(-np.sum((vh - [0.3, 0.0]) ** 2) / c.sigma_velocity ** 2)
+        assert info["reward_tracking_lin_vel"] == pytest.approx(c.reward_scales["tracking_lin_vel"] * expect,
+                                                                rel=1e-6, abs=1e-9)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, env.robot.torso_id, vel, 0)
+        expect_w = np.exp(-(vel[2] - 0.2) ** 2 / c.sigma_yaw_rate ** 2)
+        assert info["reward_tracking_ang_vel"] == pytest.approx(c.reward_scales["tracking_ang_vel"] * expect_w,
+                                                                rel=1e-4, abs=1e-6)
+        for name in ("orientation", "action_rate", "power", "foot_slip"):
+            assert info[f"reward_{name}"] <= 0.0
+        assert 0.0 <= info["reward_zmp"] <= c.reward_scales["zmp"]
+    assert env.task.segment[0] == 0
+
+
+def test_vector_env_equals_single_envs_with_resampling() -> None:
+    """Env i of the vector env equals the single env seeded s + i bit for bit, with the
+    schedule resampled several times per episode, resets and random residuals."""
+    kw = dict(episode_time=3.0, resample_interval=(0.5, 1.0), push_force=20.0, push_interval=(0.5, 1.0))
+    n = 3
+    vec = gym.make_vec("TulipWalk-v1", num_envs=n, vectorization_mode="vector_entry_point", nthread=2, **kw)
+    ref = gym.make_vec("TulipWalk-v1", num_envs=n, vectorization_mode="sync",
+                       vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP}, **kw)
+    assert_same(vec.reset(seed=11), ref.reset(seed=11), "reset")
+    rng = np.random.default_rng(0)
+    segments = set()
+    for k in range(200):
+        a = rng.uniform(-0.3, 0.3, (n, 12)).astype(np.float32)
+        r1, r2 = vec.step(a), ref.step(a)
+        assert_step_same(r1, r2, k)
+        segments.update(vec.unwrapped.task.segment.tolist())
+    assert max(segments) >= 2  # the schedule moved on
+    vec.close(), ref.close()
+
+
+def test_bad_settings() -> None:
+    with pytest.raises(ValueError, match="resample_interval"):
+        JoystickConfig(resample_interval=(3.0, 1.0))
+    with pytest.raises(ValueError, match=f"more than {MAX_SEGMENTS}"):
+        JoystickConfig(resample_interval=(0.1, 0.2))
+    with pytest.raises(ValueError, match="zero_command_prob"):
+        JoystickConfig(zero_command_prob=1.5)
+    with pytest.raises(ValueError, match="sigma_velocity"):
+        gym.make("TulipWalk-v1", sigma_velocity=0.0)
+    with pytest.raises(ValueError, match="vx must be in"):
+        gym.make("TulipWalk-v1", command=((0.0, 2.0), 0.0, 0.0))

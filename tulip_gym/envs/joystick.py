@@ -1,0 +1,221 @@
+"""TulipWalk-v1: track randomly changing velocity commands on top of the gait controller.
+
+The v0 walk task holds one forward command per episode and pays a tolerance on the speed
+error that gives almost no gradient a few tenths of a m/s away (issue 14). TulipWalk-v1
+(``gym.make("TulipWalk-v1")``, the vector env ``gym.make_vec("TulipWalk-v1", ...)``):
+
+* **Commands** (vx, vy, yaw rate) resampled at random times: at every reset the episode's
+  schedule is drawn, a new command every ``resample_interval`` = (lo, hi) s, each entry
+  uniform in its ``command`` range (default vx 0..0.694 m/s, vy +-0.1 m/s, yaw +-0.5 rad/s),
+  the zero command with probability ``zero_command_prob``. ``command=(vx, vy, yaw_rate)``
+  (three numbers) holds one command for the whole episode instead (evaluation);
+  ``set_command`` as in v0 holds a command until the next resample.
+* **Rewards** as legged_gym and MuJoCo Playground's joystick tasks, one method per term,
+  the scales in :class:`JoystickConfig` (``info["reward_<term>"]``):
+
+  ``tracking_lin_vel`` exp(-|v_xy - cmd_xy|^2 / sigma_v^2), v_xy the COM's horizontal
+  velocity in the torso's heading frame; ``tracking_ang_vel`` exp(-(w_z - cmd_yaw)^2 /
+  sigma_w^2), w_z the torso's yaw rate (gyro about the world vertical); ``zmp`` the gait
+  controller's ZMP reference as a shaping term, exp(-(zmp - zmp_ref)^2 / sigma_zmp^2) over
+  a loaded stance foot; ``feet_air_time`` at a foot's touchdown its time in the air minus
+  ``air_time_target`` (0 at a zero command); ``alive`` 1; costs (<= 0): ``orientation``
+  -|g_xy|^2 of gravity in the torso frame, ``action_rate`` -mean (a_t - a_{t-1})^2,
+  ``power`` -sum |tau qd| [W] (physics rate), ``foot_slip`` -sum over loaded feet of the
+  sole's horizontal speed^2 [m^2/s^2].
+
+The observation, the action (a residual on the gait controller, or absolute with
+``residual=False``), pushes and the fall test are v0's (:mod:`tulip_gym.envs.walk`); the
+task's state adds the command schedule, the feet's air time and the last sole positions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tulip_gym.control.walk import WalkParams
+from tulip_gym.envs.base import N_DRIVEN
+from tulip_gym.envs.kernels import EnvCore, Frame, TulipKernel, draw_uniform
+from tulip_gym.envs.walk import MeasuredZmp, TulipWalkEnv, WalkConfig, WalkTask, command_ranges
+from tulip_gym.robot import params as P
+
+__all__ = ["JoystickConfig", "JoystickTask", "TulipJoystickEnv", "MAX_SEGMENTS"]
+
+#: the most command segments a schedule holds (an episode of 20 s resampled every >= 2 s: 10)
+MAX_SEGMENTS = 32
+
+
+@dataclass(frozen=True)
+class JoystickConfig(WalkConfig):
+    """TulipWalk-v1's task settings (defaults here only; see the module doc). ``command``
+    (WalkConfig's) gives the range each entry is drawn from; all three fixed numbers hold
+    one command for the whole episode (no resampling, no zero command)."""
+
+    reward_scales: dict[str, float] = field(default_factory=lambda: dict(
+        tracking_lin_vel=1.5, tracking_ang_vel=0.75, zmp=0.2, feet_air_time=0.5, alive=0.5, orientation=2.0,
+        action_rate=0.05, power=0.002, foot_slip=0.5))
+    command: tuple[float | tuple[float, float], ...] = ((0.0, 0.694), (-0.1, 0.1), (-0.5, 0.5))
+    resample_interval: tuple[float, float] = (4.0, 8.0)  #: [s] between two drawn commands
+    zero_command_prob: float = 0.1  #: probability that a drawn command is (0, 0, 0)
+    sigma_velocity: float = 0.25  #: [m/s] of the linear tracking kernel
+    sigma_yaw_rate: float = 0.5  #: [rad/s] of the yaw-rate tracking kernel
+    sigma_zmp: float = 0.03  #: [m] of the ZMP shaping kernel
+    air_time_target: float = 0.2  #: [s] air time per step that the air-time term pays from
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        lo, hi = self.resample_interval
+        if not 0 < lo <= hi:
+            raise ValueError(f"resample_interval must be 0 < lo <= hi [s], got {self.resample_interval}")
+        if self.episode_time / lo > MAX_SEGMENTS:
+            raise ValueError(f"resample_interval {self.resample_interval} s gives more than {MAX_SEGMENTS} commands "
+                             f"in a {self.episode_time} s episode")
+        if not 0 <= self.zero_command_prob <= 1:
+            raise ValueError(f"zero_command_prob must be in [0, 1], got {self.zero_command_prob}")
+        for name in ("sigma_velocity", "sigma_yaw_rate", "sigma_zmp", "air_time_target"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+
+    @property
+    def fixed(self) -> bool:
+        """Whether the command is one fixed (vx, vy, yaw_rate) (no schedule)."""
+        lo, hi = command_ranges(self.command)
+        return bool(np.all(lo == hi))
+
+
+class JoystickTask(WalkTask):
+    """TulipWalk-v1's task (see the module doc): WalkTask's controller, observation and fall
+    test; a command schedule per env and the joystick reward terms."""
+
+    def __init__(self, config: JoystickConfig, kernel: TulipKernel, walk_params: WalkParams, batch: int) -> None:
+        super().__init__(config, kernel, walk_params, batch)
+        r = kernel.robot
+        self._sole_geom_ids = np.array([r.sole_geom[s] for s in P.SIDES])
+        self._gyro = np.arange(r.sensor_slice("torso_gyro").start, r.sensor_slice("torso_gyro").stop)
+        z = np.zeros
+        #: (B, MAX_SEGMENTS) start times [s] and (B, MAX_SEGMENTS, 3) commands of each env's schedule
+        self.schedule_t = np.full((batch, MAX_SEGMENTS), np.inf)
+        self.schedule_cmd = z((batch, MAX_SEGMENTS, 3))
+        self.segment = z(batch, dtype=np.int64)  #: (B,) the schedule's current segment
+        self.air_time = z((batch, 2))  #: (B, 2) each foot's time since it left the ground [s]
+        self.was_loaded = np.ones((batch, 2), dtype=bool)
+        self.sole_xy = z((batch, 2, 2))  #: (B, 2, 2) the soles' xy after the last step [m]
+        self.prev_action = z((batch, kernel.n_action))
+        self._touchdown = z((batch, 2), dtype=bool)  # this step's touchdowns (computed in update)
+        self._slip = z(batch)  # this step's foot-slip sum (computed in update)
+
+    # ------------------------------------------------------------------ the command schedule
+    def reset(self, frame: Frame, core: EnvCore, mask: np.ndarray,
+              rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
+        """The rows of ``mask`` start with a new schedule: the first command is v0's draw (each
+        entry from ``command``'s range), then, after it, the segments' lengths and for each later
+        segment whether it is the zero command and its three entries (per env, in that order);
+        the feet on the ground."""
+        out = super().reset(frame, core, mask, rngs)
+        ids = np.flatnonzero(mask)
+        c = self.config
+        times = np.full((len(ids), MAX_SEGMENTS), np.inf)
+        cmds = np.zeros((len(ids), MAX_SEGMENTS, 3))
+        times[:, 0] = 0.0
+        cmds[:, 0] = self.controller.command[ids]
+        if not c.fixed:
+            lo, hi = self.command_range
+            gaps = draw_uniform(rngs, ids, *c.resample_interval, size=MAX_SEGMENTS - 1)
+            start = np.cumsum(gaps, axis=1)
+            times[:, 1:] = np.where(start < c.episode_time, start, np.inf)
+            zero = draw_uniform(rngs, ids, 0.0, 1.0, size=MAX_SEGMENTS - 1) < c.zero_command_prob
+            for k in range(3):
+                drawn = draw_uniform(rngs, ids, lo[k], hi[k], size=MAX_SEGMENTS - 1)
+                cmds[:, 1:, k] = np.where(zero, 0.0, drawn)
+        self.schedule_t[ids], self.schedule_cmd[ids] = times, cmds
+        self.segment = np.where(mask, 0, self.segment)
+        self.air_time = np.where(mask[:, None], 0.0, self.air_time)
+        self.was_loaded = np.where(mask[:, None], True, self.was_loaded)
+        self.sole_xy = np.where(mask[:, None, None], frame.geom_xpos[:, self._sole_geom_ids, :2], self.sole_xy)
+        self.prev_action = np.where(mask[:, None], 0.0, self.prev_action)
+        return out
+
+    def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
+        """The schedule's command for the coming step (a row entering a new segment gets its
+        command), then the gait controller's setpoints."""
+        seg = (self.schedule_t <= frame.time[:, None] + 1e-9).sum(-1) - 1
+        enter = seg != self.segment
+        if enter.any():
+            self.controller.set_command(self.schedule_cmd[self._rows, seg], enter)
+            self.segment = seg
+        return super().reference(frame, core)
+
+    def update(self, frame: Frame, core: EnvCore, live: np.ndarray) -> None:
+        """v0's ZMP margin sums; the feet's air time, touchdowns and slip of this step."""
+        super().update(frame, core, live)
+        loaded = frame.sensordata[:, self._touch] >= self.walk_params.touch_force
+        self._touchdown = loaded & ~self.was_loaded
+        dt = self.kernel.dt
+        xy = frame.geom_xpos[:, self._sole_geom_ids, :2]
+        speed2 = ((xy - self.sole_xy) ** 2).sum(-1) / (dt * dt)
+        self._slip = np.where(loaded & self.was_loaded, speed2, 0.0).sum(-1)
+        self.air_time_at_touchdown = np.where(self._touchdown, self.air_time + dt, 0.0)
+        self.air_time = np.where(loaded, 0.0, self.air_time + dt)
+        self.was_loaded = loaded
+        self.sole_xy = xy
+
+    def evaluate(self, frame: Frame, core: EnvCore) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, np.ndarray]]:
+        terms, fallen, info = super().evaluate(frame, core)
+        self.prev_action = core.last_action.copy()  # the next step's action rate reads it
+        info["command_segment"] = self.segment.copy()
+        return terms, fallen, info
+
+    # ------------------------------------------------------------------ reward terms (unscaled)
+    def _term_tracking_lin_vel(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                               zmp: MeasuredZmp) -> np.ndarray:
+        err = self.velocity_error(frame)
+        return np.exp(-(err * err).sum(-1) / self.config.sigma_velocity ** 2)
+
+    def _term_tracking_ang_vel(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                               zmp: MeasuredZmp) -> np.ndarray:
+        # the yaw rate: the gyro (torso frame) projected on the world vertical, R's last row
+        up = frame.site_xmat[:, self.kernel.imu, 6:9]
+        rate = (up * frame.sensordata[:, self._gyro]).sum(-1)
+        return np.exp(-(rate - self.controller.command[:, 2]) ** 2 / self.config.sigma_yaw_rate ** 2)
+
+    def _term_zmp(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                  zmp: MeasuredZmp) -> np.ndarray:
+        zx = self._zmp_x(frame)
+        err = np.where(np.isfinite(zx), zx - self.out.zmp_ref, 0.0)
+        return np.where(np.isfinite(zx), np.exp(-err * err / self.config.sigma_zmp ** 2), 0.0)
+
+    def _term_feet_air_time(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                            zmp: MeasuredZmp) -> np.ndarray:
+        moving = np.abs(self.controller.command).sum(-1) > 0
+        gain = np.where(self._touchdown, self.air_time_at_touchdown - self.config.air_time_target, 0.0).sum(-1)
+        return np.where(moving, gain, 0.0)
+
+    def _term_orientation(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                          zmp: MeasuredZmp) -> np.ndarray:
+        g = -frame.site_xmat[:, self.kernel.imu, 6:8]  # gravity's x, y in the torso frame
+        return -(g * g).sum(-1)
+
+    def _term_action_rate(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                          zmp: MeasuredZmp) -> np.ndarray:
+        d = core.last_action[:, :N_DRIVEN] - self.prev_action[:, :N_DRIVEN]
+        return -(d * d).mean(-1)
+
+    def _term_power(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                    zmp: MeasuredZmp) -> np.ndarray:
+        return -core.power
+
+    def _term_foot_slip(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                        zmp: MeasuredZmp) -> np.ndarray:
+        return -self._slip
+
+
+class TulipJoystickEnv(TulipWalkEnv):
+    """TulipWalk-v1 (see the module doc). ``config``: a :class:`JoystickConfig`; keywords
+    ``w_<term>`` and its field names override it, the rest go to the base env."""
+
+    CONFIG = JoystickConfig
+
+    def make_task(self, batch: int = 1) -> JoystickTask:
+        return JoystickTask(self.config, self.kernel, self.walk_params, batch)
