@@ -113,3 +113,22 @@ def test_bad_settings() -> None:
         gym.make("TulipWalk-v1", sigma_velocity=0.0)
     with pytest.raises(ValueError, match="vx must be in"):
         gym.make("TulipWalk-v1", command=((0.0, 2.0), 0.0, 0.0))
+
+
+def test_observation_holds_only_sensed_quantities() -> None:
+    """v1 observes no torso height and no torso linear velocity (v0 does); its vector is the
+    layout's parts in order (the gyro is the IMU's, read here from the sensor directly)."""
+    v1, v0 = TulipJoystickEnv(), gym.make("TulipWalk-v0").unwrapped
+    names1 = [n for n, _ in v1.observation_layout]
+    names0 = [n for n, _ in v0.observation_layout]
+    assert {"torso_height", "torso_linvel"} <= set(names0)
+    assert not {"torso_height", "torso_linvel"} & set(names1)
+    assert set(names0) - set(names1) == {"torso_height", "torso_linvel"}
+    obs, _ = v1.reset(seed=0)
+    for _ in range(20):
+        obs, *_ = v1.step(ZERO)
+    cut = np.cumsum([0] + [n for _, n in v1.observation_layout])
+    part = {name: obs[cut[i]:cut[i + 1]] for i, (name, _) in enumerate(v1.observation_layout)}
+    np.testing.assert_array_equal(part["torso_gyro"], v1.robot.sensor(v1.data, "torso_gyro"))
+    np.testing.assert_array_equal(part["joint_pos"], v1.robot.qpos(v1.data))
+    assert obs.shape == v1.observation_space.shape

@@ -389,12 +389,15 @@ class TulipEnv(MujocoEnv):
             "foot_force": np.array([r.sensor(d, f"{s}_foot_touch")[0] for s in P.SIDES]),
             "last_action": self._last_action.copy(),
         }
+        if not self.task.privileged_obs:
+            del obs["torso_height"], obs["torso_linvel"]
         obs.update(self._task_obs())
         return obs
 
     def _get_obs(self) -> np.ndarray:
         """Same vector as concatenating ``_get_obs_dict()``, built by the kernel (hot path)."""
-        return self.kernel.observation(self._frame, self._core, self._task_obs_vector()[None])[0]
+        return self.kernel.observation(self._frame, self._core, self._task_obs_vector()[None],
+                                       self.task.privileged_obs)[0]
 
     # ------------------------------------------------------------------ gym API
     def reset_model(self) -> np.ndarray:

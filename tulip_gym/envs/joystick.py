@@ -23,9 +23,15 @@ error that gives almost no gradient a few tenths of a m/s away (issue 14). Tulip
   ``power`` -sum |tau qd| [W] (physics rate), ``foot_slip`` -sum over loaded feet of the
   sole's horizontal speed^2 [m^2/s^2].
 
-The observation, the action (a residual on the gait controller, or absolute with
-``residual=False``), pushes and the fall test are v0's (:mod:`tulip_gym.envs.walk`); the
-task's state adds the command schedule, the feet's air time and the last sole positions.
+The observation holds only what Tulip senses: the IMU's gravity direction and gyro, the
+joint encoders (angles, speeds), the gait controller's reference, the foot contact forces,
+the last action, then v0's task parts (gait phase, stance, command, ZMP reference, the
+stance foot's ZMP from its ankle force/torque sensor and the support margin); v0's torso
+height and torso linear velocity (simulator quantities) are left out (``info`` still has
+``torso_height`` for diagnostics). No sensor noise yet. The action (a residual on the gait
+controller, or absolute with ``residual=False``), pushes and the fall test are v0's
+(:mod:`tulip_gym.envs.walk`); the task's state adds the command schedule, the feet's air
+time and the last sole positions.
 """
 
 from __future__ import annotations
@@ -86,8 +92,11 @@ class JoystickConfig(WalkConfig):
 
 
 class JoystickTask(WalkTask):
-    """TulipWalk-v1's task (see the module doc): WalkTask's controller, observation and fall
-    test; a command schedule per env and the joystick reward terms."""
+    """TulipWalk-v1's task (see the module doc): WalkTask's controller, task observation and
+    fall test; a command schedule per env and the joystick reward terms; no simulator-only
+    quantities in the observation (``privileged_obs = False``)."""
+
+    privileged_obs = False
 
     def __init__(self, config: JoystickConfig, kernel: TulipKernel, walk_params: WalkParams, batch: int) -> None:
         super().__init__(config, kernel, walk_params, batch)

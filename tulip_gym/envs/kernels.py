@@ -185,6 +185,9 @@ class BatchedTask:
 
     #: the task's observation parts after the base ones: (name, size), in order
     obs_layout: tuple[tuple[str, int], ...] = ()
+    #: whether the base observation holds the simulator-only torso height and linear
+    #: velocity (a robot senses neither directly; a task without them observes only sensors)
+    privileged_obs: bool = True
     #: whether ``reset`` reads the reset state's sensors or other derived fields: the env
     #: shells then compute them (``mj_forward``) before calling it; otherwise the frame holds
     #: only the reset rows' kinematics there
@@ -390,16 +393,18 @@ class TulipKernel:
                               p.base, p.active & ~mask, np.where(mask, 0, p.count))
 
     # ------------------------------------------------------------------ observation, info
-    def observation(self, frame: Frame, core: EnvCore, task_obs: np.ndarray) -> np.ndarray:
+    def observation(self, frame: Frame, core: EnvCore, task_obs: np.ndarray, privileged: bool = True) -> np.ndarray:
         """(B, n) the observation: torso height, gravity in the torso frame, torso velocity and
         gyro, joint angles and speeds, the reference, the foot forces, the last action, then
-        the task's parts ``task_obs`` (B, k) (``TulipEnv.observation_layout`` names them)."""
+        the task's parts ``task_obs`` (B, k) (``TulipEnv.observation_layout`` names them);
+        without ``privileged`` no torso height and no torso velocity (the IMU's gravity
+        direction and gyro, the encoders and the contact sensors only)."""
         r = self.robot
         sens = frame.sensordata[:, self.obs_sensor_idx]
+        head = ([frame.site_xpos[:, self.imu, 2:3], -frame.site_xmat[:, self.imu, 6:9], sens[:, :6]] if privileged
+                else [-frame.site_xmat[:, self.imu, 6:9], sens[:, 3:6]])  # R^T (0, 0, -1) = -(row 2 of R)
         return np.concatenate([
-            frame.site_xpos[:, self.imu, 2:3],
-            -frame.site_xmat[:, self.imu, 6:9],  # R^T (0, 0, -1) = -(row 2 of R)
-            sens[:, :6],
+            *head,
             frame.qpos[:, r.qpos_adr],
             frame.qvel[:, r.dof_adr],
             core.q_ref,

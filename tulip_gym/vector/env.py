@@ -183,7 +183,7 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         reward = np.where(diverged, 0.0, reward)
         terminated = terminated | diverged
         done = terminated | truncated
-        obs = k.observation(f, c, task.task_obs(f, c))
+        obs = k.observation(f, c, task.task_obs(f, c), task.privileged_obs)
         infos = _masked(info, ~done)
         if done.any():
             infos.update(self._final(obs, info, done, diverged, physics.divergence))
@@ -260,7 +260,7 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         f.ctrl[np.ix_(ids, self._ctrl_pos)] = c.q_set[ids]
         f.ctrl[np.ix_(ids, self._ctrl_vel)] = c.qd_set[ids]
         self.physics.forward(ids)
-        self._obs = k.observation(f, c, self.task.task_obs(f, c))
+        self._obs = k.observation(f, c, self.task.task_obs(f, c), self.task.privileged_obs)
 
     def _write_torque_limit(self) -> None:
         """Give the batch's servos the coming step's torque limits (the thermal motor model's;
