@@ -52,6 +52,17 @@ def test_random_actions_with_pace_and_pushes(n: int) -> None:
     assert ended >= 2 * n
 
 
+def test_domain_randomization_on_the_gains_per_state() -> None:
+    """Per-episode randomization (kp, kv scales on top of the routine's gains per state, masses,
+    torque limits), drawn by each env from its own generator: the rows equal the single envs."""
+    n = 3
+    rand = dict(kp=(0.7, 1.3), kv=(0.7, 1.3), body_mass=(0.9, 1.1), torque_limit=(0.8, 1.0),
+                joint_damping=(0.5, 2.0))
+    ended, _, _ = _run(n, dict(randomization=rand, episode_time=1.5), 160,
+                       lambda rng, k: rng.uniform(-1, 1, (n, N_JOINTS)) * 0.3)
+    assert ended >= 2 * n
+
+
 def test_absolute_actions_from_scratch() -> None:
     """residual=False: the routine runs for the observation and the shaping only."""
     n = 3

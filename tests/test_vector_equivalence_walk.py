@@ -40,6 +40,11 @@ def make_pair(n: int, nthread: int = 2, **kwargs):
     (3, dict(residual=False, episode_time=0.6), 90, 0.5),
     # a perturbed model (the batch simulates the template's perturbed model)
     (3, dict(perturbation=ModelPerturbation(floor_friction=0.6, body_mass={"torso": 1.15}), episode_time=1.0), 100, 0.3),
+    # domain randomization per episode (every field), on the thermal motor model's limits
+    (3, dict(randomization=dict(floor_friction=(0.5, 1.2), body_mass=(0.8, 1.25), torso_com_x=(-0.02, 0.02),
+                                torso_com_y=(-0.01, 0.01), torso_com_z=(-0.01, 0.01), torque_limit=(0.7, 1.0),
+                                kp=(0.7, 1.3), kv=(0.7, 1.3), ankle_stiffness=(0.7, 1.3), joint_damping=(0.5, 2.0)),
+             motor_model="thermal", episode_time=1.0), 120, 0.4),
 ])
 def test_walk_vector_env_equals_the_single_envs_over_episodes(n, kwargs, steps, scale) -> None:
     vec, ref = make_pair(n, **kwargs)

@@ -34,6 +34,14 @@ Model perturbations (``perturbation``, a :class:`~tulip_gym.robot.perturb.ModelP
 or a mapping of its fields): floor friction and body masses scaled, applied to the model as it
 is loaded, before anything reads it (the vector env's batch copies this perturbed model).
 
+Domain randomization (``randomization``, a
+:class:`~tulip_gym.envs.randomization.DomainRandomization`, a mapping of its fields, or None /
+False: off): at every reset, after the reset's other draws, the env draws floor friction,
+body masses, the torso's COM offset, torque limits, PID gain scales, ankle spring stiffness
+and joint damping from its generator and writes them into its model from the nominal values
+(the loaded, perturbed model's; never compounding); :attr:`TulipEnv.randomization_draws`
+holds the episode's draws (:mod:`tulip_gym.envs.randomization` gives the order).
+
 The per-step math that does not depend on the task (setpoints, pushes, energy accounting,
 observation, fall test, info) is :class:`~tulip_gym.envs.kernels.TulipKernel`'s, array
 functions over a leading batch axis that this env calls with a batch of one (its ``MjData``
@@ -59,6 +67,7 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 from tulip_gym.control.pid import PidGains
 from tulip_gym.envs.config import TaskConfig
 from tulip_gym.envs.kernels import BatchedTask, EnvCore, MjDataFrame, TulipKernel, row_to_python
+from tulip_gym.envs.randomization import DomainRandomization, DomainRandomizer
 from tulip_gym.envs.servos import ServoBank
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import SCENE_XML, TulipModel
@@ -111,6 +120,7 @@ class TulipEnv(MujocoEnv):
         camera_name: str | None = "track",
         motor_model: str = "continuous",
         perturbation: ModelPerturbation | Mapping[str, Any] | None = None,
+        randomization: DomainRandomization | Mapping[str, Any] | bool | None = None,
         **kwargs: Any,
     ) -> None:
         if not (timestep > 0 and control_dt > 0):
@@ -155,6 +165,8 @@ class TulipEnv(MujocoEnv):
         self._timestep = float(timestep)
         #: how this env's model differs from the generated one (applied as it is loaded)
         self.perturbation = ModelPerturbation.coerce(perturbation)
+        #: the per-episode domain randomization (its default: none)
+        self.randomization = DomainRandomization.coerce(randomization)
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / control_dt))}
         self._obs_layout: ObsLayout | None = None
         self._render_ok = False  # the first render() created its OpenGL context
@@ -178,6 +190,10 @@ class TulipEnv(MujocoEnv):
         self._start_q = key.qpos[self.robot.qpos_adr].copy()
         root = self.robot.root_qpos_adr
         self._start_root_quat = key.qpos[root + 3 : root + 7].copy()
+        #: draws and writes the randomized model at every reset (None: randomization off)
+        self.randomizer = None if self.randomization.is_off else DomainRandomizer(self.randomization, self.robot)
+        self._draws: dict[str, np.ndarray] | None = None
+        self._const_data = mujoco.MjData(self.model) if self.randomizer is not None else None  # mj_setConst's scratch
         self._stepper = PhysicsStepper(self.model, self.data, self.robot.actuator_ids,
                                        self.robot.torque_limit, self.frame_skip)
         self.servos = ServoBank(self.robot, self._default_gains())
@@ -188,7 +204,8 @@ class TulipEnv(MujocoEnv):
         self.kernel = TulipKernel(self.robot, n_action=self._n_action, residual=residual,
                                   action_scale=self.action_scale, push_force=self.push_force,
                                   push_interval=self.push_interval, push_duration=self.push_duration,
-                                  dt=self.dt, motor_model=motor_model)
+                                  dt=self.dt, motor_model=motor_model,
+                                  scale_torque=self.randomizer is not None)
         self._core = EnvCore.zeros(1, self._n_action)  # this env's state: a batch of one
         self._frame = MjDataFrame(self.data)
         self._on_model_loaded()
@@ -320,6 +337,15 @@ class TulipEnv(MujocoEnv):
         return self.model.actuator_forcerange[self.robot.actuator_ids, 1].copy()
 
     @property
+    def randomization_draws(self) -> dict[str, np.ndarray] | None:
+        """This episode's domain randomization draws by name, ``(count,)`` each, in draw order
+        (:attr:`DomainRandomizer.layout <tulip_gym.envs.randomization.DomainRandomizer.layout>`:
+        scales [-], the torso COM offsets [m]); None when randomization is off."""
+        if self._draws is None:
+            return None
+        return {name: value[0].copy() for name, value in self._draws.items()}
+
+    @property
     def observation_layout(self) -> ObsLayout:
         """Names and sizes of the observation's parts, in order."""
         assert self._obs_layout is not None
@@ -419,14 +445,30 @@ class TulipEnv(MujocoEnv):
         c = self._core
         c.q_ref, c.qd_ref = self.task.reset(self._frame, c, one, [self.np_random])
         self._write_task_gains()
+        if self.randomizer is not None:
+            self._randomize()
         c.q_set, c.qd_set = c.q_ref.copy(), c.qd_ref.copy()
         self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
         mujoco.mj_forward(self.model, self.data)
         return self._get_obs()
 
+    def _randomize(self) -> None:
+        """Draw this episode's model (the reset's last draws) and write it: the model fields
+        from their nominal values, then ``mj_setConst``; the gain and torque limit scales on
+        top of whatever sets the gains and limits."""
+        draws = self.randomizer.draw([self.np_random], np.zeros(1, dtype=int))
+        for name, value in self.randomizer.model_values(draws).items():
+            getattr(self.model, name)[...] = value[0]
+        mujoco.mj_setConst(self.model, self._const_data)
+        self.servos.set_scale(draws["kp"][0], draws["kv"][0])
+        self._core.torque_scale = draws["torque_limit"]
+        self._write_torque_limit()
+        self._draws = draws
+
     def _write_torque_limit(self) -> None:
-        """Give the servos the torque limit of the coming step (the thermal motor model's;
-        under ``continuous`` the model's ``forcerange`` stays as generated)."""
+        """Give the servos the torque limit of the coming step (the thermal motor model's, or
+        the randomized one's; under ``continuous`` without randomization the model's
+        ``forcerange`` stays as generated)."""
         limit = self.kernel.torque_limit(self._core)
         if limit is not None:
             fr = self.model.actuator_forcerange

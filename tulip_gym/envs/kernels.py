@@ -127,6 +127,8 @@ class EnvCore:
     push: PushState
     winding_temp: np.ndarray  #: (B, 12) the motors' estimated winding temperatures [C]
     housing_temp: np.ndarray  #: (B, 12) their housing temperatures [C]
+    #: (B, 12) the episode's torque limit scale per motor (domain randomization; 1: nominal)
+    torque_scale: np.ndarray
 
     @classmethod
     def zeros(cls, batch: int, n_action: int) -> EnvCore:
@@ -135,7 +137,8 @@ class EnvCore:
                          z(batch, dtype=bool), z(batch, dtype=np.int64))
         return cls(z((batch, N_DRIVEN)), z((batch, N_DRIVEN)), z((batch, N_DRIVEN)), z((batch, N_DRIVEN)),
                    z((batch, n_action)), z(batch), z(batch), z(batch, dtype=np.int64), z(batch), z(batch),
-                   z(batch, dtype=bool), push, z((batch, N_DRIVEN)), z((batch, N_DRIVEN)))
+                   z(batch, dtype=bool), push, z((batch, N_DRIVEN)), z((batch, N_DRIVEN)),
+                   np.ones((batch, N_DRIVEN)))
 
 
 def draw_uniform(rngs: Sequence[np.random.Generator], ids: np.ndarray, low: float, high: float,
@@ -234,7 +237,7 @@ class TulipKernel:
 
     def __init__(self, robot: TulipModel, *, n_action: int, residual: bool, action_scale: np.ndarray,
                  push_force: float, push_interval: tuple[float, float], push_duration: float,
-                 dt: float, motor_model: str = "continuous") -> None:
+                 dt: float, motor_model: str = "continuous", scale_torque: bool = False) -> None:
         if motor_model not in MOTOR_MODELS:
             raise ValueError(f"motor_model must be one of {MOTOR_MODELS}, got {motor_model!r}")
         self.robot = robot
@@ -242,6 +245,11 @@ class TulipKernel:
         #: the motors' thermal model, stepped every control step in either motor model (the
         #: temperatures are reported in both); only ``thermal`` lets it set the torque limit
         self.motors = MotorThermal(dt)
+        #: whether the torque limits are scaled per episode (``core.torque_scale``, domain
+        #: randomization): then the continuous limit is written every step too
+        self.scale_torque = scale_torque
+        #: (12,) the continuous limits as the model's ``forcerange`` holds them [Nm]
+        self.continuous_limit = robot.model.actuator_forcerange[robot.actuator_ids, 1].copy()
         self.n_action = n_action
         self.residual = residual
         self.action_scale = action_scale
@@ -364,12 +372,16 @@ class TulipKernel:
         core.steps = core.steps + 1
 
     def torque_limit(self, core: EnvCore) -> np.ndarray | None:
-        """(B, 12) the driven joints' torque limits for the coming step [Nm] under the thermal
-        motor model (:meth:`MotorThermal.limit <tulip_gym.robot.motors.MotorThermal.limit>`);
-        None under ``continuous``, whose limit is the model's fixed ``forcerange``."""
+        """(B, 12) the driven joints' torque limits for the coming step [Nm]: the thermal motor
+        model's (:meth:`MotorThermal.limit <tulip_gym.robot.motors.MotorThermal.limit>`) or,
+        under ``continuous``, the model's continuous limit, times the episode's ``core.torque_scale``
+        (domain randomization; 1 without). None under ``continuous`` without scaling, whose
+        limit is the model's fixed ``forcerange``."""
         if self.motor_model == "continuous":
-            return None
-        return self.motors.limit(core.winding_temp, core.housing_temp)
+            if not self.scale_torque:
+                return None
+            return self.continuous_limit * core.torque_scale
+        return self.motors.limit(core.winding_temp, core.housing_temp) * core.torque_scale
 
     def reset_rows(self, core: EnvCore, mask: np.ndarray, first_push: np.ndarray) -> None:
         """Start a new episode in the rows of ``mask``; ``first_push`` (B,): their first push

@@ -3,7 +3,9 @@
 Each driven joint is a MuJoCo ``pid`` actuator (see :mod:`tulip_gym.control.pid` for the
 control law and its relation to the thesis' eq. 2.13). Gains are written into
 ``MjModel.actuator_biasprm`` / ``gainprm`` at run time (the get-up state machine sets them per
-state). Switching a joint off zeroes its output without touching the other joints or the
+state), each times a per-joint scale (``set_scale``: the episode's domain randomization of
+kp and kv, 1 by default), so that the gains a task sets and the randomization compose.
+Switching a joint off zeroes its output without touching the other joints or the
 gains it will get back; the integral state is frozen meanwhile.
 """
 
@@ -28,6 +30,8 @@ class ServoBank:
         self._names = list(robot.driven_names)
         self._on = np.ones(len(self._names), dtype=bool)
         self._gains = gains or PidGains.stand()
+        n = len(self._names)
+        self._kp_scale, self._kv_scale = np.ones(n), np.ones(n)
         self._write()
 
     @property
@@ -40,6 +44,13 @@ class ServoBank:
 
     def set_gains(self, gains: PidGains) -> None:
         self._gains = gains
+        self._write()
+
+    def set_scale(self, kp_scale: np.ndarray, kv_scale: np.ndarray) -> None:
+        """Scale kp and kv of every joint ((12,) each, thesis order) on top of the gains set,
+        now and for every later ``set_gains``, until the next ``set_scale``."""
+        self._kp_scale = np.asarray(kp_scale, dtype=float).copy()
+        self._kv_scale = np.asarray(kv_scale, dtype=float).copy()
         self._write()
 
     def set_joint_gains(self, name: str, kp: float, ki: float, kv: float) -> None:
@@ -73,6 +84,6 @@ class ServoBank:
         m = self.robot.model
         on = self._on.astype(float)
         ids = self.robot.actuator_ids
-        m.actuator_biasprm[ids, 1] = -self._gains.kp * on
-        m.actuator_biasprm[ids, 2] = -self._gains.kv * on
+        m.actuator_biasprm[ids, 1] = -(self._gains.kp * self._kp_scale) * on
+        m.actuator_biasprm[ids, 2] = -(self._gains.kv * self._kv_scale) * on
         m.actuator_gainprm[ids, 0] = self._gains.ki * on

@@ -29,14 +29,40 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, TypeVar
 
 import mujoco
 
-__all__ = ["ModelPerturbation", "FLOOR_GEOM"]
+__all__ = ["ModelPerturbation", "FLOOR_GEOM", "raise_floor_priority", "coerce_settings"]
+
+T = TypeVar("T")
 
 #: the floor geom of the scene (``robot/mjcf.py``'s scene)
 FLOOR_GEOM = "floor"
+
+
+def raise_floor_priority(model: mujoco.MjModel, floor: int) -> None:
+    """Raise geom ``floor``'s ``geom_priority`` above every other geom's, so that its friction
+    is that of its contacts (MuJoCo mixes equal-priority geoms' frictions by their maximum)."""
+    others = [g for g in range(model.ngeom) if g != floor]
+    model.geom_priority[floor] = int(model.geom_priority[others].max(initial=0)) + 1
+
+
+def coerce_settings(cls: type[T], value: Any, keyword: str) -> T:
+    """An instance of the frozen settings dataclass ``cls`` from itself, a mapping of its fields
+    (what a config file gives; an unknown field is a ValueError naming it) or None (its
+    default); anything else is a TypeError naming the env keyword ``keyword``."""
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, Mapping):
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(value) - known)
+        if unknown:
+            raise ValueError(f"unknown {cls.__name__} fields {unknown}; the fields are {sorted(known)}")
+        return cls(**value)
+    raise TypeError(f"{keyword} must be a {cls.__name__}, a mapping of its fields or None, got {value!r}")
 
 
 def _check_scale(name: str, value: Any) -> float:
@@ -76,18 +102,7 @@ class ModelPerturbation:
     def coerce(cls, value: ModelPerturbation | Mapping[str, Any] | None) -> ModelPerturbation:
         """A :class:`ModelPerturbation` from itself, a mapping of its fields (what a config
         file gives) or None (no perturbation)."""
-        if value is None:
-            return cls()
-        if isinstance(value, cls):
-            return value
-        if isinstance(value, Mapping):
-            known = {f.name for f in fields(cls)}
-            unknown = sorted(set(value) - known)
-            if unknown:
-                raise ValueError(f"unknown ModelPerturbation fields {unknown}; the fields are {sorted(known)}")
-            return cls(**value)
-        raise TypeError(f"perturbation must be a ModelPerturbation, a mapping of its fields or None, "
-                        f"got {type(value).__name__}")
+        return coerce_settings(cls, value, "perturbation")
 
     @property
     def is_identity(self) -> bool:
@@ -114,8 +129,7 @@ class ModelPerturbation:
             if floor < 0:
                 raise ValueError(f"ModelPerturbation.floor_friction: the model has no geom named {FLOOR_GEOM!r}")
             model.geom_friction[floor] *= self.floor_friction
-            others = [g for g in range(model.ngeom) if g != floor]
-            model.geom_priority[floor] = int(model.geom_priority[others].max(initial=0)) + 1
+            raise_floor_priority(model, floor)
         for name, scale in scales.items():
             body = model.body(name).id
             model.body_mass[body] *= scale

@@ -91,6 +91,9 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         self._start_q = t._initial_qpos()
         self._start_quat = t._initial_root_quat()
         self._all = np.arange(self.num_envs)
+        self.randomizer = t.randomizer
+        #: every env's domain randomization draws of its episode, (num_envs, count) each
+        self._draws = None if t.randomizer is None else t.randomizer.identity(self.num_envs)
 
     # ------------------------------------------------------------------ the single env's settings
     @property
@@ -118,6 +121,15 @@ class TulipVectorEnv(gym.vector.VectorEnv):
     config = property(lambda self: self.template.config)
     motor_model = property(lambda self: self.template.motor_model)
     perturbation = property(lambda self: self.template.perturbation)
+    randomization = property(lambda self: self.template.randomization)
+
+    @property
+    def randomization_draws(self) -> dict[str, np.ndarray] | None:
+        """Every env's domain randomization draws of its episode by name, (num_envs, count)
+        each (row i: the single env's ``randomization_draws``); None when it is off."""
+        if self._draws is None:
+            return None
+        return {name: value.copy() for name, value in self._draws.items()}
 
     @property
     def winding_temp(self) -> np.ndarray:
@@ -254,6 +266,8 @@ class TulipVectorEnv(gym.vector.VectorEnv):
             self.physics.forward(ids)
         q_ref, qd_ref = self.task.reset(f, c, mask, self._rngs)
         self._write_task_gains()
+        if self.randomizer is not None:
+            self._randomize(ids)
         m = mask[:, None]
         c.q_ref, c.qd_ref = np.where(m, q_ref, c.q_ref), np.where(m, qd_ref, c.qd_ref)
         c.q_set, c.qd_set = np.where(m, c.q_ref, c.q_set), np.where(m, c.qd_ref, c.qd_set)
@@ -262,9 +276,24 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         self.physics.forward(ids)
         self._obs = k.observation(f, c, self.task.task_obs(f, c))
 
+    def _randomize(self, ids: np.ndarray) -> None:
+        """Draw the episode's model of the envs ``ids`` (their resets' last draws) and write
+        it into their rows, as the single env's ``_randomize`` into its model."""
+        r, c = self.randomizer, self.core
+        draws = r.draw(self._rngs, ids)
+        self.physics.set_model_rows(ids, r.model_values(draws))
+        self.physics.set_gain_scale(ids, draws["kp"], draws["kv"])
+        scale = c.torque_scale.copy()
+        scale[ids] = draws["torque_limit"]
+        c.torque_scale = scale
+        self._write_torque_limit()
+        for name, value in draws.items():
+            self._draws[name][ids] = value
+
     def _write_torque_limit(self) -> None:
-        """Give the batch's servos the coming step's torque limits (the thermal motor model's;
-        under ``continuous`` the model's ``forcerange`` stays)."""
+        """Give the batch's servos the coming step's torque limits (the thermal motor model's,
+        or the randomized one's; under ``continuous`` without randomization the model's
+        ``forcerange`` stays)."""
         limit = self.kernel.torque_limit(self.core)
         if limit is not None:
             self.physics.set_torque_limit(limit)

@@ -28,7 +28,12 @@ solver's warm start included, at any thread count):
 * **Gains per simulation** (:meth:`BatchPhysics.set_gains`): the PID servos' gains are model
   fields (``actuator_gainprm``, ``actuator_biasprm``, as :class:`~tulip_gym.envs.servos.ServoBank`
   writes them for one ``MjModel``); the first call gives them per-simulation values
-  (``Batch.expand``), then each call writes the rows whose gains change.
+  (``Batch.expand``), then each call writes the rows whose gains change. Each row's kp and kv
+  are written times its scale (:meth:`BatchPhysics.set_gain_scale`, the episode's domain
+  randomization, 1 by default), as :class:`~tulip_gym.envs.servos.ServoBank` does.
+* **Model fields per simulation** (:meth:`BatchPhysics.set_model_rows`): a randomized reset
+  writes its rows' masses, COM, friction, stiffness and damping (``Batch.expand``), then
+  ``Batch.set_const`` of those rows recomputes the constants derived from them.
 
 The batch is not persistent (an ``MjData`` per thread): every field the envs read is one
 that each call computes (state, kinematics, sensors, actuator force and velocity).
@@ -101,6 +106,13 @@ class BatchPhysics:
         self._timestep = float(model.opt.timestep)
         self._gainprm: np.ndarray | None = None  # per-simulation servo gains, once set_gains expands them
         self._biasprm: np.ndarray | None = None
+        act = robot.actuator_ids
+        # every row's gains as set (before the scales), from the model: (nsim, 12) each
+        self._kp = np.tile(-model.actuator_biasprm[act, 1], (self.nsim, 1))
+        self._kv = np.tile(-model.actuator_biasprm[act, 2], (self.nsim, 1))
+        self._ki = np.tile(model.actuator_gainprm[act, 0], (self.nsim, 1))
+        self._kp_scale = np.ones((self.nsim, len(act)))
+        self._kv_scale = np.ones((self.nsim, len(act)))
         self._forcerange: np.ndarray | None = None  # per-simulation torque limits, once set_torque_limit expands them
 
     @property
@@ -174,15 +186,34 @@ class BatchPhysics:
         ids = np.flatnonzero(rows)
         if not ids.size:
             return
+        self._kp[ids], self._ki[ids], self._kv[ids] = kp[ids], ki[ids], kv[ids]
+        self._write_gains(ids)
+
+    def set_gain_scale(self, ids: np.ndarray, kp_scale: np.ndarray, kv_scale: np.ndarray) -> None:
+        """Scale kp and kv of the simulations ``ids`` (kp_scale, kv_scale: (len(ids), 12)) on
+        top of their gains, now and for every later :meth:`set_gains`, until the next call."""
+        self._kp_scale[ids], self._kv_scale[ids] = kp_scale, kv_scale
+        self._write_gains(ids)
+
+    def _write_gains(self, ids: np.ndarray) -> None:
+        """Write rows ``ids``' gains x scales into their per-simulation model fields."""
         if self._gainprm is None:
             self._gainprm = self.batch.expand("actuator_gainprm")
             self._biasprm = self.batch.expand("actuator_biasprm")
         assert self._biasprm is not None
         act = self.robot.actuator_ids
         sel = np.ix_(ids, act)
-        self._biasprm[sel + (1,)] = -kp[ids]
-        self._biasprm[sel + (2,)] = -kv[ids]
-        self._gainprm[sel + (0,)] = ki[ids]
+        self._biasprm[sel + (1,)] = -(self._kp[ids] * self._kp_scale[ids])
+        self._biasprm[sel + (2,)] = -(self._kv[ids] * self._kv_scale[ids])
+        self._gainprm[sel + (0,)] = self._ki[ids]
+
+    # ------------------------------------------------------------------ model fields
+    def set_model_rows(self, ids: np.ndarray, values: dict[str, np.ndarray]) -> None:
+        """Give the simulations ``ids`` their own values of model fields (``{field: (len(ids),
+        *shape)}``, MjModel names), then recompute their derived constants (``set_const``)."""
+        for name, value in values.items():
+            self.batch.expand(name)[ids] = value
+        self.batch.set_const(ids)
 
     # ------------------------------------------------------------------ torque limits
     def set_torque_limit(self, limit: np.ndarray) -> None:
