@@ -2,6 +2,7 @@
 
     python eval/walk_targets.py                                  # every case, held-out seeds 1000-1009
     python eval/walk_targets.py --cases forward_0.3 push_left --seeds 0-4
+    python eval/walk_targets.py --cases slope_+3 slope_-3 rough_1.5cm step_2cm   # issue 14 terrain
     python eval/walk_targets.py -p step_time=0.3 -p k_x=0.2 --json out/walk_targets.json
 
 Each case runs its seeds side by side in one vector env (``--nthread`` threads); the table has

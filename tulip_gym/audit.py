@@ -72,7 +72,7 @@ from tulip_gym.envs.kernels import MOTOR_MODELS, Frame
 from tulip_gym.robot import params as P
 from tulip_gym.robot.perturb import ModelPerturbation
 
-__all__ = ["Command", "ScriptedPush", "PushDriver", "Target", "WalkCase", "CaseResult", "FIGURES", "ISSUE13_CASES",
+__all__ = ["Command", "ScriptedPush", "PushDriver", "Target", "WalkCase", "CaseResult", "FIGURES", "ISSUE13_CASES", "TERRAIN_CASES",
            "Trace", "run_case", "make_case_env", "summarize_trace", "fallen_state", "torso_pose", "heading_velocity", "select_cases"]
 
 #: (vx [m/s], vy [m/s], yaw_rate [rad/s]): forward and lateral speed and turning rate
@@ -418,6 +418,7 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int]) -> Trace:
                          (winding, "winding_temp_max")):
             arr[k] = np.where(live, _step_value(info, key, done), np.nan)
         height, tilt, yaw_now = torso_pose(f, imu)
+        height = height - t.terrain.height(f.site_xpos[:, imu, :2])  # above the ground under it
         loaded[k] = (live & ~done)[:, None] & (f.sensordata[:, touch] >= P.WALK_TOUCH_FORCE.value)
         if done.any():  # their state is the final observation's (the frame holds the next episode)
             final = np.stack([o if o is not None else np.full(obs.shape[1], np.nan) for o in info["final_obs"]])
@@ -510,11 +511,12 @@ def run_case(case: WalkCase, seeds: Sequence[int], walk_params: WalkParams | Non
 
 
 def select_cases(names: Sequence[str] | None, cases: Sequence[WalkCase] | None = None) -> list[WalkCase]:
-    """The cases named (all of ``cases``, default :data:`ISSUE13_CASES`, when None); an
-    unknown name raises a ValueError listing the names."""
-    cases = list(ISSUE13_CASES if cases is None else cases)
+    """The cases named, from ``cases`` (default: :data:`ISSUE13_CASES` and
+    :data:`TERRAIN_CASES`); all of ``cases`` when ``names`` is None (default: issue 13's
+    only); an unknown name raises a ValueError listing the names."""
     if names is None:
-        return cases
+        return list(ISSUE13_CASES if cases is None else cases)
+    cases = list(ISSUE13_CASES + TERRAIN_CASES if cases is None else cases)
     by_name = {c.name: c for c in cases}
     unknown = [n for n in names if n not in by_name]
     if unknown:
@@ -563,3 +565,24 @@ def _issue13_cases() -> tuple[WalkCase, ...]:
 
 #: issue 13's targets as cases (``eval/walk_targets.py`` runs them; see docs/walking.md)
 ISSUE13_CASES: tuple[WalkCase, ...] = _issue13_cases()
+
+
+def _terrain_cases() -> tuple[WalkCase, ...]:
+    """Issue 14's terrain cases for the gait controller (10 seeds, 20 s at 0.3 m/s, the
+    speed of the perturbation cases): slopes of +-3 deg (uphill and downhill in x), rough
+    ground of +-1.5 cm, a staircase of 2 cm steps; the targets are issue 14's (slopes 20/20,
+    rough >= 18/20: ``survival`` 1 and 0.9), the steps' survival reported."""
+    command, duration = (0.3, 0.0, 0.0), 20.0
+    shown = ("survivors", "speed")
+
+    def case(name: str, terrain: str, params: dict[str, Any], targets: tuple[Target, ...]) -> WalkCase:
+        return WalkCase(name, command, duration=duration, env_kwargs={"terrain": terrain, "terrain_params": params},
+                        targets=targets, reported=shown)
+    return (case("slope_+3", "slope", {"angle_deg": 3.0}, (Target("survival", ">=", 1.0),)),
+            case("slope_-3", "slope", {"angle_deg": -3.0}, (Target("survival", ">=", 1.0),)),
+            case("rough_1.5cm", "rough", {"amplitude": 0.015}, (Target("survival", ">=", 0.9),)),
+            case("step_2cm", "steps", {"step_height": 0.02}, ()))
+
+
+#: issue 14's terrain cases (``eval/walk_targets.py --cases slope_+3 ...``; not in the default run)
+TERRAIN_CASES: tuple[WalkCase, ...] = _terrain_cases()

@@ -64,6 +64,7 @@ from tulip_gym.robot import params as P
 from tulip_gym.robot.model import SCENE_XML, TulipModel
 from tulip_gym.robot.perturb import ModelPerturbation
 from tulip_gym.robot.physics import PhysicsStepper
+from tulip_gym.robot.terrain import Terrain
 
 __all__ = ["TulipEnv", "ObsLayout"]
 
@@ -111,6 +112,8 @@ class TulipEnv(MujocoEnv):
         camera_name: str | None = "track",
         motor_model: str = "continuous",
         perturbation: ModelPerturbation | Mapping[str, Any] | None = None,
+        terrain: Terrain | str = "flat",
+        terrain_params: Mapping[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
         if not (timestep > 0 and control_dt > 0):
@@ -155,6 +158,8 @@ class TulipEnv(MujocoEnv):
         self._timestep = float(timestep)
         #: how this env's model differs from the generated one (applied as it is loaded)
         self.perturbation = ModelPerturbation.coerce(perturbation)
+        #: the ground (built into the scene as it is loaded; fixed for this env's lifetime)
+        self.terrain = Terrain.coerce(terrain, terrain_params)
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / control_dt))}
         self._obs_layout: ObsLayout | None = None
         self._render_ok = False  # the first render() created its OpenGL context
@@ -188,7 +193,7 @@ class TulipEnv(MujocoEnv):
         self.kernel = TulipKernel(self.robot, n_action=self._n_action, residual=residual,
                                   action_scale=self.action_scale, push_force=self.push_force,
                                   push_interval=self.push_interval, push_duration=self.push_duration,
-                                  dt=self.dt, motor_model=motor_model)
+                                  dt=self.dt, motor_model=motor_model, terrain=self.terrain)
         self._core = EnvCore.zeros(1, self._n_action)  # this env's state: a batch of one
         self._frame = MjDataFrame(self.data)
         self._on_model_loaded()
@@ -201,7 +206,13 @@ class TulipEnv(MujocoEnv):
 
     # ------------------------------------------------------------------ MujocoEnv plumbing
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
-        model, data = super()._initialize_simulation()
+        if self.terrain.is_flat:  # the scene file as it is
+            model, data = super()._initialize_simulation()
+        else:
+            model = self.terrain.load(self.fullpath)
+            model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
+            model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
+            data = mujoco.MjData(model)
         model.opt.timestep = self._timestep
         self.perturbation.apply(model)
         return model, data
@@ -378,7 +389,7 @@ class TulipEnv(MujocoEnv):
         """The observation by part (names and sizes give ``observation_layout``)."""
         r, d = self.robot, self.data
         obs = {
-            "torso_height": np.array([r.torso_height(d)]),
+            "torso_height": self.kernel.torso_height(self._frame),
             # gravity direction in the torso frame: R^T (0, 0, -1) = -(row 2 of R)
             "gravity_in_torso": -d.site_xmat[r.imu_site, 6:9].copy(),
             "torso_linvel": r.sensor(d, "torso_vel"),
@@ -408,7 +419,7 @@ class TulipEnv(MujocoEnv):
         self.robot.set_qpos(self.data, q0)
         qvel[self.robot.dof_adr] = self.np_random.uniform(-noise, noise, N_JOINTS)
         self.data.qvel[:] = qvel
-        self.robot.place_on_floor(self.data)
+        self._place_on_ground()
         self.servos.reset(self.data)
         # mj_resetData cleared xfrc_applied, a push of ours with it
         one = np.ones(1, dtype=bool)
@@ -423,6 +434,14 @@ class TulipEnv(MujocoEnv):
         self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
         mujoco.mj_forward(self.model, self.data)
         return self._get_obs()
+
+    def _place_on_ground(self) -> None:
+        """Shift the root vertically so that the robot's lowest collision point rests on the
+        terrain under it (:meth:`Terrain.clearance`; on flat ground ``place_on_floor``'s z = 0)."""
+        mujoco.mj_kinematics(self.model, self.data)
+        f = self._frame
+        self.data.qpos[self.robot.root_qpos_adr + 2] -= self.terrain.clearance(self.robot, f.geom_xpos, f.geom_xmat)[0]
+        mujoco.mj_kinematics(self.model, self.data)
 
     def _write_torque_limit(self) -> None:
         """Give the servos the torque limit of the coming step (the thermal motor model's;

@@ -42,6 +42,7 @@ from tulip_gym.robot import params as P
 from tulip_gym.robot.model import TulipModel
 from tulip_gym.robot.motors import MotorThermal
 from tulip_gym.robot.physics import StepResult
+from tulip_gym.robot.terrain import Terrain
 
 __all__ = ["Frame", "MjDataFrame", "EnvCore", "PushState", "TulipKernel", "BatchedTask", "ServoGains",
            "draw_uniform", "row_to_python", "FRAME_FIELDS", "MOTOR_MODELS"]
@@ -234,11 +235,13 @@ class TulipKernel:
 
     def __init__(self, robot: TulipModel, *, n_action: int, residual: bool, action_scale: np.ndarray,
                  push_force: float, push_interval: tuple[float, float], push_duration: float,
-                 dt: float, motor_model: str = "continuous") -> None:
+                 dt: float, motor_model: str = "continuous", terrain: Terrain = Terrain()) -> None:
         if motor_model not in MOTOR_MODELS:
             raise ValueError(f"motor_model must be one of {MOTOR_MODELS}, got {motor_model!r}")
         self.robot = robot
         self.motor_model = motor_model
+        #: the ground: heights (the fall test, the observation, the rewards) are above it
+        self.terrain = terrain
         #: the motors' thermal model, stepped every control step in either motor model (the
         #: temperatures are reported in both); only ``thermal`` lets it set the torque limit
         self.motors = MotorThermal(dt)
@@ -265,8 +268,12 @@ class TulipKernel:
 
     # ------------------------------------------------------------------ state of the torso
     def torso_height(self, frame: Frame) -> np.ndarray:
-        """(B,) height of the torso COM above the floor [m]."""
-        return frame.site_xpos[:, self.imu, 2]
+        """(B,) height of the torso COM above the ground under it [m] (the terrain's height at
+        the torso's xy subtracted; on flat ground the absolute z)."""
+        z = frame.site_xpos[:, self.imu, 2]
+        if self.terrain.is_flat:
+            return z
+        return z - self.terrain.height(frame.site_xpos[:, self.imu, :2])
 
     def tilt(self, frame: Frame) -> np.ndarray:
         """(B,) angle between the torso's z axis and the vertical [rad]."""
@@ -391,13 +398,13 @@ class TulipKernel:
 
     # ------------------------------------------------------------------ observation, info
     def observation(self, frame: Frame, core: EnvCore, task_obs: np.ndarray) -> np.ndarray:
-        """(B, n) the observation: torso height, gravity in the torso frame, torso velocity and
+        """(B, n) the observation: torso height (above the ground under it), gravity in the torso frame, torso velocity and
         gyro, joint angles and speeds, the reference, the foot forces, the last action, then
         the task's parts ``task_obs`` (B, k) (``TulipEnv.observation_layout`` names them)."""
         r = self.robot
         sens = frame.sensordata[:, self.obs_sensor_idx]
         return np.concatenate([
-            frame.site_xpos[:, self.imu, 2:3],
+            self.torso_height(frame)[:, None],
             -frame.site_xmat[:, self.imu, 6:9],  # R^T (0, 0, -1) = -(row 2 of R)
             sens[:, :6],
             frame.qpos[:, r.qpos_adr],

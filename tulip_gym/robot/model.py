@@ -35,6 +35,17 @@ def load_model(path: str | Path = SCENE_XML) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_path(str(path))
 
 
+def geom_reach(kind: int, axis_in_geom: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """How far geoms reach from their centres along a world axis: ``axis_in_geom`` (..., k, 3)
+    that axis in each geom's frame (a row of its rotation), ``size`` (k, 3) their sizes, for
+    geoms of one ``kind`` (sphere, box, ellipsoid): r, sum |a_i| s_i, |a * s|."""
+    if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return np.broadcast_to(size[:, 0], axis_in_geom.shape[:-1])
+    if kind == mujoco.mjtGeom.mjGEOM_BOX:
+        return np.vecdot(np.abs(axis_in_geom), size)
+    return np.sqrt(((axis_in_geom * size) ** 2).sum(-1))  # ellipsoid
+
+
 @dataclass(frozen=True)
 class _Sensor:
     adr: int
@@ -93,7 +104,7 @@ class TulipModel:
         if bad:
             raise ValueError(f"lowest_point: unsupported collision geom types {sorted(set(bad))}")
         #: collision geoms by type: (type, geom ids, their sizes), for lowest_points
-        self._collision_groups = [
+        self.collision_groups = [
             (kind, ids, model.geom_size[ids].copy())
             for kind in kinds
             for ids in [self.collision_geoms[model.geom_type[self.collision_geoms] == kind]]
@@ -180,16 +191,10 @@ class TulipModel:
         """:meth:`lowest_point` of a batch of poses: ``geom_xpos`` (B, ngeom, 3) and
         ``geom_xmat`` (B, ngeom, 9) in, (B,) out (array operations only)."""
         low = np.full(geom_xpos.shape[0], np.inf)
-        for kind, ids, size in self._collision_groups:
+        for kind, ids, size in self.collision_groups:
             z = np.take(geom_xpos[:, :, 2], ids, axis=1)  # (B, k)
             r2 = np.take(geom_xmat, ids, axis=1)[:, :, 6:9]  # row 2 of each geom's rotation
-            if kind == mujoco.mjtGeom.mjGEOM_SPHERE:
-                reach = size[:, 0]
-            elif kind == mujoco.mjtGeom.mjGEOM_BOX:
-                reach = np.vecdot(np.abs(r2), size)
-            else:  # ellipsoid
-                reach = np.sqrt(((r2 * size) ** 2).sum(-1))
-            low = np.minimum(low, (z - reach).min(-1))
+            low = np.minimum(low, (z - geom_reach(kind, r2, size)).min(-1))
         return low
 
     def place_on_floor(self, data: mujoco.MjData, clearance: float = 0.0) -> None:

@@ -77,7 +77,7 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         self.observation_space = batch_space(t.observation_space, self.num_envs)
         self.action_space = batch_space(t.action_space, self.num_envs)
         self.physics = BatchPhysics(t.model, self.num_envs, default_threads() if nthread is None else nthread,
-                                    t.robot, t.frame_skip)
+                                    t.robot, t.frame_skip, t.terrain)
         self.frame = self.physics.frame
         self.kernel = t.kernel
         self.task = t.make_task(self.num_envs)
@@ -118,6 +118,7 @@ class TulipVectorEnv(gym.vector.VectorEnv):
     config = property(lambda self: self.template.config)
     motor_model = property(lambda self: self.template.motor_model)
     perturbation = property(lambda self: self.template.perturbation)
+    terrain = property(lambda self: self.template.terrain)
 
     @property
     def winding_temp(self) -> np.ndarray:

@@ -21,9 +21,9 @@ solver's warm start included, at any thread count):
   counts and causes. Non-finite states and divergence warnings without a reset are caught
   at the end of the step, as for the single env.
 * **Resets** (:meth:`BatchPhysics.reset`): ``Batch.reset`` of the rows (MuJoCo's defaults),
-  the start pose written into their state, the robot placed on the floor from the rows'
+  the start pose written into their state, the robot placed on the ground from the rows'
   kinematics (``forward(stage=mjSTAGE_POS)``, then
-  :meth:`~tulip_gym.robot.model.TulipModel.lowest_points`), as ``reset_model`` does for one.
+  :meth:`~tulip_gym.robot.terrain.Terrain.clearance`), as ``reset_model`` does for one.
 
 * **Gains per simulation** (:meth:`BatchPhysics.set_gains`): the PID servos' gains are model
   fields (``actuator_gainprm``, ``actuator_biasprm``, as :class:`~tulip_gym.envs.servos.ServoBank`
@@ -44,6 +44,7 @@ from mujoco.batch import Batch
 
 from tulip_gym.envs.kernels import FRAME_FIELDS, Frame
 from tulip_gym.robot.model import TulipModel
+from tulip_gym.robot.terrain import Terrain
 from tulip_gym.robot.physics import (DIVERGENCE_WARNINGS, StepResult, check_actuators, divergence_cause,
                                      step_totals)
 
@@ -79,9 +80,10 @@ class BatchPhysics:
     """``nsim`` simulations of ``model`` stepped ``nstep`` substeps per control step.
 
     ``robot`` names the driven actuators (their torque limits) and the bodies the resets
-    need; ``nthread`` threads step the rows (the caller's thread among them)."""
+    need; ``terrain`` the ground the resets place the robot on (the model's); ``nthread`` threads step the rows (the caller's thread among them)."""
 
-    def __init__(self, model: mujoco.MjModel, nsim: int, nthread: int, robot: TulipModel, nstep: int) -> None:
+    def __init__(self, model: mujoco.MjModel, nsim: int, nthread: int, robot: TulipModel, nstep: int,
+                 terrain: Terrain = Terrain()) -> None:
         if int(nsim) < 1:
             raise ValueError(f"need at least one simulation, got {nsim}")
         if int(nthread) < 1:
@@ -89,6 +91,7 @@ class BatchPhysics:
         self._sel, self._inv_limit = check_actuators(robot.actuator_ids, robot.torque_limit, nstep)
         self.model = model
         self.robot = robot
+        self.terrain = terrain
         self.nsim, self.nstep = int(nsim), int(nstep)
         self.batch = Batch(model, self.nsim, nthread=int(nthread))
         self.frame = BatchFrame(self.batch)
@@ -207,9 +210,9 @@ class BatchPhysics:
         f.qpos[ids] = qpos
         f.qvel[ids] = qvel
         b.forward(ids, stage=mujoco.mjtStage.mjSTAGE_POS)  # kinematics, as mj_kinematics
-        low = r.lowest_points(f.geom_xpos[ids], f.geom_xmat[ids])
+        gap = self.terrain.clearance(r, f.geom_xpos[ids], f.geom_xmat[ids])
         z = r.root_qpos_adr + 2
-        f.qpos[ids, z] = f.qpos[ids, z] - (low - 0.0)  # clearance 0, as place_on_floor
+        f.qpos[ids, z] = f.qpos[ids, z] - gap  # as TulipEnv._place_on_ground
         f.act[ids] = 0.0  # the servos' integral states (ServoBank.reset)
 
     def forward(self, ids: np.ndarray | None = None) -> None:

@@ -1,0 +1,248 @@
+"""The ground the robot stands on: flat, a slope, rough ground (a height field) or steps.
+
+A :class:`Terrain` is an experiment setting (like :class:`~tulip_gym.robot.perturb.ModelPerturbation`,
+so it has no row in the parameter table): a frozen, validated description of the ground, which
+
+* edits the scene as it is loaded (:meth:`Terrain.build`, on the scene's ``mujoco.MjSpec``):
+  ``slope`` tilts the floor plane about y (it passes through the origin, where the robot
+  starts); ``rough`` replaces the floor plane by an ``<hfield>`` geom named ``floor`` (i.i.d.
+  uniform vertex heights in [-amplitude, amplitude] on a ``cell`` grid, drawn from ``seed``);
+  ``steps`` lowers the floor plane to the lowest level and adds one box per level above it
+  (a staircase of ``step_count`` steps of ``step_height``, each ``step_length`` long, the
+  first edge at x = ``step_start``). Every terrain geom copies the floor's contact
+  parameters (friction, solref, condim, contype/conaffinity);
+* gives the ground's height under any xy (:meth:`Terrain.height`, array operations, the
+  bilinear interpolation of the height field's vertices for ``rough``), which the envs use
+  to place the robot on the ground at a reset (:meth:`Terrain.clearance`) and to measure the
+  torso's height above the ground under it (fall test, observation, rewards).
+
+``flat`` changes nothing: the scene is loaded as it is, the heights are the absolute z.
+Signs: ``angle_deg > 0`` rises along +x (uphill for a forward walk), ``step_height > 0``
+steps up along +x. The terrain is fixed per env instance (the same ground every episode).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from tulip_gym.robot.model import TulipModel, geom_reach
+
+__all__ = ["Terrain", "TERRAIN_KINDS", "MAX_SLOPE_DEG", "MAX_ROUGH_AMPLITUDE", "MAX_STEP_HEIGHT"]
+
+#: the terrains an env may stand on
+TERRAIN_KINDS = ("flat", "slope", "rough", "steps")
+#: the ranges issue 14 asks for: slopes up to +-5 deg, rough ground up to +-1.5 cm, steps up to 2 cm
+MAX_SLOPE_DEG = 5.0
+MAX_ROUGH_AMPLITUDE = 0.015
+MAX_STEP_HEIGHT = 0.02
+#: the fields each kind reads (the others keep their defaults; giving one is an error)
+_KIND_FIELDS: dict[str, tuple[str, ...]] = {
+    "flat": (),
+    "slope": ("angle_deg",),
+    "rough": ("amplitude", "cell", "seed", "x_range", "half_width"),
+    "steps": ("step_height", "step_length", "step_count", "step_start", "x_range", "half_width"),
+}
+#: the floor geom of the scene (``robot/mjcf.py``'s scene)
+FLOOR = "floor"
+#: sample points per side of each collision geom's xy footprint for :meth:`Terrain.clearance`
+_FOOTPRINT_SAMPLES = 9
+
+
+@dataclass(frozen=True)
+class Terrain:
+    """The ground (see the module doc). Build it as ``Terrain("slope", angle_deg=3)`` or from an
+    env's keywords ``terrain="slope", terrain_params={"angle_deg": 3}`` (:meth:`coerce`)."""
+
+    kind: str = "flat"
+    angle_deg: float = 3.0  #: slope: rise along +x [deg], |angle| <= 5
+    amplitude: float = MAX_ROUGH_AMPLITUDE  #: rough: vertex heights in [-amplitude, amplitude] [m], <= 0.015
+    cell: float = 0.05  #: rough: grid spacing of the height field [m] (about half a foot length)
+    seed: int = 0  #: rough: seed of the vertex heights
+    step_height: float = MAX_STEP_HEIGHT  #: steps: rise of each step [m], 0 < |h| <= 0.02 (< 0: down)
+    step_length: float = 0.4  #: steps: run of each step along x [m]
+    step_count: int = 5  #: steps: number of steps (the last level runs to the end)
+    step_start: float = 0.5  #: steps: x of the first step's edge [m] (the robot starts at x = 0)
+    x_range: tuple[float, float] = (-2.0, 18.0)  #: rough/steps: x extent of the generated ground [m]
+    half_width: float = 4.0  #: rough/steps: half its extent in y [m]
+
+    def __post_init__(self) -> None:
+        if self.kind not in TERRAIN_KINDS:
+            raise ValueError(f"Terrain.kind must be one of {TERRAIN_KINDS}, got {self.kind!r}")
+        for name in ("angle_deg", "amplitude", "cell", "step_height", "step_length", "step_start", "half_width"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"Terrain.{name} must be a finite number, got {value!r}")
+            object.__setattr__(self, name, float(value))
+        for name in ("seed", "step_count"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (0 if name == "seed" else 1):
+                raise ValueError(f"Terrain.{name} must be a whole number >= {0 if name == 'seed' else 1}, got {value!r}")
+            object.__setattr__(self, name, int(value))
+        try:
+            lo, hi = (float(v) for v in self.x_range)
+        except (TypeError, ValueError):
+            raise ValueError(f"Terrain.x_range must be (x_min, x_max), got {self.x_range!r}") from None
+        object.__setattr__(self, "x_range", (lo, hi))
+        if not abs(self.angle_deg) <= MAX_SLOPE_DEG:
+            raise ValueError(f"Terrain.angle_deg must be within +-{MAX_SLOPE_DEG} deg, got {self.angle_deg}")
+        if not 0 < self.amplitude <= MAX_ROUGH_AMPLITUDE:
+            raise ValueError(f"Terrain.amplitude must be in (0, {MAX_ROUGH_AMPLITUDE}] m, got {self.amplitude}")
+        if not 0 < abs(self.step_height) <= MAX_STEP_HEIGHT:
+            raise ValueError(f"Terrain.step_height must be nonzero and within +-{MAX_STEP_HEIGHT} m, "
+                             f"got {self.step_height}")
+        for name in ("cell", "step_length", "step_start", "half_width"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"Terrain.{name} must be > 0, got {getattr(self, name)}")
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < 0 < hi):
+            raise ValueError(f"Terrain.x_range must hold the start x = 0 (x_min < 0 < x_max), got {self.x_range}")
+        if self.kind == "steps" and not self.step_start + self.step_count * self.step_length < hi:
+            raise ValueError(f"Terrain.step_count: {self.step_count} steps of {self.step_length} m from "
+                             f"x = {self.step_start} m run past x_range's end {hi} m")
+
+    @classmethod
+    def coerce(cls, terrain: Terrain | str | None, params: Mapping[str, Any] | None = None) -> Terrain:
+        """A :class:`Terrain` from itself, a kind (``"flat"``, ...) with ``params`` (its fields
+        by name, only those the kind reads), or None (flat)."""
+        if isinstance(terrain, cls):
+            if params:
+                raise ValueError("terrain_params go with terrain given as a kind name, not with a Terrain")
+            return terrain
+        kind = "flat" if terrain is None else terrain
+        if not isinstance(kind, str):
+            raise TypeError(f"terrain must be a Terrain, one of {TERRAIN_KINDS} or None, got {type(terrain).__name__}")
+        if kind not in TERRAIN_KINDS:
+            raise ValueError(f"terrain must be one of {TERRAIN_KINDS}, got {kind!r}")
+        params = dict(params or {})
+        known = {f.name for f in fields(cls)} - {"kind"}
+        unknown = sorted(set(params) - known)
+        if unknown:
+            raise ValueError(f"unknown terrain_params {unknown}; the fields are {sorted(known)}")
+        foreign = sorted(set(params) - set(_KIND_FIELDS[kind]))
+        if foreign:
+            raise ValueError(f"terrain_params {foreign} do not apply to terrain {kind!r}, which reads "
+                             f"{list(_KIND_FIELDS[kind])}")
+        return cls(kind, **params)
+
+    @property
+    def is_flat(self) -> bool:
+        return self.kind == "flat"
+
+    # ------------------------------------------------------------------ geometry
+    def _steps_edges(self) -> np.ndarray:
+        return self.step_start + self.step_length * np.arange(self.step_count)
+
+    def _grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """rough: the vertices' x (ncol,), y (nrow,) and heights (nrow, ncol) [m], from ``seed``;
+        the heights rescaled so that their min and max are exactly -amplitude and +amplitude."""
+        lo, hi = self.x_range
+        ncol = int(round((hi - lo) / self.cell)) + 1
+        nrow = int(round(2 * self.half_width / self.cell)) + 1
+        raw = np.random.default_rng(self.seed).uniform(-1.0, 1.0, (nrow, ncol))
+        raw = (raw - raw.min()) / (raw.max() - raw.min())  # [0, 1], both ends reached
+        return np.linspace(lo, hi, ncol), np.linspace(-self.half_width, self.half_width, nrow), \
+            self.amplitude * (2 * raw - 1)
+
+    def height(self, xy: np.ndarray) -> np.ndarray:
+        """The ground's height [m] under the points ``xy`` (..., 2): 0 (flat), x tan(angle)
+        (slope), the level of the step the point is on (steps) or the height field's vertices
+        interpolated bilinearly (rough; clamped to its edge outside it)."""
+        x, y = xy[..., 0], xy[..., 1]
+        if self.kind == "flat":
+            return np.zeros(x.shape)
+        if self.kind == "slope":
+            return x * math.tan(math.radians(self.angle_deg))
+        if self.kind == "steps":
+            return self.step_height * (x[..., None] >= self._steps_edges()).sum(-1)
+        gx, gy, h = self._height_grid
+        fx = np.clip((x - gx[0]) / (gx[1] - gx[0]), 0, gx.size - 1)
+        fy = np.clip((y - gy[0]) / (gy[1] - gy[0]), 0, gy.size - 1)
+        c0 = np.minimum(np.floor(fx).astype(int), gx.size - 2)
+        r0 = np.minimum(np.floor(fy).astype(int), gy.size - 2)
+        tx, ty = fx - c0, fy - r0
+        return ((1 - ty) * ((1 - tx) * h[r0, c0] + tx * h[r0, c0 + 1])
+                + ty * ((1 - tx) * h[r0 + 1, c0] + tx * h[r0 + 1, c0 + 1]))
+
+    @property
+    def _height_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cached = self.__dict__.get("_grid_cache")
+        if cached is None:
+            cached = self._grid()
+            object.__setattr__(self, "_grid_cache", cached)
+        return cached
+
+    def clearance(self, robot: TulipModel, geom_xpos: np.ndarray, geom_xmat: np.ndarray) -> np.ndarray:
+        """(B,) how far the robot's collision geoms are above the ground at a batch of poses
+        (``geom_xpos`` (B, ngeom, 3), ``geom_xmat`` (B, ngeom, 9)): the min over its geoms of
+        their lowest z minus the highest ground under their xy footprint (sampled on a
+        9 x 9 lattice over the footprint's bounding rectangle, corners included: exact for
+        flat, slope and steps, whose highest point over a rectangle lies on its edge, and for
+        rough within the height field's curvature between samples). Subtracting it from the
+        root's z puts the robot on the ground; flat: ``robot.lowest_points``, bit for bit."""
+        if self.is_flat:
+            return robot.lowest_points(geom_xpos, geom_xmat)
+        gap = np.full(geom_xpos.shape[0], np.inf)
+        grid = np.linspace(-1.0, 1.0, _FOOTPRINT_SAMPLES)
+        lattice = np.stack(np.meshgrid(grid, grid, indexing="ij"), -1).reshape(-1, 2)  # (S, 2)
+        for kind, ids, size in robot.collision_groups:
+            pos = np.take(geom_xpos, ids, axis=1)  # (B, k, 3)
+            rot = np.take(geom_xmat, ids, axis=1).reshape(pos.shape[:2] + (3, 3))
+            half = np.stack([geom_reach(kind, rot[..., axis, :], size) for axis in (0, 1)], -1)  # (B, k, 2)
+            points = pos[:, :, None, :2] + lattice * half[:, :, None, :]  # (B, k, S, 2)
+            ground = self.height(points).max(-1)
+            bottom = pos[..., 2] - geom_reach(kind, rot[..., 2, :], size)
+            gap = np.minimum(gap, (bottom - ground).min(-1))
+        return gap
+
+    # ------------------------------------------------------------------ the scene
+    def build(self, spec: mujoco.MjSpec) -> None:
+        """Edit the scene's spec in place (see the module doc); flat leaves it untouched."""
+        if self.is_flat:
+            return
+        floor = spec.geom(FLOOR)
+        if floor is None:
+            raise ValueError(f"terrain {self.kind!r}: the scene has no geom named {FLOOR!r}")
+        if self.kind == "slope":
+            half = math.radians(self.angle_deg) / 2  # rotate about -y: the normal leans to -x
+            floor.quat = [math.cos(half), 0.0, -math.sin(half), 0.0]
+        elif self.kind == "rough":
+            gx, gy, h = self._height_grid
+            lo, hi = self.x_range
+            spec.add_hfield(name="terrain", nrow=gy.size, ncol=gx.size,
+                            size=[(hi - lo) / 2, self.half_width, 2 * self.amplitude, self.amplitude],
+                            userdata=((h + self.amplitude) / (2 * self.amplitude)).ravel().tolist())
+            floor.type = mujoco.mjtGeom.mjGEOM_HFIELD
+            floor.hfieldname = "terrain"
+            floor.pos = [(hi + lo) / 2, 0.0, -self.amplitude]
+        else:
+            self._build_steps(spec, floor)
+
+    def _build_steps(self, spec: mujoco.MjSpec, floor: Any) -> None:
+        """The floor plane at the lowest level, a box per higher level (from it up to the level)."""
+        lo, hi = self.x_range
+        edges = np.concatenate([[lo], self._steps_edges(), [hi]])
+        levels = self.step_height * np.arange(self.step_count + 1)
+        base = float(levels.min())
+        floor.pos = [0.0, 0.0, base]
+        world = spec.worldbody
+        for i, level in enumerate(levels):
+            if level <= base:
+                continue
+            depth = (level - base) / 2
+            world.add_geom(name=f"step_{i}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                           pos=[(edges[i] + edges[i + 1]) / 2, 0.0, base + depth],
+                           size=[(edges[i + 1] - edges[i]) / 2, self.half_width, depth],
+                           contype=floor.contype, conaffinity=floor.conaffinity, condim=floor.condim,
+                           friction=floor.friction, solref=floor.solref, material=floor.material)
+
+    def load(self, path: str) -> mujoco.MjModel:
+        """Compile the scene file ``path`` on this terrain."""
+        spec = mujoco.MjSpec.from_file(str(path))
+        self.build(spec)
+        return spec.compile()
+
