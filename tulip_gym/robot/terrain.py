@@ -179,24 +179,28 @@ class Terrain:
     def clearance(self, robot: TulipModel, geom_xpos: np.ndarray, geom_xmat: np.ndarray) -> np.ndarray:
         """(B,) how far the robot's collision geoms are above the ground at a batch of poses
         (``geom_xpos`` (B, ngeom, 3), ``geom_xmat`` (B, ngeom, 9)): the min over its geoms of
-        their lowest z minus the highest ground under their xy footprint (sampled on a
-        9 x 9 lattice over the footprint's bounding rectangle, corners included: exact for
-        flat, slope and steps, whose highest point over a rectangle lies on its edge, and for
-        rough within the height field's curvature between samples). Subtracting it from the
+        height above the ground: boxes (the soles) sampled on a 9 x 9 x 9 lattice of their
+        solid, corners included (exact for flat and slope, for steps and rough within the
+        lattice's spacing); spheres and ellipsoids by their lowest z minus the highest ground
+        under their xy bounding square (9 x 9 samples; conservative: never below the ground). Subtracting it from the
         root's z puts the robot on the ground; flat: ``robot.lowest_points``, bit for bit."""
         if self.is_flat:
             return robot.lowest_points(geom_xpos, geom_xmat)
         gap = np.full(geom_xpos.shape[0], np.inf)
         grid = np.linspace(-1.0, 1.0, _FOOTPRINT_SAMPLES)
-        lattice = np.stack(np.meshgrid(grid, grid, indexing="ij"), -1).reshape(-1, 2)  # (S, 2)
+        square = np.stack(np.meshgrid(grid, grid, indexing="ij"), -1).reshape(-1, 2)  # (S, 2)
+        cube = np.stack(np.meshgrid(grid, grid, grid, indexing="ij"), -1).reshape(-1, 3)  # (S3, 3)
         for kind, ids, size in robot.collision_groups:
             pos = np.take(geom_xpos, ids, axis=1)  # (B, k, 3)
             rot = np.take(geom_xmat, ids, axis=1).reshape(pos.shape[:2] + (3, 3))
+            if kind == mujoco.mjtGeom.mjGEOM_BOX:  # points of the solid box, corners included
+                points = pos[:, :, None, :] + np.einsum("bkij,ksj->bksi", rot, cube * size[:, None, :])
+                gap = np.minimum(gap, (points[..., 2] - self.height(points[..., :2])).min(-1).min(-1))
+                continue
             half = np.stack([geom_reach(kind, rot[..., axis, :], size) for axis in (0, 1)], -1)  # (B, k, 2)
-            points = pos[:, :, None, :2] + lattice * half[:, :, None, :]  # (B, k, S, 2)
-            ground = self.height(points).max(-1)
+            points = pos[:, :, None, :2] + square * half[:, :, None, :]  # (B, k, S, 2)
             bottom = pos[..., 2] - geom_reach(kind, rot[..., 2, :], size)
-            gap = np.minimum(gap, (bottom - ground).min(-1))
+            gap = np.minimum(gap, (bottom - self.height(points).max(-1)).min(-1))
         return gap
 
     # ------------------------------------------------------------------ the scene

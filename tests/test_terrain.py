@@ -1,0 +1,172 @@
+"""Terrain (tulip_gym/robot/terrain.py): flat is today's model, every terrain loads with the robot
+standing on it, the vector env simulates the same ground, slope signs, bad values, audit cases."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+
+import tulip_gym  # noqa: F401  (registers the envs)
+from tulip_gym import audit
+from tulip_gym.robot import params as P
+from tulip_gym.robot.model import SCENE_XML
+from tulip_gym.robot.terrain import Terrain
+
+TERRAINS = {"slope_+5": ("slope", {"angle_deg": 5.0}), "slope_-5": ("slope", {"angle_deg": -5.0}),
+            "rough": ("rough", {"amplitude": 0.015}), "steps": ("steps", {"step_height": 0.02})}
+
+
+def _model_arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    return {n: getattr(model, n) for n in dir(model)
+            if not n.startswith("_") and isinstance(getattr(model, n, None), np.ndarray)}
+
+
+def test_flat_is_the_scene_file_bitwise() -> None:
+    env = gym.make("TulipWalk-v0", terrain="flat").unwrapped
+    ref = mujoco.MjModel.from_xml_path(str(SCENE_XML))
+    ref.opt.timestep = P.TIMESTEP.value
+    mine, theirs = _model_arrays(env.model), _model_arrays(ref)
+    assert mine.keys() == theirs.keys()
+    for name in set(theirs) - {"actuator_gainprm", "actuator_biasprm"}:  # the walk env's own servo gains
+        assert np.array_equal(mine[name], theirs[name], equal_nan=True), name
+    default = gym.make("TulipWalk-v0")
+    a, _ = default.reset(seed=3)
+    b, _ = env.reset(seed=3)
+    assert np.array_equal(a, b)
+    for _ in range(5):
+        a = default.step(default.unwrapped.baseline_action())[0]
+        b = env.step(env.baseline_action())[0]
+    assert np.array_equal(a, b)
+
+
+def test_terrain_heights_match_the_compiled_ground() -> None:
+    """Terrain.height against what MuJoCo compiled: the slope's plane normal, the step boxes'
+    tops, the height field's vertices."""
+    slope = Terrain("slope", angle_deg=4.0)
+    m = slope.load(str(SCENE_XML))
+    normal = m.geom("floor").quat
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, normal)
+    n = rot.reshape(3, 3)[:, 2]  # the plane's normal: z = -(n_x / n_z) x
+    assert slope.height(np.array([[1.0, 0.3]]))[0] == pytest.approx(-n[0] / n[2], abs=1e-12)
+    assert n[0] < 0  # rises along +x
+
+    steps = Terrain("steps", step_height=0.015, step_start=0.5, step_length=0.4, step_count=3)
+    m = steps.load(str(SCENE_XML))
+    for i in (1, 2, 3):
+        g = m.geom(f"step_{i}")
+        x = g.pos[0]
+        assert g.pos[2] + g.size[2] == pytest.approx(steps.height(np.array([[x, 0.0]]))[0]) == pytest.approx(0.015 * i)
+    assert steps.height(np.array([[0.49, 0.0], [0.51, 0.0]])).tolist() == [0.0, 0.015]
+
+    rough = Terrain("rough", amplitude=0.01, seed=5)
+    m = rough.load(str(SCENE_XML))
+    g, hf = m.geom("floor"), m.hfield("terrain")
+    data = np.asarray(m.hfield_data).reshape(hf.nrow[0], hf.ncol[0])
+    r, c = 37, 101
+    x = g.pos[0] - hf.size[0] + 2 * hf.size[0] * c / (hf.ncol[0] - 1)
+    y = g.pos[1] - hf.size[1] + 2 * hf.size[1] * r / (hf.nrow[0] - 1)
+    z = g.pos[2] + data[r, c] * hf.size[2]
+    assert rough.height(np.array([[x, y]]))[0] == pytest.approx(z, abs=1e-6)  # hfield data is float32
+    assert np.ptp(data) == pytest.approx(1.0) and g.pos[2] == pytest.approx(-0.01)
+
+
+def _stand_briefly(terrain: str, params: dict) -> tuple[float, np.ndarray, gym.Env]:
+    env = gym.make("TulipWalk-v0", terrain=terrain, terrain_params=params, command=(0.0, 0.0, 0.0)).unwrapped
+    env.reset(seed=0)
+    for _ in range(10):  # 0.2 s in the controller's double-support start
+        obs = env.step(env.baseline_action())[0]
+    touch = np.array([env.robot.sensor(env.data, f"{s}_foot_touch")[0] for s in P.SIDES])
+    return float(obs[0]), touch, env
+
+
+@pytest.mark.parametrize("name", list(TERRAINS))
+def test_robot_starts_standing_on_the_terrain(name: str) -> None:
+    flat_height, _, _ = _stand_briefly("flat", {})
+    height, touch, env = _stand_briefly(*TERRAINS[name])
+    # both feet on the ground; on +5 deg the upright robot rests on its soles' uphill edges
+    # and rocks back onto one foot within 0.2 s (the controller does not know the slope)
+    assert np.all(touch > 0) if name != "slope_+5" else np.any(touch > 0), touch
+    assert not env.fallen()
+    # the observation's torso height is above the ground under the torso (independently computed)
+    xy = env.data.site_xpos[env.robot.imu_site, :2]
+    assert height == pytest.approx(env.data.site_xpos[env.robot.imu_site, 2] - env.terrain.height(xy[None])[0])
+    tol = 0.03 if name == "rough" else 0.01  # rough: the feet rest on its highest point under the soles
+    assert abs(height - flat_height) < tol
+
+
+@pytest.mark.parametrize("name", list(TERRAINS))
+def test_reset_places_the_lowest_point_on_the_ground(name: str) -> None:
+    """MuJoCo's own collision test: at the reset pose nothing penetrates the ground, and 1 mm
+    lower the robot does (it touches the terrain, not a point above it)."""
+    kind, params = TERRAINS[name]
+    env = gym.make("TulipWalk-v0", terrain=kind, terrain_params=params).unwrapped
+    env.reset(seed=1)
+    m, d = env.model, env.data
+    ground = {g for g in range(m.ngeom) if m.geom_conaffinity[g] and not m.geom_contype[g]}
+
+    def ground_contacts(dz: float) -> int:
+        d2 = mujoco.MjData(m)
+        d2.qpos[:] = d.qpos
+        d2.qpos[env.robot.root_qpos_adr + 2] += dz
+        mujoco.mj_forward(m, d2)
+        return sum(1 for c in d2.contact[:d2.ncon] if {c.geom1, c.geom2} & ground and c.dist < 0)
+
+    tol = 3e-3 if kind == "rough" else 1e-6  # rough: bilinear heights vs MuJoCo's triangles
+    assert ground_contacts(+tol) == 0
+    assert ground_contacts(-1e-3 - tol) > 0
+
+
+def test_vector_env_simulates_the_same_terrain_bitwise() -> None:
+    kw = dict(terrain="rough", terrain_params={"amplitude": 0.015, "seed": 2}, command=(0.3, 0.0, 0.0))
+    vec = gym.make_vec("TulipWalk-v0", num_envs=2, vectorization_mode="vector_entry_point", nthread=2, **kw)
+    singles = [gym.make("TulipWalk-v0", **kw) for _ in range(2)]
+    obs_v, _ = vec.reset(seed=7)
+    obs_s = [e.reset(seed=7 + i)[0] for i, e in enumerate(singles)]
+    assert np.array_equal(obs_v, np.stack(obs_s))
+    for _ in range(40):
+        obs_v, rew_v, term_v, _, _ = vec.step(vec.unwrapped.baseline_action())
+        out = [e.step(e.unwrapped.baseline_action()) for e in singles]
+        assert np.array_equal(obs_v, np.stack([o[0] for o in out]))
+        assert np.array_equal(rew_v, np.array([o[1] for o in out]))
+    vec.close()
+
+
+@pytest.mark.parametrize("angle", [5.0, -5.0])
+def test_a_passive_robot_goes_downhill(angle: float) -> None:
+    """The stand env with its servos holding the pose on a 5 deg slope: its COM moves downhill
+    (-x where the ground rises along +x)."""
+    env = gym.make("TulipStand-v0", terrain="slope", terrain_params={"angle_deg": angle}).unwrapped
+    env.reset(seed=0)
+    x0 = env.robot.com(env.data)[0]
+    for _ in range(50):
+        env.step(env.baseline_action())
+    dx = env.robot.com(env.data)[0] - x0
+    assert math.copysign(1.0, dx) == -math.copysign(1.0, angle) and abs(dx) > 1e-3, dx
+
+
+@pytest.mark.parametrize("terrain, params, field", [
+    ("slope", {"angle_deg": 6.0}, "angle_deg"), ("rough", {"amplitude": 0.02}, "amplitude"),
+    ("rough", {"amplitude": 0.0}, "amplitude"), ("steps", {"step_height": 0.03}, "step_height"),
+    ("rough", {"cell": -1.0}, "cell"), ("steps", {"step_count": 0}, "step_count"),
+    ("slope", {"amplitude": 0.01}, "amplitude"), ("slope", {"tilt": 1.0}, "tilt"), ("hills", {}, "hills"),
+    ("steps", {"step_count": 100}, "step_count"),
+])
+def test_bad_terrain_values_raise_naming_the_field(terrain: str, params: dict, field: str) -> None:
+    with pytest.raises(ValueError, match=field):
+        gym.make("TulipWalk-v0", terrain=terrain, terrain_params=params)
+
+
+def test_terrain_audit_cases() -> None:
+    names = [c.name for c in audit.TERRAIN_CASES]
+    assert names == ["slope_+3", "slope_-3", "rough_1.5cm", "step_2cm"]
+    assert not set(names) & {c.name for c in audit.ISSUE13_CASES}
+    assert [c.name for c in audit.select_cases(["slope_-3", "forward_0.3"])] == ["slope_-3", "forward_0.3"]
+    assert audit.select_cases(None) == list(audit.ISSUE13_CASES)
+    env = audit.make_case_env(audit.select_cases(["slope_-3"])[0], 1)
+    assert env.unwrapped.terrain == Terrain("slope", angle_deg=-3.0)
+    env.close()
