@@ -77,7 +77,7 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         self.observation_space = batch_space(t.observation_space, self.num_envs)
         self.action_space = batch_space(t.action_space, self.num_envs)
         self.physics = BatchPhysics(t.model, self.num_envs, default_threads() if nthread is None else nthread,
-                                    t.robot, t.frame_skip)
+                                    t.robot, t.frame_skip, t.terrain)
         self.frame = self.physics.frame
         self.kernel = t.kernel
         self.task = t.make_task(self.num_envs)
@@ -130,6 +130,8 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         if self._draws is None:
             return None
         return {name: value.copy() for name, value in self._draws.items()}
+
+    terrain = property(lambda self: self.template.terrain)
 
     @property
     def winding_temp(self) -> np.ndarray:
