@@ -101,8 +101,10 @@ TulipWalk-v0:
 
 TulipWalk-v1:
   # Command tracking (tulip_gym/envs/joystick.py): the batched PPO settings of TulipWalk-v0;
-  # commands from the task's own ranges, resampled every 4-8 s, 10 N pushes. Not tuned yet
-  # (issue 14: the randomization, terrain and sensed-only observation come next).
+  # commands from the task's own ranges, resampled every 4-8 s, 10 N pushes from random
+  # directions, the model randomized per episode (tulip_gym/envs/randomization.py; ranges
+  # chosen to cover issue 14's robustness cases: friction 0.5x, torso mass +-15 %). Not tuned
+  # yet, no shipped policy (issue 14).
   <<: *ppo_defaults
   n_timesteps: !!float 2e7
   n_envs: 256
@@ -116,6 +118,16 @@ TulipWalk-v1:
   env_kwargs:
     action_scale: 0.15
     push_force: 10.0
+    randomization:
+      floor_friction: [0.5, 1.25]
+      body_mass: [0.85, 1.15]
+      torso_com_x: [-0.02, 0.02]
+      torso_com_y: [-0.01, 0.01]
+      torque_limit: [0.85, 1.0]
+      kp: [0.85, 1.15]
+      kv: [0.85, 1.15]
+      ankle_stiffness: [0.8, 1.2]
+      joint_damping: [0.5, 1.5]
 
 train_ppo:
   TulipStand-v0: &run_defaults

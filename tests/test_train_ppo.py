@@ -35,10 +35,14 @@ def _stats(path) -> NormStats:
 
 # ------------------------------------------------------------------------------ config
 def test_bare_name_resolves_to_latest_version() -> None:
+    latest: dict[str, int] = {}
     for env_id in tulip_gym.ENV_IDS:
-        bare = env_id.rsplit("-v", 1)[0]
-        assert config.resolve_env_id(bare) == env_id
+        bare, version = env_id.rsplit("-v", 1)
+        latest[bare] = max(latest.get(bare, -1), int(version))
         assert config.resolve_env_id(env_id) == env_id
+    for bare, version in latest.items():
+        assert config.resolve_env_id(bare) == f"{bare}-v{version}"
+    assert config.resolve_env_id("TulipWalk") == "TulipWalk-v1"
 
 
 def test_bare_name_picks_the_highest_version(monkeypatch: pytest.MonkeyPatch) -> None:
