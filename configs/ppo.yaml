@@ -128,6 +128,7 @@ TulipWalk-v1:
       kv: [0.85, 1.15]
       ankle_stiffness: [0.8, 1.2]
       joint_damping: [0.5, 1.5]
+    sensor_noise: {gyro: 0.05, gravity: 0.02, joint_pos: 0.005, joint_vel: 0.1}
 
 train_ppo:
   TulipStand-v0: &run_defaults

@@ -7,8 +7,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
-from gymnasium.vector import AutoresetMode
-from test_vector_equivalence import assert_same, assert_step_same
+from test_vector_equivalence import assert_same, assert_step_same, make_pair
 
 import tulip_gym  # noqa: F401
 from tulip_gym.envs.joystick import MAX_SEGMENTS, JoystickConfig, TulipJoystickEnv
@@ -87,9 +86,7 @@ def test_vector_env_equals_single_envs_with_resampling() -> None:
     schedule resampled several times per episode, resets and random residuals."""
     kw = dict(episode_time=3.0, resample_interval=(0.5, 1.0), push_force=20.0, push_interval=(0.5, 1.0))
     n = 3
-    vec = gym.make_vec("TulipWalk-v1", num_envs=n, vectorization_mode="vector_entry_point", nthread=2, **kw)
-    ref = gym.make_vec("TulipWalk-v1", num_envs=n, vectorization_mode="sync",
-                       vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP}, **kw)
+    vec, ref = make_pair(n, env_id="TulipWalk-v1", **kw)
     assert_same(vec.reset(seed=11), ref.reset(seed=11), "reset")
     rng = np.random.default_rng(0)
     segments = set()

@@ -68,6 +68,7 @@ from tulip_gym.control.pid import PidGains
 from tulip_gym.envs.config import TaskConfig
 from tulip_gym.envs.kernels import BatchedTask, EnvCore, MjDataFrame, TulipKernel, row_to_python
 from tulip_gym.envs.randomization import DomainRandomization, DomainRandomizer
+from tulip_gym.envs.noise import SensorNoise, draw_keys
 from tulip_gym.envs.servos import ServoBank
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import SCENE_XML, TulipModel
@@ -124,6 +125,7 @@ class TulipEnv(MujocoEnv):
         randomization: DomainRandomization | Mapping[str, Any] | bool | None = None,
         terrain: Terrain | str = "flat",
         terrain_params: Mapping[str, Any] | None = None,
+        sensor_noise: SensorNoise | Mapping[str, float] | None = None,
         **kwargs: Any,
     ) -> None:
         if not (timestep > 0 and control_dt > 0):
@@ -210,7 +212,8 @@ class TulipEnv(MujocoEnv):
                                   action_scale=self.action_scale, push_force=self.push_force,
                                   push_interval=self.push_interval, push_duration=self.push_duration,
                                   dt=self.dt, motor_model=motor_model,
-                                  scale_torque=self.randomizer is not None, terrain=self.terrain)
+                                  scale_torque=self.randomizer is not None, terrain=self.terrain,
+                                  noise=SensorNoise.coerce(sensor_noise))
         self._core = EnvCore.zeros(1, self._n_action)  # this env's state: a batch of one
         self._frame = MjDataFrame(self.data)
         self._on_model_loaded()
@@ -461,6 +464,8 @@ class TulipEnv(MujocoEnv):
         self._write_task_gains()
         if self.randomizer is not None:
             self._randomize()
+        if not self.kernel.noise.is_off:  # the episode's noise key: the reset's last draw
+            c.noise_key = draw_keys([self.np_random], np.zeros(1, dtype=int))
         c.q_set, c.qd_set = c.q_ref.copy(), c.qd_ref.copy()
         self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
         mujoco.mj_forward(self.model, self.data)

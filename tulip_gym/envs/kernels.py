@@ -38,6 +38,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from tulip_gym.envs.noise import SensorNoise, counter_normal
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import TulipModel
 from tulip_gym.robot.motors import MotorThermal
@@ -130,6 +131,8 @@ class EnvCore:
     housing_temp: np.ndarray  #: (B, 12) their housing temperatures [C]
     #: (B, 12) the episode's torque limit scale per motor (domain randomization; 1: nominal)
     torque_scale: np.ndarray
+    #: (B,) uint64: the episode's sensor-noise key (:mod:`tulip_gym.envs.noise`; 0 with noise off)
+    noise_key: np.ndarray
 
     @classmethod
     def zeros(cls, batch: int, n_action: int) -> EnvCore:
@@ -139,7 +142,7 @@ class EnvCore:
         return cls(z((batch, N_DRIVEN)), z((batch, N_DRIVEN)), z((batch, N_DRIVEN)), z((batch, N_DRIVEN)),
                    z((batch, n_action)), z(batch), z(batch), z(batch, dtype=np.int64), z(batch), z(batch),
                    z(batch, dtype=bool), push, z((batch, N_DRIVEN)), z((batch, N_DRIVEN)),
-                   np.ones((batch, N_DRIVEN)))
+                   np.ones((batch, N_DRIVEN)), z(batch, dtype=np.uint64))
 
 
 def draw_uniform(rngs: Sequence[np.random.Generator], ids: np.ndarray, low: float, high: float,
@@ -242,13 +245,15 @@ class TulipKernel:
     def __init__(self, robot: TulipModel, *, n_action: int, residual: bool, action_scale: np.ndarray,
                  push_force: float, push_interval: tuple[float, float], push_duration: float,
                  dt: float, motor_model: str = "continuous", scale_torque: bool = False,
-                 terrain: Terrain = Terrain()) -> None:
+                 terrain: Terrain = Terrain(), noise: SensorNoise = SensorNoise()) -> None:
         if motor_model not in MOTOR_MODELS:
             raise ValueError(f"motor_model must be one of {MOTOR_MODELS}, got {motor_model!r}")
         self.robot = robot
         self.motor_model = motor_model
         #: the ground: heights (the fall test, the observation, the rewards) are above it
         self.terrain = terrain
+        #: the observation's sensor noise (:mod:`tulip_gym.envs.noise`; off: the exact observation)
+        self.noise = noise
         #: the motors' thermal model, stepped every control step in either motor model (the
         #: temperatures are reported in both); only ``thermal`` lets it set the torque limit
         self.motors = MotorThermal(dt)
@@ -418,15 +423,23 @@ class TulipKernel:
         gyro, joint angles and speeds, the reference, the foot forces, the last action, then
         the task's parts ``task_obs`` (B, k) (``TulipEnv.observation_layout`` names them);
         without ``privileged`` no torso height and no torso velocity (the IMU's gravity
-        direction and gyro, the encoders and the contact sensors only)."""
+        direction and gyro, the encoders and the contact sensors only). With ``noise`` on, the
+        IMU's and the encoders' parts carry it (:mod:`tulip_gym.envs.noise`)."""
         r = self.robot
         sens = frame.sensordata[:, self.obs_sensor_idx]
-        head = ([self.torso_height(frame)[:, None], -frame.site_xmat[:, self.imu, 6:9], sens[:, :6]] if privileged
-                else [-frame.site_xmat[:, self.imu, 6:9], sens[:, 3:6]])  # R^T (0, 0, -1) = -(row 2 of R)
+        gravity = -frame.site_xmat[:, self.imu, 6:9]  # R^T (0, 0, -1) = -(row 2 of R)
+        gyro, q, qd = sens[:, 3:6], frame.qpos[:, r.qpos_adr], frame.qvel[:, r.dof_adr]
+        nz = self.noise
+        if not nz.is_off:  # the sensors' noise of this (env, step), counter-based (noise.py)
+            e = counter_normal(core.noise_key, core.steps, 6 + 2 * q.shape[1])
+            n = q.shape[1]
+            gravity, gyro = gravity + nz.gravity * e[:, 0:3], gyro + nz.gyro * e[:, 3:6]
+            q, qd = q + nz.joint_pos * e[:, 6:6 + n], qd + nz.joint_vel * e[:, 6 + n:]
+        head = ([self.torso_height(frame)[:, None], gravity, sens[:, 0:3], gyro] if privileged else [gravity, gyro])
         return np.concatenate([
             *head,
-            frame.qpos[:, r.qpos_adr],
-            frame.qvel[:, r.dof_adr],
+            q,
+            qd,
             core.q_ref,
             sens[:, 6:],
             core.last_action,

@@ -40,6 +40,7 @@ from gymnasium.vector.utils import batch_space
 
 from tulip_gym.envs.base import N_DRIVEN, N_JOINTS, TulipEnv
 from tulip_gym.envs.kernels import EnvCore, draw_uniform
+from tulip_gym.envs.noise import draw_keys
 from tulip_gym.vector.physics import BatchPhysics, default_threads
 
 __all__ = ["TulipVectorEnv"]
@@ -270,6 +271,10 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         self._write_task_gains()
         if self.randomizer is not None:
             self._randomize(ids)
+        if not k.noise.is_off:  # the episodes' noise keys: the resets' last draws
+            keys = c.noise_key.copy()
+            keys[ids] = draw_keys(self._rngs, ids)
+            c.noise_key = keys
         m = mask[:, None]
         c.q_ref, c.qd_ref = np.where(m, q_ref, c.q_ref), np.where(m, qd_ref, c.qd_ref)
         c.q_set, c.qd_set = np.where(m, c.q_ref, c.q_set), np.where(m, c.qd_ref, c.qd_set)
