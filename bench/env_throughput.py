@@ -198,10 +198,10 @@ class PhysicsClock:
         self.seconds = 0.0
         step = physics.step
 
-        def timed():
+        def timed(late: Any = None) -> Any:
             start = time.perf_counter()
             try:
-                return step()
+                return step(late)
             finally:
                 self.seconds += time.perf_counter() - start
 

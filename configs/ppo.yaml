@@ -129,6 +129,7 @@ TulipWalk-v1:
       ankle_stiffness: [0.8, 1.2]
       joint_damping: [0.5, 1.5]
     sensor_noise: {gyro: 0.05, gravity: 0.02, joint_pos: 0.005, joint_vel: 0.1}
+    action_latency: [0.0, 0.02]
 
 train_ppo:
   TulipStand-v0: &run_defaults

@@ -162,13 +162,14 @@ def test_physics_clock_counts_the_time_inside_physics_step() -> None:
     import time
 
     class Slow:
-        def step(self):
+        def step(self, late=None):  # BatchPhysics.step's signature
             time.sleep(0.01)
-            return "result"
+            return "result" if late is None else late
 
     physics = Slow()
     clock = env_throughput.PhysicsClock(physics)
     start = time.perf_counter()
     assert [physics.step() for _ in range(3)] == ["result"] * 3  # the step itself is unchanged
+    assert physics.step("late") == "late"  # and its argument passed on
     total = time.perf_counter() - start
     assert 0.03 <= clock.seconds <= total

@@ -40,7 +40,11 @@ False: off): at every reset, after the reset's other draws, the env draws floor 
 body masses, the torso's COM offset, torque limits, PID gain scales, ankle spring stiffness
 and joint damping from its generator and writes them into its model from the nominal values
 (the loaded, perturbed model's; never compounding); :attr:`TulipEnv.randomization_draws`
-holds the episode's draws (:mod:`tulip_gym.envs.randomization` gives the order).
+holds the episode's draws (:mod:`tulip_gym.envs.randomization` gives the order). Sensor noise
+on the observation (``sensor_noise``, :class:`~tulip_gym.envs.noise.SensorNoise`; the
+baselines read exact sensors) and an action latency (``action_latency=(lo, hi)`` [s], whole
+physics substeps on the previous setpoints in every control step) are drawn after it, in that
+order (:mod:`tulip_gym.envs.noise`).
 
 The per-step math that does not depend on the task (setpoints, pushes, energy accounting,
 observation, fall test, info) is :class:`~tulip_gym.envs.kernels.TulipKernel`'s, array
@@ -68,7 +72,7 @@ from tulip_gym.control.pid import PidGains
 from tulip_gym.envs.config import TaskConfig
 from tulip_gym.envs.kernels import BatchedTask, EnvCore, MjDataFrame, TulipKernel, row_to_python
 from tulip_gym.envs.randomization import DomainRandomization, DomainRandomizer
-from tulip_gym.envs.noise import SensorNoise, draw_keys
+from tulip_gym.envs.noise import SensorNoise, draw_keys, latency_substeps
 from tulip_gym.envs.servos import ServoBank
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import SCENE_XML, TulipModel
@@ -126,6 +130,7 @@ class TulipEnv(MujocoEnv):
         terrain: Terrain | str = "flat",
         terrain_params: Mapping[str, Any] | None = None,
         sensor_noise: SensorNoise | Mapping[str, float] | None = None,
+        action_latency: tuple[float, float] = (0.0, 0.0),
         **kwargs: Any,
     ) -> None:
         if not (timestep > 0 and control_dt > 0):
@@ -135,6 +140,12 @@ class TulipEnv(MujocoEnv):
             raise ValueError(
                 f"control_dt ({control_dt} s) must be a whole multiple of timestep ({timestep} s)"
             )
+        lat = tuple(float(v) for v in action_latency)
+        if not (len(lat) == 2 and 0.0 <= lat[0] <= lat[1] <= control_dt and all(map(math.isfinite, lat))):
+            raise ValueError(f"action_latency must be a range 0 <= lo <= hi <= control_dt ({control_dt} s), "
+                             f"got {action_latency}")
+        #: (lo, hi) of the per-episode action latency [s] (whole physics substeps; (0, 0): none)
+        self.action_latency = lat
         self.residual = residual
         self.action_scale = np.broadcast_to(np.asarray(action_scale, dtype=float), (N_DRIVEN,)).copy()
         if np.any(self.action_scale < 0) or not np.all(np.isfinite(self.action_scale)):
@@ -464,8 +475,11 @@ class TulipEnv(MujocoEnv):
         self._write_task_gains()
         if self.randomizer is not None:
             self._randomize()
-        if not self.kernel.noise.is_off:  # the episode's noise key: the reset's last draw
+        if not self.kernel.noise.is_off:  # the episode's noise key
             c.noise_key = draw_keys([self.np_random], np.zeros(1, dtype=int))
+        if self.action_latency[1] > 0:  # the episode's latency: the reset's last draw
+            c.latency = latency_substeps([self.np_random], np.zeros(1, dtype=int), self.action_latency,
+                                         self._timestep)
         c.q_set, c.qd_set = c.q_ref.copy(), c.qd_ref.copy()
         self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
         mujoco.mj_forward(self.model, self.data)
@@ -518,10 +532,15 @@ class TulipEnv(MujocoEnv):
         c.q_ref, c.qd_ref = self.task.reference(self._frame, c)  # the baseline's setpoints, (1, 12)
         self._write_task_gains()
         c.q_set, c.qd_set = k.setpoints(c, a[None, :N_DRIVEN])
-        self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
+        q_set, qd_set = c.q_set[0], c.qd_set[0]
+        late = None
+        if c.latency[0] > 0:  # the servos see the new setpoints latency substeps into the step
+            late = (int(c.latency[0]), lambda: self.robot.set_setpoints(self.data, q_set, qd_set))
+        else:
+            self.robot.set_setpoints(self.data, q_set, qd_set)
         self._apply_disturbance()
         self._write_torque_limit()
-        physics = self._stepper.step()
+        physics = self._stepper.step(late)
         c.last_action = a[None]
         k.account(c, physics)
         truncated = bool(c.steps[0] >= self.max_episode_steps)

@@ -133,6 +133,8 @@ class EnvCore:
     torque_scale: np.ndarray
     #: (B,) uint64: the episode's sensor-noise key (:mod:`tulip_gym.envs.noise`; 0 with noise off)
     noise_key: np.ndarray
+    #: (B,) int: the episode's action latency in physics substeps (0: none)
+    latency: np.ndarray
 
     @classmethod
     def zeros(cls, batch: int, n_action: int) -> EnvCore:
@@ -142,7 +144,7 @@ class EnvCore:
         return cls(z((batch, N_DRIVEN)), z((batch, N_DRIVEN)), z((batch, N_DRIVEN)), z((batch, N_DRIVEN)),
                    z((batch, n_action)), z(batch), z(batch), z(batch, dtype=np.int64), z(batch), z(batch),
                    z(batch, dtype=bool), push, z((batch, N_DRIVEN)), z((batch, N_DRIVEN)),
-                   np.ones((batch, N_DRIVEN)), z(batch, dtype=np.uint64))
+                   np.ones((batch, N_DRIVEN)), z(batch, dtype=np.uint64), z(batch, dtype=np.int64))
 
 
 def draw_uniform(rngs: Sequence[np.random.Generator], ids: np.ndarray, low: float, high: float,

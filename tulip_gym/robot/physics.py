@@ -32,6 +32,7 @@ peak for both, and both report a :class:`StepResult` of ``(B,)`` arrays.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -135,8 +136,10 @@ class PhysicsStepper:
         :meth:`step` (a copy; zeros before the first, stale rows past a divergence)."""
         return self._force[0].copy()
 
-    def step(self) -> StepResult:
-        """Take ``nstep`` physics steps (fewer if the simulation diverges)."""
+    def step(self, late: tuple[int, Callable[[], None]] | None = None) -> StepResult:
+        """Take ``nstep`` physics steps (fewer if the simulation diverges). ``late`` = (k,
+        apply): ``apply()`` (e.g. writing new setpoints) runs before substep k, or after the
+        last one for k = nstep (an action latency of k substeps)."""
         m, d, sel = self.model, self.data, self._sel
         force, vel = self._force[0], self._vel[0]
         warn0 = d.warning.number[_WARN_IDX].copy()
@@ -144,7 +147,10 @@ class PhysicsStepper:
         n = 0
         t_prev = d.time
         divergence = None
+        at, apply = late if late is not None else (-1, None)
         for k in range(self.nstep):
+            if k == at:
+                apply()
             mujoco.mj_step(m, d)
             if not d.time > t_prev:  # MuJoCo reset the state after a bad-state warning
                 divergence = divergence_cause(d.warning.number[_WARN_IDX], warn0)
@@ -153,6 +159,8 @@ class PhysicsStepper:
             force[k] = af[sel]
             vel[k] = av[sel]
             n = k + 1
+        if apply is not None and at >= self.nstep:
+            apply()
         if divergence is None and not np.isfinite(d.qpos.sum() + d.qvel.sum() + d.act.sum()):
             divergence = "non-finite state"
         if divergence is None and np.any(d.warning.number[_WARN_IDX] != warn0):

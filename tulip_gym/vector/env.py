@@ -40,7 +40,7 @@ from gymnasium.vector.utils import batch_space
 
 from tulip_gym.envs.base import N_DRIVEN, N_JOINTS, TulipEnv
 from tulip_gym.envs.kernels import EnvCore, draw_uniform
-from tulip_gym.envs.noise import draw_keys
+from tulip_gym.envs.noise import draw_keys, latency_substeps
 from tulip_gym.vector.physics import BatchPhysics, default_threads
 
 __all__ = ["TulipVectorEnv"]
@@ -175,14 +175,20 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         c.q_ref, c.qd_ref = task.reference(f, c)
         self._write_task_gains()
         c.q_set, c.qd_set = k.setpoints(c, a[:, :N_DRIVEN])
-        f.ctrl[:, self._ctrl_pos] = c.q_set
-        f.ctrl[:, self._ctrl_vel] = c.qd_set
+        late = None
+        if self.template.action_latency[1] > 0:  # each env's servos see them latency substeps late
+            new = f.ctrl.copy()
+            new[:, self._ctrl_pos], new[:, self._ctrl_vel] = c.q_set, c.qd_set
+            late = (c.latency, new)
+        else:
+            f.ctrl[:, self._ctrl_pos] = c.q_set
+            f.ctrl[:, self._ctrl_vel] = c.qd_set
         torso = f.xfrc_applied[:, k.torso, :3]
         new = k.push(c, f.time, torso, self._rngs)
         if new is not torso:
             torso[...] = new
         self._write_torque_limit()
-        physics = self.physics.step()
+        physics = self.physics.step(late)
         c.last_action = a
         k.account(c, physics)
         truncated = c.steps >= self.max_episode_steps
@@ -271,10 +277,14 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         self._write_task_gains()
         if self.randomizer is not None:
             self._randomize(ids)
-        if not k.noise.is_off:  # the episodes' noise keys: the resets' last draws
+        if not k.noise.is_off:  # the episodes' noise keys
             keys = c.noise_key.copy()
             keys[ids] = draw_keys(self._rngs, ids)
             c.noise_key = keys
+        if t.action_latency[1] > 0:  # the episodes' latencies: the resets' last draws
+            latency = c.latency.copy()
+            latency[ids] = latency_substeps(self._rngs, ids, t.action_latency, t.model.opt.timestep)
+            c.latency = latency
         m = mask[:, None]
         c.q_ref, c.qd_ref = np.where(m, q_ref, c.q_ref), np.where(m, qd_ref, c.qd_ref)
         c.q_set, c.qd_set = np.where(m, c.q_ref, c.q_set), np.where(m, c.qd_ref, c.qd_set)

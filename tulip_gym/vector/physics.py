@@ -123,12 +123,22 @@ class BatchPhysics:
         return self.batch.nthread
 
     # ------------------------------------------------------------------ control steps
-    def step(self) -> StepResult:
-        """Take ``nstep`` substeps in every simulation (fewer in one that diverges)."""
+    def step(self, late: tuple[np.ndarray, np.ndarray] | None = None) -> StepResult:
+        """Take ``nstep`` substeps in every simulation (fewer in one that diverges). ``late`` =
+        (delay (nsim,) int, ctrl (nsim, nu)): simulation i keeps its current controls for
+        ``delay[i]`` substeps, then runs on ``ctrl[i]`` (an action latency; ``delay = nstep``:
+        the next period's start), as the single env's ``PhysicsStepper.step(late=...)``."""
         b = self.batch
         warn0 = b.warning[:, :, 1].copy()  # the counters (mjWarningStat: lastinfo, number)
         np.copyto(self._saved, b.state)
-        rec = b.rollout(self.nstep, record=_RECORD, out=self._rec)
+        control = None
+        if late is not None:
+            delay, new = late
+            old = self.frame.ctrl.copy()
+            switched = np.arange(self.nstep)[None, :, None] >= delay[:, None, None]  # (nsim, nstep, 1)
+            control = np.where(switched, new[:, None, :], old[:, None, :])
+        rec = b.rollout(self.nstep, control=control, control_spec=int(mujoco.mjtState.mjSTATE_CTRL),
+                        record=_RECORD, out=self._rec)
         force, vel = rec["actuator_force"], rec["actuator_velocity"]
         if not self._all:
             force, vel = np.ascontiguousarray(force[:, :, self._sel]), np.ascontiguousarray(vel[:, :, self._sel])
@@ -138,7 +148,7 @@ class BatchPhysics:
         if rose.size:  # rare: redo those rows under the single env's rule
             b.state[rose] = self._saved[rose]
             b.warning[rose, :, 1] = warn0[rose]
-            short, divergence = self._substeps(rose, force, vel, warn0[:, _WARN_IDX])
+            short, divergence = self._substeps(rose, force, vel, warn0[:, _WARN_IDX], control)
         st = self.frame
         finite = np.isfinite(st.qpos.sum(-1) + st.qvel.sum(-1) + st.act.sum(-1))
         for i in np.flatnonzero(~finite):
@@ -152,13 +162,16 @@ class BatchPhysics:
         for i, n in short.items():
             substeps[i] = n
         work, peak, mean_sq = step_totals(force, vel, self._timestep, self._inv_limit, short)
+        if late is not None:  # the new controls hold from here on (also where delay = nstep)
+            self.frame.ctrl[...] = late[1]
         return StepResult(work, peak, mean_sq, substeps, tuple(divergence))
 
-    def _substeps(self, ids: np.ndarray, force: np.ndarray, vel: np.ndarray,
-                  warn0: np.ndarray) -> tuple[dict[int, int], list[str | None]]:
+    def _substeps(self, ids: np.ndarray, force: np.ndarray, vel: np.ndarray, warn0: np.ndarray,
+                  control: np.ndarray | None = None) -> tuple[dict[int, int], list[str | None]]:
         """Step rows ``ids`` one substep at a time under the single env's rule (stop a row
         where its time does not advance: MuJoCo reset it), writing their records into
-        ``force``/``vel``; returns the rows that stopped early with their substep counts,
+        ``force``/``vel`` (with ``control``, (nsim, nstep, nu), the controls of each substep);
+        returns the rows that stopped early with their substep counts,
         and every row's divergence cause (None for the rows that ran through)."""
         b, sel = self.batch, self._sel
         time = self.frame.time
@@ -167,6 +180,8 @@ class BatchPhysics:
         active = np.asarray(ids, dtype=np.int64)
         t_prev = time[active].copy()
         for k in range(self.nstep):
+            if control is not None:  # the rollout's controls of this substep
+                self.frame.ctrl[active] = control[active, k]
             b.step(active, nstep=1)
             t = time[active]
             ok = t > t_prev
