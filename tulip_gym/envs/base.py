@@ -70,9 +70,9 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from tulip_gym.control.pid import PidGains
 from tulip_gym.envs.config import TaskConfig
-from tulip_gym.envs.kernels import BatchedTask, EnvCore, MjDataFrame, TulipKernel, row_to_python
+from tulip_gym.envs.kernels import BatchedTask, EnvCore, MjDataFrame, TulipKernel, latency_substeps, row_to_python
 from tulip_gym.envs.randomization import DomainRandomization, DomainRandomizer
-from tulip_gym.envs.noise import SensorNoise, draw_keys, latency_substeps
+from tulip_gym.envs.noise import SensorNoise, draw_keys
 from tulip_gym.envs.servos import ServoBank
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import SCENE_XML, TulipModel

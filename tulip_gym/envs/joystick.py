@@ -112,9 +112,12 @@ class JoystickTask(WalkTask):
         self.air_time = z((batch, 2))  #: (B, 2) each foot's time since it left the ground [s]
         self.was_loaded = np.ones((batch, 2), dtype=bool)
         self.sole_xy = z((batch, 2, 2))  #: (B, 2, 2) the soles' xy after the last step [m]
-        self.prev_action = z((batch, kernel.n_action))
-        self._touchdown = z((batch, 2), dtype=bool)  # this step's touchdowns (computed in update)
-        self._slip = z(batch)  # this step's foot-slip sum (computed in update)
+        self.prev_action = z((batch, kernel.n_action))  #: (B, n_action) the action of the step before
+        # this step's touchdowns, air time at them, foot-slip sum and action change (set in update)
+        self._touchdown = z((batch, 2), dtype=bool)
+        self._air_at_touchdown = z((batch, 2))
+        self._slip = z(batch)
+        self._action_change = z((batch, kernel.n_action))
 
     # ------------------------------------------------------------------ the command schedule
     def reset(self, frame: Frame, core: EnvCore, mask: np.ndarray,
@@ -158,7 +161,8 @@ class JoystickTask(WalkTask):
         return super().reference(frame, core)
 
     def update(self, frame: Frame, core: EnvCore, live: np.ndarray) -> None:
-        """v0's ZMP margin sums; the feet's air time, touchdowns and slip of this step."""
+        """v0's ZMP margin sums; the feet's air time, touchdowns and slip of this step, and the
+        action's change since the last step (the reward terms read them)."""
         super().update(frame, core, live)
         loaded = frame.sensordata[:, self._touch] >= self.walk_params.touch_force
         self._touchdown = loaded & ~self.was_loaded
@@ -166,14 +170,15 @@ class JoystickTask(WalkTask):
         xy = frame.geom_xpos[:, self._sole_geom_ids, :2]
         speed2 = ((xy - self.sole_xy) ** 2).sum(-1) / (dt * dt)
         self._slip = np.where(loaded & self.was_loaded, speed2, 0.0).sum(-1)
-        self.air_time_at_touchdown = np.where(self._touchdown, self.air_time + dt, 0.0)
+        self._air_at_touchdown = np.where(self._touchdown, self.air_time + dt, 0.0)
         self.air_time = np.where(loaded, 0.0, self.air_time + dt)
         self.was_loaded = loaded
         self.sole_xy = xy
+        self._action_change = core.last_action - self.prev_action
+        self.prev_action = core.last_action.copy()
 
     def evaluate(self, frame: Frame, core: EnvCore) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, np.ndarray]]:
         terms, fallen, info = super().evaluate(frame, core)
-        self.prev_action = core.last_action.copy()  # the next step's action rate reads it
         info["command_segment"] = self.segment.copy()
         return terms, fallen, info
 
@@ -199,7 +204,7 @@ class JoystickTask(WalkTask):
     def _term_feet_air_time(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                             zmp: MeasuredZmp) -> np.ndarray:
         moving = np.abs(self.controller.command).sum(-1) > 0
-        gain = np.where(self._touchdown, self.air_time_at_touchdown - self.config.air_time_target, 0.0).sum(-1)
+        gain = np.where(self._touchdown, self._air_at_touchdown - self.config.air_time_target, 0.0).sum(-1)
         return np.where(moving, gain, 0.0)
 
     def _term_orientation(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
@@ -209,7 +214,7 @@ class JoystickTask(WalkTask):
 
     def _term_action_rate(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                           zmp: MeasuredZmp) -> np.ndarray:
-        d = core.last_action[:, :N_DRIVEN] - self.prev_action[:, :N_DRIVEN]
+        d = self._action_change[:, :N_DRIVEN]
         return -(d * d).mean(-1)
 
     def _term_power(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,

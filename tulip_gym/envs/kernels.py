@@ -46,7 +46,7 @@ from tulip_gym.robot.physics import StepResult
 from tulip_gym.robot.terrain import Terrain
 
 __all__ = ["Frame", "MjDataFrame", "EnvCore", "PushState", "TulipKernel", "BatchedTask", "ServoGains",
-           "draw_uniform", "row_to_python", "FRAME_FIELDS", "MOTOR_MODELS"]
+           "draw_uniform", "latency_substeps", "row_to_python", "FRAME_FIELDS", "MOTOR_MODELS"]
 
 N_DRIVEN = len(P.DRIVEN_JOINTS)
 N_JOINTS = len(P.JOINT_NAMES)
@@ -157,6 +157,14 @@ def draw_uniform(rngs: Sequence[np.random.Generator], ids: np.ndarray, low: floa
     for k, i in enumerate(ids):
         out[k] = rngs[i].uniform(low, high, size)
     return out
+
+
+def latency_substeps(rngs: Sequence[np.random.Generator], ids: np.ndarray, latency: tuple[float, float],
+                     timestep: float) -> np.ndarray:
+    """Each env of ``ids``'s action latency for its episode: :func:`draw_uniform` in
+    ``latency`` [s], rounded to whole physics substeps of ``timestep``, int ``(len(ids),)`` (the
+    servos run on the previous setpoints for that many substeps of every control step)."""
+    return np.rint(draw_uniform(rngs, ids, *latency) / timestep).astype(np.int64)
 
 
 def row_to_python(values: dict[str, Any], row: int = 0) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""Sensor noise on the policy's observation (the IMU and the joint encoders) and action latency.
+"""Sensor noise on the policy's observation: the IMU and the joint encoders.
 
 ``sensor_noise=SensorNoise(gyro=0.05, gravity=0.02, joint_pos=0.005, joint_vel=0.1)`` (or a
 mapping of those fields; every env takes it, default off = the exact observation, bit for
@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SensorNoise", "counter_normal", "draw_keys", "latency_substeps", "NOISE_PARTS"]
+__all__ = ["SensorNoise", "counter_normal", "draw_keys", "NOISE_PARTS"]
 
 #: the observation parts that get noise, with their SensorNoise field
 NOISE_PARTS: dict[str, str] = {"gravity_in_torso": "gravity", "torso_gyro": "gyro", "joint_pos": "joint_pos",
@@ -105,12 +105,3 @@ def draw_keys(rngs: Any, ids: np.ndarray) -> np.ndarray:
     draw), uint64 ``(len(ids),)``."""
     return np.array([rngs[i].integers(0, 2**63, dtype=np.uint64) for i in ids], dtype=np.uint64)
 
-
-def latency_substeps(rngs: Any, ids: np.ndarray, latency: tuple[float, float], timestep: float) -> np.ndarray:
-    """Each env of ``ids``'s action latency for its episode, drawn uniformly in ``latency``
-    [s] from its own generator and rounded to whole physics substeps of ``timestep``, int
-    ``(len(ids),)`` (the servos run on the previous setpoints for that many substeps of every
-    control step)."""
-    lo, hi = latency
-    seconds = np.array([rngs[i].uniform(lo, hi) for i in ids])
-    return np.rint(seconds / timestep).astype(np.int64)

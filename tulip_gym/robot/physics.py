@@ -139,7 +139,8 @@ class PhysicsStepper:
     def step(self, late: tuple[int, Callable[[], None]] | None = None) -> StepResult:
         """Take ``nstep`` physics steps (fewer if the simulation diverges). ``late`` = (k,
         apply): ``apply()`` (e.g. writing new setpoints) runs before substep k, or after the
-        last one for k = nstep (an action latency of k substeps)."""
+        loop when it has not run by then (k = nstep, or a divergence ended the loop first), as
+        ``BatchPhysics.step`` leaves the new controls in place (an action latency of k substeps)."""
         m, d, sel = self.model, self.data, self._sel
         force, vel = self._force[0], self._vel[0]
         warn0 = d.warning.number[_WARN_IDX].copy()
@@ -151,6 +152,7 @@ class PhysicsStepper:
         for k in range(self.nstep):
             if k == at:
                 apply()
+                apply = None
             mujoco.mj_step(m, d)
             if not d.time > t_prev:  # MuJoCo reset the state after a bad-state warning
                 divergence = divergence_cause(d.warning.number[_WARN_IDX], warn0)
@@ -159,7 +161,7 @@ class PhysicsStepper:
             force[k] = af[sel]
             vel[k] = av[sel]
             n = k + 1
-        if apply is not None and at >= self.nstep:
+        if apply is not None:
             apply()
         if divergence is None and not np.isfinite(d.qpos.sum() + d.qvel.sum() + d.act.sum()):
             divergence = "non-finite state"
