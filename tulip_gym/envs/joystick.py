@@ -66,8 +66,11 @@ class JoystickConfig(WalkConfig):
     command: tuple[float | tuple[float, float], ...] = ((0.0, 0.694), (-0.1, 0.1), (-0.5, 0.5))
     resample_interval: tuple[float, float] = (4.0, 8.0)  #: [s] between two drawn commands
     zero_command_prob: float = 0.1  #: probability that a drawn command is (0, 0, 0)
-    sigma_velocity: float = 0.25  #: [m/s] of the linear tracking kernel
-    sigma_yaw_rate: float = 0.5  #: [rad/s] of the yaw-rate tracking kernel
+    #: [m/s] of the linear tracking kernel: 0.1, a third of a mid command, so that a 0.1 m/s
+    #: error costs 63 % of the term (at 0.25 it cost 15 %, and a first 8.5M-step run walked
+    #: 0.20 m/s at a 0.3 m/s command, slower than the controller alone)
+    sigma_velocity: float = 0.1
+    sigma_yaw_rate: float = 0.25  #: [rad/s] of the yaw-rate tracking kernel (half the largest command)
     sigma_zmp: float = 0.03  #: [m] of the ZMP shaping kernel
     air_time_target: float = 0.2  #: [s] air time per step that the air-time term pays from
 
