@@ -17,32 +17,17 @@ from __future__ import annotations
 import argparse
 import ast
 import dataclasses
-import json
 import time
 from pathlib import Path
 from typing import Any
 
 import tulip_gym  # noqa: F401  (registers the environments)
-from tulip_gym.audit import FIGURES, CaseResult, run_case, select_cases
+from tulip_gym.audit import FIGURES, CaseResult, parse_seeds, run_case, select_cases, write_json
 from tulip_gym.control.walk import WalkParams
 
-__all__ = ["main", "parse_seeds", "parse_params", "table"]
+__all__ = ["main", "parse_params", "table"]
 
 HELD_OUT_SEEDS = "1000-1009"
-
-
-def parse_seeds(text: str) -> list[int]:
-    """``"1000-1009"`` (inclusive), ``"3,5,8"`` or a mix (``"0-2,7"``) as a list of seeds."""
-    seeds: list[int] = []
-    try:
-        for part in text.split(","):
-            lo, _, hi = part.strip().partition("-")
-            seeds.extend(range(int(lo), int(hi) + 1) if hi else [int(lo)])
-    except ValueError:
-        raise ValueError(f"--seeds must be like 1000-1009 or 3,5,8, got {text!r}") from None
-    if not seeds or len(set(seeds)) != len(seeds):
-        raise ValueError(f"--seeds must name distinct seeds, got {text!r}")
-    return seeds
 
 
 def parse_params(items: list[str]) -> WalkParams | None:
@@ -115,9 +100,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(f"wall time {wall:.1f} s")
     out = {"seeds": seeds, "params": args.params, "wall_time_s": wall, "cases": [r.to_dict() for r in results]}
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=1))
-        print(f"wrote {args.json}")
+        write_json(args.json, out)
     return {**out, "results": results, "table": text}
 
 

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from scripts import load_script
+from tulip_gym.audit import parse_seeds as audit_parse_seeds
 from tulip_gym.audit import (ISSUE13_CASES, PushDriver, ScriptedPush, Target, Trace, WalkCase, fallen_state,
                              heading_velocity, run_case, select_cases, summarize_trace, torso_pose)
 from tulip_gym.envs.kernels import MjDataFrame
@@ -257,9 +258,9 @@ def test_cases_and_bad_inputs() -> None:
     with pytest.raises(ValueError, match="at least one seed"):
         run_case(select_cases(["stand"])[0], [])
     cli = load_script("eval/walk_targets.py")
-    assert cli.parse_seeds("1000-1002,7") == [1000, 1001, 1002, 7]
+    assert audit_parse_seeds("1000-1002,7") == [1000, 1001, 1002, 7]
     with pytest.raises(ValueError, match="--seeds"):
-        cli.parse_seeds("a-b")
+        audit_parse_seeds("a-b")
     assert cli.parse_params(["step_time=0.3"]).step_time == 0.3
     assert cli.parse_params([]) is None
     with pytest.raises(ValueError, match="WalkParams field"):

@@ -41,6 +41,9 @@ time average; dt the control step, 0.02 s):
 * ``heading_drift``: |torso yaw(T) - psi(T)| in degrees, max over survivors (at zero yaw
   command |yaw(T) - yaw(0)|).
 * ``com_displacement``: |COM_xy(T) - COM_xy(0)|, max over survivors [m].
+* ``path_drift``: 10 m x |lateral speed| / forward speed (the heading frame's sideways path
+  per 10 m of forward path over [t0, T]), max over survivors [m per 10 m]; NaN for a seed
+  that did not move forward.
 * ``zmp_rms``: sqrt of the mean of (zmp_meas - zmp_ref)^2 over every survivor's control steps
   in single support (the controller's stance foot's touch sensor at ``walk_touch_force`` or
   more after the step, the other foot's below) at t >= t0 with a measured ZMP, sampled at the
@@ -58,10 +61,12 @@ add and subtract only their own (:meth:`~tulip_gym.envs.kernels.TulipKernel.push
 
 from __future__ import annotations
 
+import json
 import math
 import time as _time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -73,7 +78,7 @@ from tulip_gym.robot import params as P
 from tulip_gym.robot.perturb import ModelPerturbation
 
 __all__ = ["Command", "ScriptedPush", "PushDriver", "Target", "WalkCase", "CaseResult", "FIGURES", "ISSUE13_CASES", "TERRAIN_CASES",
-           "Trace", "run_case", "make_case_env", "summarize_trace", "fallen_state", "torso_pose", "heading_velocity", "select_cases"]
+           "Trace", "run_case", "record_case", "make_case_env", "summarize_trace", "fallen_state", "torso_pose", "heading_velocity", "select_cases", "parse_seeds", "write_json"]
 
 #: (vx [m/s], vy [m/s], yaw_rate [rad/s]): forward and lateral speed and turning rate
 Command = tuple[float, float, float]
@@ -93,6 +98,7 @@ FIGURES: dict[str, tuple[str, str]] = {
     "yaw_rate_error": ("rad/s", "mean over survivors of |yaw rate - command|"),
     "heading_drift": ("deg", "|torso yaw(T) - commanded heading(T)|, max over survivors"),
     "com_displacement": ("m", "|COM_xy(T) - COM_xy(0)|, max over survivors"),
+    "path_drift": ("m/10 m", "|lateral path| per 10 m of forward path over [t0, T], max over survivors"),
     "zmp_rms": ("m", "RMS of sagittal ZMP measured - reference over single support, survivors, t >= t0"),
     "zmp_unloaded": ("", "fraction of those single-support steps without a measured ZMP"),
     "winding_temp_peak": ("C", "hottest motor winding over the episodes, max over seeds"),
@@ -262,6 +268,10 @@ class WalkCase:
     reported: tuple[str, ...] = ()
     transient: float = TRANSIENT
     stretch: bool = False
+    #: the command the figures are measured against (the heading frame, the speed, lateral and
+    #: yaw-rate errors) when it is not the one given: a controller run at another command
+    #: judged for this case's (:mod:`tulip_gym.joystick_audit`'s best setting); None: ``command``
+    judged_against: Command | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "command", _as_schedule(self.command))
@@ -277,6 +287,15 @@ class WalkCase:
                         "config"} & set(self.env_kwargs))
         if owned:
             raise ValueError(f"case {self.name!r}: env_kwargs {owned} are set by the case's own fields")
+        if self.judged_against is not None:
+            try:
+                judged = tuple(float(x) for x in self.judged_against)
+            except (TypeError, ValueError):
+                judged = ()
+            if len(judged) != 3 or not all(math.isfinite(x) for x in judged):
+                raise ValueError(f"case {self.name!r}: judged_against must be one command (vx, vy, yaw_rate) of "
+                                 f"finite numbers, got {self.judged_against!r}")
+            object.__setattr__(self, "judged_against", judged)
         bad = [f for f in self.reported if f not in FIGURES]
         if bad:
             raise ValueError(f"case {self.name!r}: unknown figures {bad}; the figures are {sorted(FIGURES)}")
@@ -285,6 +304,13 @@ class WalkCase:
     def schedule(self) -> tuple[tuple[float, Command], ...]:
         """The command schedule ((t, command), ...), from t = 0."""
         return self.command  # type: ignore[return-value]
+
+    def judged_commands(self, steps: int, dt: float) -> np.ndarray:
+        """(steps, 3) the command each control step is judged against (``judged_against`` or
+        the schedule's)."""
+        if self.judged_against is None:
+            return self.commands(steps, dt)
+        return np.broadcast_to(np.asarray(self.judged_against, dtype=float), (steps, 3)).copy()
 
     def commands(self, steps: int, dt: float) -> np.ndarray:
         """(steps, 3) the command of each control step."""
@@ -336,19 +362,23 @@ def _command_kwargs(command: Command) -> dict[str, Any]:
 
 
 def make_case_env(case: WalkCase, num_envs: int, walk_params: WalkParams | None = None,
-                  nthread: int | None = None) -> Any:
-    """The case's vector env of TulipWalk-v0 (its episodes one control step longer than the
-    case, so that no row is truncated and reset before the last state is read)."""
-    dt = float(case.env_kwargs.get("control_dt", P.CONTROL_DT.value))
+                  nthread: int | None = None, env_id: str = "TulipWalk-v0",
+                  base_kwargs: Mapping[str, Any] | None = None) -> Any:
+    """The case's vector env of ``env_id`` (TulipWalk-v0, or v1 for a policy trained there):
+    ``base_kwargs`` (e.g. a policy's training kwargs), then the case's, then its command, its
+    perturbation and motor model and an episode one control step longer than the case, so that
+    no row is truncated and reset before the last state is read."""
+    merged = {**(base_kwargs or {}), **case.env_kwargs}
+    dt = float(merged.get("control_dt", P.CONTROL_DT.value))
     steps = case.duration / dt
     if abs(steps - round(steps)) > 1e-9:
         raise ValueError(f"case {case.name!r}: duration {case.duration} s is not a whole number of control steps "
                          f"({dt} s)")
-    kwargs = dict(case.env_kwargs, **_command_kwargs(case.schedule[0][1]), episode_time=case.duration + dt,
+    kwargs = dict(merged, **_command_kwargs(case.schedule[0][1]), episode_time=case.duration + dt,
                   perturbation=case.perturbation, motor_model=case.motor_model)
     if walk_params is not None:
         kwargs["walk_params"] = walk_params
-    return gym.make_vec("TulipWalk-v0", num_envs=num_envs, vectorization_mode="vector_entry_point", nthread=nthread,
+    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", nthread=nthread,
                         **kwargs)
 
 
@@ -360,7 +390,7 @@ class Trace:
     com: np.ndarray  #: (K + 1, B, 2) COM xy after step k - 1 (index 0: the start); NaN once ended
     yaw: np.ndarray  #: (K + 1, B) torso yaw, unwrapped [rad]; NaN once ended
     heading: np.ndarray  #: (K + 1, B) commanded heading at the steps' starts [rad]
-    command: np.ndarray  #: (K, 3) the command of each step
+    command: np.ndarray  #: (K, 3) the command each step is judged against (the case's or its ``judged_against``)
     zmp_meas: np.ndarray  #: (K, B) [m]
     zmp_ref: np.ndarray  #: (K, B) [m]
     stance: np.ndarray  #: (K, B) stance code
@@ -378,19 +408,19 @@ def _step_value(info: dict[str, Any], key: str, ended: np.ndarray) -> np.ndarray
     live = np.asarray(info[key], dtype=float) if key in info else np.full(ended.shape, np.nan)
     if not ended.any():
         return live
-    return np.where(ended, np.asarray(final[key], dtype=float), live)
+    last = np.asarray(final[key], dtype=float) if key in final else np.full(ended.shape, np.nan)
+    return np.where(ended, last, live)
 
 
-def _record(case: WalkCase, envs: Any, seeds: Sequence[int]) -> Trace:
+def _record(case: WalkCase, envs: Any, seeds: Sequence[int], policy: Callable[[np.ndarray], Any] | None = None
+            ) -> Trace:
     v = envs.unwrapped
     t, n, dt = v.template, len(seeds), float(v.dt)
     steps = round(case.duration / dt)
     imu, com_idx = t.robot.imu_site, t.robot.sensor_slice("robot_com").start
     touch = np.array([t.robot.sensor_slice(f"{side}_foot_touch").start for side in P.SIDES])
-    layout = dict(t.observation_layout)
-    names = [k for k, _ in t.observation_layout]
-    offset = {k: sum(layout[m] for m in names[:names.index(k)]) for k in ("torso_height", "gravity_in_torso")}
     commands = case.commands(steps, dt)
+    judged = case.judged_commands(steps, dt)
     push = PushDriver(case.push, t.robot.torso_id, n, dt) if case.push is not None else None
     com = np.full((steps + 1, n, 2), np.nan)
     yaw = np.full((steps + 1, n), np.nan)
@@ -400,7 +430,7 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int]) -> Trace:
     fell, ended_other = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
     end_time = np.full(n, np.nan)
 
-    envs.reset(seed=[int(s) for s in seeds])
+    obs, _ = envs.reset(seed=[int(s) for s in seeds])
     f = v.frame
     com[0] = f.sensordata[:, com_idx:com_idx + 2]
     _, _, yaw[0] = torso_pose(f, imu)
@@ -411,8 +441,9 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int]) -> Trace:
             v.set_command(*commands[k])
         if push is not None:
             push.write(f, k, heading[k])
-        obs, _, term, trunc, info = envs.step(v.baseline_action())
-        heading[k + 1] = heading[k] + commands[k, 2] * dt
+        action = v.baseline_action() if policy is None else np.asarray(policy(obs))
+        obs, _, term, trunc, info = envs.step(action)
+        heading[k + 1] = heading[k] + judged[k, 2] * dt
         done = term | trunc
         for arr, key in ((zmp_meas, "zmp_meas"), (zmp_ref, "zmp_ref"), (stance, "stance"),
                          (winding, "winding_temp_max")):
@@ -420,11 +451,9 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int]) -> Trace:
         height, tilt, yaw_now = torso_pose(f, imu)
         height = height - t.terrain.height(f.site_xpos[:, imu, :2])  # above the ground under it
         loaded[k] = (live & ~done)[:, None] & (f.sensordata[:, touch] >= P.WALK_TOUCH_FORCE.value)
-        if done.any():  # their state is the final observation's (the frame holds the next episode)
-            final = np.stack([o if o is not None else np.full(obs.shape[1], np.nan) for o in info["final_obs"]])
-            r22 = -final[:, offset["gravity_in_torso"] + 2]  # gravity_in_torso = -(row 2 of R)
-            height = np.where(done, final[:, offset["torso_height"]], height)
-            tilt = np.where(done, _tilt(r22), tilt)
+        if done.any():  # their last state is in the final info (the frame holds the next episode)
+            height = np.where(done, _step_value(info, "torso_height", done), height)
+            tilt = np.where(done, _step_value(info, "torso_tilt", done), tilt)
             if push is not None:
                 push.reset_rows(done)
         down = live & fallen_state(height, tilt)
@@ -436,7 +465,7 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int]) -> Trace:
         yaw[k + 1] = np.where(live, yaw[k] + _wrap(yaw_now - yaw[k]), np.nan)
         if not live.any():
             break
-    return Trace(com, yaw, heading, commands, zmp_meas, zmp_ref, stance, loaded, winding, fell, ended_other,
+    return Trace(com, yaw, heading, judged, zmp_meas, zmp_ref, stance, loaded, winding, fell, ended_other,
                  end_time, dt)
 
 
@@ -464,6 +493,7 @@ def summarize_trace(case: WalkCase, tr: Trace) -> tuple[dict[str, np.ndarray], d
         "yaw_rate": yaw_rate, "yaw_rate_error": np.abs(yaw_rate - cmd_mean[2]),
         "heading_drift": np.degrees(np.abs(tr.yaw[-1] - tr.heading[-1])),
         "com_displacement": np.linalg.norm(tr.com[-1] - tr.com[0], axis=-1),
+        "path_drift": np.where(speed > 0, 10.0 * np.abs(lateral) / np.where(speed > 0, speed, 1.0), np.nan),
         "winding_temp_peak": np.nanmax(tr.winding, axis=0, initial=-np.inf),
     }
     # single support from the touch sensors: the controller's stance foot loaded, the other not
@@ -484,6 +514,7 @@ def summarize_trace(case: WalkCase, tr: Trace) -> tuple[dict[str, np.ndarray], d
         **{name: over_survivors(name) for name in ("speed", "speed_error", "speed_error_1s", "lateral_speed",
                                                     "lateral_error", "yaw_rate", "yaw_rate_error")},
         "heading_drift": over_survivors("heading_drift", np.max),
+        "path_drift": over_survivors("path_drift", np.max),
         "com_displacement": over_survivors("com_displacement", np.max),
         "zmp_rms": float(np.sqrt(np.mean(err ** 2))) if err.size else math.nan,
         "zmp_unloaded": float(1 - measured.sum() / single.sum()) if single.any() else math.nan,
@@ -493,21 +524,59 @@ def summarize_trace(case: WalkCase, tr: Trace) -> tuple[dict[str, np.ndarray], d
 
 
 def run_case(case: WalkCase, seeds: Sequence[int], walk_params: WalkParams | None = None,
-             nthread: int | None = None) -> CaseResult:
-    """Run ``case`` for the gait controller alone on ``seeds`` (one vector env of
-    ``len(seeds)``, env i reset with ``seeds[i]``); ``walk_params``: the controller's numbers
-    (default: the parameter table's); ``nthread``: the batch's threads."""
+             nthread: int | None = None, policy: Callable[[np.ndarray], Any] | None = None,
+             env_id: str = "TulipWalk-v0", base_kwargs: Mapping[str, Any] | None = None) -> CaseResult:
+    """Run ``case`` on ``seeds`` (one vector env of ``len(seeds)``, env i reset with
+    ``seeds[i]``) for the gait controller alone (``policy`` None: the env's baseline action) or
+    for ``policy`` (a batch of observations -> a batch of actions; one with a ``check_env``
+    method is checked against the env's template first); ``env_id`` and ``base_kwargs``: the
+    env and the kwargs under the case's (:func:`make_case_env`); ``walk_params``: the
+    controller's numbers (default: the parameter table's); ``nthread``: the batch's threads."""
+    start = _time.perf_counter()
+    seeds = tuple(int(s) for s in seeds)
+    trace = record_case(case, seeds, walk_params, nthread, policy, env_id, base_kwargs)
+    per_seed, figures = summarize_trace(case, trace)
+    return CaseResult(case, seeds, per_seed, figures, _time.perf_counter() - start)
+
+
+def record_case(case: WalkCase, seeds: Sequence[int], walk_params: WalkParams | None = None,
+                nthread: int | None = None, policy: Callable[[np.ndarray], Any] | None = None,
+                env_id: str = "TulipWalk-v0", base_kwargs: Mapping[str, Any] | None = None) -> Trace:
+    """:func:`run_case`'s run, the :class:`Trace` before it is summarized (one trace can be
+    summarized for several cases that differ only in what they judge)."""
     seeds = tuple(int(s) for s in seeds)
     if not seeds:
         raise ValueError("run_case needs at least one seed")
-    start = _time.perf_counter()
-    envs = make_case_env(case, len(seeds), walk_params, nthread)
+    envs = make_case_env(case, len(seeds), walk_params, nthread, env_id=env_id, base_kwargs=base_kwargs)
     try:
-        trace = _record(case, envs, seeds)
+        check = getattr(policy, "check_env", None)
+        if check is not None:
+            check(envs.unwrapped.template)
+        return _record(case, envs, seeds, policy)
     finally:
         envs.close()
-    per_seed, figures = summarize_trace(case, trace)
-    return CaseResult(case, seeds, per_seed, figures, _time.perf_counter() - start)
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"1000-1009"`` (inclusive), ``"3,5,8"`` or a mix (``"0-2,7"``) as a list of seeds."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            lo, _, hi = part.strip().partition("-")
+            seeds.extend(range(int(lo), int(hi) + 1) if hi else [int(lo)])
+    except ValueError:
+        raise ValueError(f"--seeds must be like 1000-1009 or 3,5,8, got {text!r}") from None
+    if not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seeds must name distinct seeds, got {text!r}")
+    return seeds
+
+
+def write_json(path: str | Path, data: Mapping[str, Any]) -> None:
+    """Write ``data`` (a results dict) as indented JSON to ``path`` (its folder made), and say so."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(data, indent=1))
+    print(f"wrote {path}")
 
 
 def select_cases(names: Sequence[str] | None, cases: Sequence[WalkCase] | None = None) -> list[WalkCase]:

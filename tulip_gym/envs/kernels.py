@@ -461,6 +461,7 @@ class TulipKernel:
         return {
             "time": frame.time,
             "torso_height": self.torso_height(frame),
+            "torso_tilt": self.tilt(frame),
             "fallen": fallen,
             "diverged": np.zeros(fallen.shape, dtype=bool),
             "energy": core.energy,

@@ -1,0 +1,111 @@
+"""Issue 14's comparison harness (tulip_gym/joystick_audit.py, eval/walk_v1_targets.py): the
+figures judged against another command, the controller's best setting, a policy run through
+the same cases, the path drift."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from scripts import load_script
+from tulip_gym.audit import Target, Trace, WalkCase, run_case, summarize_trace
+from tulip_gym.joystick_audit import ENV_ID, ISSUE14_CASES, NOMINAL, ComparedCase, compare_all, select
+
+
+def _straight(case: WalkCase, fwd: float, lat: float, steps: int, dt: float) -> Trace:
+    """One seed walking straight along x at ``fwd`` m/s and ``lat`` m/s to its left."""
+    t = np.arange(steps + 1) * dt
+    com = np.stack([fwd * t, lat * t], axis=-1)[:, None, :]
+    z = np.zeros((steps, 1))
+    return Trace(com, np.zeros((steps + 1, 1)), np.zeros((steps + 1, 1)), case.judged_commands(steps, dt), z, z,
+                 z, np.zeros((steps, 1, 2), dtype=bool), z, np.zeros(1, dtype=bool), np.zeros(1, dtype=bool),
+                 np.full(1, np.nan), dt)
+
+
+def test_figures_are_judged_against_the_other_command() -> None:
+    """A walk at 0.3 m/s run at a 0.45 command and judged for 0.3: no speed error; judged for
+    its own command: 0.15."""
+    dt = 0.02
+    run = WalkCase("run", (0.45, 0.0, 0.0), duration=10.0)
+    judged = WalkCase("judged", (0.45, 0.0, 0.0), duration=10.0, judged_against=(0.3, 0.0, 0.0))
+    _, own = summarize_trace(run, _straight(run, 0.3, 0.0, 500, dt))
+    _, other = summarize_trace(judged, _straight(judged, 0.3, 0.0, 500, dt))
+    assert own["speed_error"] == pytest.approx(0.15)
+    assert other["speed_error"] == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match="judged_against"):
+        WalkCase("x", (0.1, 0.0, 0.0), judged_against=(0.1, 0.0))
+
+
+def test_path_drift_per_ten_metres() -> None:
+    """0.25 m/s forward and 5 mm/s sideways: 0.2 m sideways per 10 m."""
+    case = WalkCase("drift", (0.25, 0.0, 0.0), duration=10.0)
+    _, fig = summarize_trace(case, _straight(case, 0.25, 0.005, 500, 0.02))
+    assert fig["path_drift"] == pytest.approx(0.2)
+    _, still = summarize_trace(case, _straight(case, 0.0, 0.0, 500, 0.02))
+    assert math.isnan(still["path_drift"])
+
+
+def test_the_issue_cases() -> None:
+    names = [c.case.name for c in ISSUE14_CASES]
+    assert len(names) == len(set(names))
+    for c in ISSUE14_CASES:
+        assert c.case.schedule[0][1] in c.candidates  # the controller may always use the case's own command
+    fwd = {c.case.name: c for c in ISSUE14_CASES if c.case.name.startswith("forward_")}
+    assert sorted(c.case.schedule[0][1][0] for c in fwd.values()) == [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.694]
+    assert all(Target("speed_error", "<=", 0.07) in c.case.targets for c in fwd.values())
+    pushes = [c for c in ISSUE14_CASES if c.case.push is not None]
+    assert sorted(abs(max(c.case.push.force, key=abs)) for c in pushes) == [40.0] * 4
+    for c in ISSUE14_CASES:  # only the randomized cases keep the training's randomization
+        assert (c.case.env_kwargs.get("randomization", "kept") == "kept") == c.case.name.startswith("randomized")
+    with pytest.raises(ValueError, match="unknown cases"):
+        select(["forward_9"])
+
+
+def _short(name: str, command: tuple[float, float, float], candidates: tuple) -> ComparedCase:
+    case = WalkCase(name, command, duration=4.0, transient=1.0, env_kwargs=NOMINAL,
+                    targets=(Target("falls", "<=", 0),), reported=("speed",))
+    return ComparedCase(case, candidates, "speed_error")
+
+
+def test_the_controller_is_reported_at_its_best_command() -> None:
+    """Every candidate is run and judged for the case's command; the best is the one with the
+    smallest speed error among the most survivors, and its figures are that run's (checked
+    against run_case of the same run on its own)."""
+    cc = _short("fwd", (0.3, 0.0, 0.0), ((0.1, 0.0, 0.0), (0.45, 0.0, 0.0)))
+    assert cc.candidates[0] == (0.3, 0.0, 0.0)
+    (r,) = compare_all([cc], [1000], None, {}, nthread=1)
+    assert r.policy is None and [c for c, _, _ in r.searched] == list(cc.candidates)
+    ranked = sorted(r.searched, key=lambda e: (-e[1], e[2]))
+    assert r.best_command == ranked[0][0]
+    alone = run_case(WalkCase("x", r.best_command, duration=4.0, transient=1.0, env_kwargs=NOMINAL,
+                              judged_against=(0.3, 0.0, 0.0)), [1000], nthread=1, env_id=ENV_ID,
+                     base_kwargs={"residual": True})
+    assert r.controller.figures["speed_error"] == pytest.approx(alone.figures["speed_error"])
+    assert r.controller.figures["speed_error"] == pytest.approx(abs(alone.figures["speed"] - 0.3))
+    # at 0.1 the controller walks far below 0.3: that setting is not the best
+    assert r.best_command != (0.1, 0.0, 0.0)
+
+
+def test_a_zero_residual_policy_is_the_controller() -> None:
+    """A policy acting with a zero residual in TulipWalk-v1 gets the controller's figures at
+    the case's command (the same env, seeds and steps)."""
+    cc = _short("fwd", (0.2, 0.0, 0.0), ())
+    zero = lambda obs: np.zeros((obs.shape[0], 12))  # noqa: E731
+    (r,) = compare_all([cc], [1000, 1001], zero, {"residual": True}, nthread=1)
+    assert r.policy is not None
+    for fig in ("speed", "speed_error", "lateral_speed", "falls"):
+        assert r.policy.figures[fig] == pytest.approx(r.controller.figures[fig])
+
+
+@pytest.mark.slow
+def test_cli_runs_a_case(tmp_path) -> None:
+    cli = load_script("eval/walk_v1_targets.py")
+    out = cli.main(["--cases", "yaw_+0.5", "--seeds", "1000", "--nthread", "1", "--json", str(tmp_path / "t.json")])
+    assert "| yaw_+0.5 | yaw_rate_error |" in out["table"]
+    data = json.loads((tmp_path / "t.json").read_text())
+    (case,) = data["cases"]
+    assert case["policy"] is None and len(case["searched"]) == 3
+    assert case["controller"]["figures"]["yaw_rate"] > 0.3  # it turns (left) at its best setting

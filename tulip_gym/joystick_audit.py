@@ -1,0 +1,194 @@
+"""Issue 14's targets: a TulipWalk-v1 policy against the gait controller at its best setting.
+
+Every figure comes from MuJoCo state through :mod:`tulip_gym.audit` (its definitions: falls
+from the torso's height and tilt, speeds from the robot's COM in the commanded heading frame,
+and so on). A :class:`ComparedCase` is one of the issue's cases: a :class:`~tulip_gym.audit.WalkCase`
+(its command, conditions and targets) and the settings the controller may use for it.
+
+* The **policy** runs the case as it is, at the case's command, in TulipWalk-v1 with its
+  training kwargs under the case's (``NOMINAL`` switches the training's randomization, sensor
+  noise, action latency and random pushes off; the ``randomized_*`` cases keep them).
+* The **gait controller** runs the same case, the same env and seeds, at each of the
+  ``candidates`` commands, and is judged for the case's command (``WalkCase.judged_against``):
+  its **best setting** is the candidate with the highest survival, then the smallest
+  ``primary`` figure (the speed error for the forward and robustness cases, the lateral or
+  yaw-rate error for those). A controller that walks 0.35 m/s at a 0.45 command is compared
+  with the policy at a 0.4 command by its 0.05 m/s error, not by what it does at 0.4.
+
+Runs that differ only in what they judge share one simulation (:func:`compare_all` caches the
+controller's traces per command and conditions).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from tulip_gym.audit import (Command, CaseResult, ScriptedPush, Target, Trace, WalkCase, record_case,
+                             summarize_trace)
+
+__all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "NOMINAL", "ENV_ID", "compare_all", "select",
+           "FORWARD_GRID"]
+
+#: the env the policies of issue 14 act in (the controller runs in it too, with a zero residual)
+ENV_ID = "TulipWalk-v1"
+#: kwargs that switch the training's randomization off: the nominal robot, exact sensors, no
+#: latency, no random pushes
+NOMINAL: dict[str, Any] = {"randomization": None, "sensor_noise": None, "action_latency": (0.0, 0.0),
+                           "push_force": 0.0}
+#: forward commands the controller may be given [m/s] (0 to 0.55 in 0.05 steps; above, it falls)
+FORWARD_GRID: tuple[float, ...] = tuple(round(0.05 * i, 2) for i in range(12))
+
+
+@dataclass(frozen=True)
+class ComparedCase:
+    """A case of issue 14: ``case`` (the policy's run and the targets), ``candidates`` the
+    controller's commands (the case's own among them), ``primary`` the figure its best setting
+    minimizes after the survival."""
+
+    case: WalkCase
+    candidates: tuple[Command, ...]
+    primary: str
+
+    def __post_init__(self) -> None:
+        own = self.case.schedule[0][1]
+        if len(self.case.schedule) != 1:
+            raise ValueError(f"case {self.case.name!r}: a compared case holds one command")
+        cands = tuple(tuple(float(x) for x in c) for c in self.candidates)
+        if own not in cands:
+            cands = (own, *cands)
+        object.__setattr__(self, "candidates", cands)
+
+
+@dataclass
+class Comparison:
+    """A case's outcome: the policy's result (None when only the controller ran), the
+    controller's at its best setting (``best_command``) and every setting tried: (command,
+    survival, primary figure)."""
+
+    compared: ComparedCase
+    policy: CaseResult | None
+    controller: CaseResult
+    best_command: Command
+    searched: list[tuple[Command, float, float]]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for JSON."""
+        def plain(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None
+        return {"case": self.compared.case.name, "primary": self.compared.primary,
+                "policy": None if self.policy is None else self.policy.to_dict(),
+                "controller": self.controller.to_dict(), "controller_command": list(self.best_command),
+                "searched": [{"command": list(c), "survival": plain(s), self.compared.primary: plain(p)}
+                             for c, s, p in self.searched]}
+
+
+def _key(case: WalkCase) -> str:
+    """What a run of ``case`` depends on (not its name, targets or what it is judged against)."""
+    return repr(replace(case, name="", targets=(), reported=(), judged_against=None, stretch=False))
+
+
+def compare_all(cases: Sequence[ComparedCase], seeds: Sequence[int], policy: Callable[[np.ndarray], Any] | None,
+                base_kwargs: Mapping[str, Any], nthread: int | None = None,
+                progress: Callable[[str], None] | None = None) -> list[Comparison]:
+    """Run every case for ``policy`` (skipped when None) and for the controller at each
+    candidate command, on ``seeds``, in :data:`ENV_ID` with ``base_kwargs`` under the cases'
+    (the policy's training kwargs; the controller gets them with ``residual=True`` and a zero
+    action). ``progress`` receives a line per case."""
+    seeds = tuple(int(s) for s in seeds)
+    ctl_kwargs = {**base_kwargs, "residual": True}
+    traces: dict[str, Trace] = {}
+    out = []
+    for cc in cases:
+        case = cc.case
+        target_cmd = case.schedule[0][1]
+        pol = None
+        if policy is not None:
+            t0 = time.perf_counter()
+            tr = record_case(case, seeds, nthread=nthread, policy=policy, env_id=ENV_ID, base_kwargs=base_kwargs)
+            per_seed, figures = summarize_trace(case, tr)
+            pol = CaseResult(case, seeds, per_seed, figures, time.perf_counter() - t0)
+        searched, best = [], None
+        for cmd in cc.candidates:
+            run = replace(case, command=cmd, judged_against=target_cmd)
+            key = _key(run)
+            t0 = time.perf_counter()
+            if key not in traces:
+                traces[key] = record_case(run, seeds, nthread=nthread, env_id=ENV_ID, base_kwargs=ctl_kwargs)
+            per_seed, figures = summarize_trace(run, traces[key])
+            res = CaseResult(run, seeds, per_seed, figures, time.perf_counter() - t0)
+            prim = figures[cc.primary]
+            searched.append((cmd, figures["survival"], prim))
+            rank = (-figures["survival"], prim if math.isfinite(prim) else math.inf)
+            if best is None or rank < best[0]:
+                best = (rank, res, cmd)
+        assert best is not None
+        ctl = replace(best[1], case=replace(best[1].case, name=case.name))
+        out.append(Comparison(cc, pol, ctl, best[2], searched))
+        if progress is not None:
+            progress(f"{case.name}: controller best at {best[2]}"
+                     + ("" if pol is None else f", policy {'met' if pol.met else 'missed'}"))
+    return out
+
+
+def select(names: Sequence[str] | None, cases: Sequence[ComparedCase] | None = None) -> list[ComparedCase]:
+    """The cases named (all when None); an unknown name raises a ValueError listing them."""
+    cases = list(ISSUE14_CASES if cases is None else cases)
+    if names is None:
+        return cases
+    by_name = {c.case.name: c for c in cases}
+    unknown = [n for n in names if n not in by_name]
+    if unknown:
+        raise ValueError(f"unknown cases {unknown}; the cases are {list(by_name)}")
+    return [by_name[n] for n in names]
+
+
+def _issue14_cases() -> tuple[ComparedCase, ...]:
+    """Issue 14's targets (20 s each, pushes 15 s; the seeds are the caller's)."""
+    no_fall = Target("falls", "<=", 0)
+    fwd = tuple((v, 0.0, 0.0) for v in FORWARD_GRID)
+    cases = []
+    for vx in (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.694):
+        targets = (no_fall, Target("speed_error", "<=", 0.07))
+        if vx >= 0.2:  # path drift: at zero lateral command, per 10 m forward
+            targets += (Target("path_drift", "<=", 0.2),)
+        cases.append(ComparedCase(WalkCase(f"forward_{vx:g}", (vx, 0.0, 0.0), env_kwargs=NOMINAL, targets=targets,
+                                           reported=("speed", "speed_error_1s", "heading_drift")),
+                                  fwd, "speed_error"))
+    for vy in (0.1, -0.1):
+        cands = tuple((0.0, vy * k, 0.0) for k in (0.5, 0.75, 1.0, 1.25, 1.5))
+        cases.append(ComparedCase(WalkCase(f"lateral_{vy:+g}", (0.0, vy, 0.0), env_kwargs=NOMINAL,
+                                           targets=(no_fall, Target("lateral_error", "<=", 0.25 * abs(vy))),
+                                           reported=("lateral_speed", "speed")), cands, "lateral_error"))
+    for rate in (0.5, -0.5):
+        cands = tuple((0.0, 0.0, rate * k) for k in (0.8, 1.0, 1.2))
+        cases.append(ComparedCase(WalkCase(f"yaw_{rate:+g}", (0.0, 0.0, rate), env_kwargs=NOMINAL,
+                                           targets=(no_fall, Target("yaw_rate_error", "<=", 0.25 * abs(rate))),
+                                           reported=("yaw_rate", "speed")), cands, "yaw_rate_error"))
+    for vx in (0.1, 0.3, 0.5):  # the training's randomization, noise, latency and pushes: the policy's kwargs
+        cases.append(ComparedCase(WalkCase(f"randomized_{vx:g}", (vx, 0.0, 0.0),
+                                           targets=(Target("survival", ">=", 0.95),),
+                                           reported=("survivors", "speed", "speed_error")), fwd, "speed_error"))
+    push = 40.0
+    for name, force in (("push_front", (-push, 0.0, 0.0)), ("push_behind", (push, 0.0, 0.0)),
+                        ("push_left", (0.0, push, 0.0)), ("push_right", (0.0, -push, 0.0))):
+        cases.append(ComparedCase(WalkCase(f"{name}_40N", (0.3, 0.0, 0.0), duration=15.0, env_kwargs=NOMINAL,
+                                           push=ScriptedPush(force, 5.0, 0.1), targets=(Target("survival", ">=", 0.9),),
+                                           reported=("survivors", "speed")), fwd, "speed_error"))
+    for name, terrain, params, need in (("slope_+3", "slope", {"angle_deg": 3.0}, 1.0),
+                                        ("slope_-3", "slope", {"angle_deg": -3.0}, 1.0),
+                                        ("rough_1.5cm", "rough", {"amplitude": 0.015}, 0.9)):
+        kw = {**NOMINAL, "terrain": terrain, "terrain_params": params}
+        cases.append(ComparedCase(WalkCase(name, (0.3, 0.0, 0.0), env_kwargs=kw,
+                                           targets=(Target("survival", ">=", need),),
+                                           reported=("survivors", "speed")), fwd, "speed_error"))
+    return tuple(cases)
+
+
+#: issue 14's cases (``eval/walk_v1_targets.py`` runs them)
+ISSUE14_CASES: tuple[ComparedCase, ...] = _issue14_cases()
