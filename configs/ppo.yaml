@@ -101,8 +101,9 @@ TulipWalk-v0:
 
 TulipWalk-v1:
   # Command tracking (tulip_gym/envs/joystick.py): the batched PPO settings of TulipWalk-v0;
-  # commands from the task's own ranges, resampled every 4-8 s, 20 N pushes from random
-  # directions every 2-4 s (twice v0's; issue 14 tests 40 N), the model randomized per episode
+  # commands from the task's own ranges, resampled every 4-8 s, 10 N pushes from random
+  # directions every 2-4 s (v0's; with 20 N two 2M-step runs still fell within 6 s on
+  # average, where 10 N runs reach ~16 s by 2M), the model randomized per episode
   # (tulip_gym/envs/randomization.py; ranges chosen to cover issue 14's robustness cases:
   # friction 0.5x, torso mass +-15 %), sensor noise, 0-20 ms action latency. The shipped
   # policy's matrix ran 3M of the 20M steps (policies/README.md).
@@ -118,7 +119,7 @@ TulipWalk-v1:
   policy_kwargs: "dict(log_std_init=-2.0, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
   env_kwargs:
     action_scale: 0.15
-    push_force: 20.0
+    push_force: 10.0
     randomization:
       floor_friction: [0.5, 1.25]
       body_mass: [0.85, 1.15]

@@ -7,6 +7,12 @@ training, which drew seeds from 0..:
     python eval/reproduce.py                 # all tables, into out/results/
     python eval/reproduce.py --episodes 5    # quicker, fewer seeds
     python eval/reproduce.py --force         # replace tables written before
+    python eval/reproduce.py --only walk_v1 --cases forward_0.3 push_front_40N   # part of issue 14's
+
+``walk_v1`` is issue 14's comparison (:mod:`tulip_gym.joystick_audit`): the shipped TulipWalk-v1
+policy and the gait controller at its best command in every case, on the same held-out seeds,
+judged from MuJoCo state (``table.md`` and ``results.json``; the same run as
+``eval/walk_v1_targets.py --policy policies/TulipWalk-v1``).
 
 The policies run from their ONNX export (``policies/<env>/policy.onnx``), which loads no
 pickled code, so no ``--trust`` is needed.
@@ -19,6 +25,9 @@ import json
 import sys
 from pathlib import Path
 
+from tulip_gym import joystick_audit as JA
+from tulip_gym.audit import write_json
+from tulip_gym.policy import OnnxPolicy
 from tulip_gym.rl.cli import eval_main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,24 +41,52 @@ TABLES: dict[str, tuple[str, dict]] = {
     "walk_0694_push10": ("TulipWalk-v0", {"command": (0.694, 0.0, 0.0), "push_force": 10.0}),
     "getup": ("TulipGetUp-v0", {}),
 }
+#: name -> shipped policy folder of issue 14's comparisons (every case of ``JA.ISSUE14_CASES``)
+COMPARISONS: dict[str, str] = {"walk_v1": "TulipWalk-v1"}
+
+
+def compare(folder: str, out: Path, episodes: int, cases: list[str] | None) -> None:
+    """Issue 14's comparison of the shipped policy in ``folder`` with the controller at its best
+    command, on seeds HELD_OUT_SEED..+episodes; writes ``out/table.md`` and ``out/results.json``."""
+    policy = OnnxPolicy.load(POLICIES / folder)
+    seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
+    results = JA.compare_all(JA.select(cases), seeds, policy, policy.spec.env_kwargs,
+                             progress=lambda line: print(line, flush=True))
+    met, judged = JA.policy_targets_met(results)
+    text = (f"{folder} (shipped) against the gait controller at its best command, seeds {seeds[0]}-{seeds[-1]}: "
+            f"policy targets met {met}/{judged}\n\n{JA.table(results)}\n")
+    print(text)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table.md").write_text(text)
+    write_json(out / "results.json", {"policy": folder, "seeds": seeds, "cases": [r.to_dict() for r in results]})
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--out", type=Path, default=Path("out/results"))
-    parser.add_argument("--only", choices=sorted(TABLES), nargs="*", help="a subset of the tables")
+    parser.add_argument("--only", choices=sorted({**TABLES, **COMPARISONS}), nargs="*", help="a subset of the tables")
+    parser.add_argument("--cases", nargs="+", default=None, metavar="NAME",
+                        help="with walk_v1: only these of issue 14's cases (default: all)")
     parser.add_argument("--force", action="store_true", help="replace tables already in --out")
     args = parser.parse_args(argv)
-    names = args.only or list(TABLES)
+    names = args.only or [*TABLES, *COMPARISONS]
+    try:
+        JA.select(args.cases)
+    except ValueError as exc:
+        parser.error(str(exc))
     for name in names:  # all checks before the first table, so a refusal leaves no partial set
-        policy = POLICIES / TABLES[name][0]
+        policy = POLICIES / (TABLES[name][0] if name in TABLES else COMPARISONS[name])
         if not policy.is_dir():
             parser.error(f"shipped policy {policy} is missing")
         out = args.out / name
         if not args.force and out.is_dir() and any(out.iterdir()):
             parser.error(f"{out} already holds a table; pass --force to replace it or --out elsewhere")
     for name in names:
+        if name in COMPARISONS:
+            print(f"== {name}: {COMPARISONS[name]}, issue 14's cases")
+            compare(COMPARISONS[name], args.out / name, args.episodes, args.cases)
+            continue
         folder, kwargs = TABLES[name]
         print(f"== {name}: {folder} with {kwargs}")
         code = eval_main(["--policy", str(POLICIES / folder), "--episodes", str(args.episodes),

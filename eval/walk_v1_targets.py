@@ -19,45 +19,15 @@ from pathlib import Path
 from typing import Any
 
 import tulip_gym  # noqa: F401  (registers the environments)
-from tulip_gym.audit import FIGURES, parse_seeds, write_json
-from tulip_gym.joystick_audit import ENV_ID, Comparison, compare_all, select
+from tulip_gym.audit import parse_seeds, write_json
+from tulip_gym.joystick_audit import ENV_ID, compare_all, policy_targets_met, select, table
 from tulip_gym.rl.config import load_config
 from tulip_gym.rl.evaluation import load_controller
 
-__all__ = ["main", "table"]
+__all__ = ["main"]
 
 HELD_OUT_SEEDS = "1000-1019"
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "ppo.yaml"
-
-
-def _fmt(value: float) -> str:
-    return "nan" if value != value else f"{value:.3g}"
-
-
-def _cmd(c: tuple[float, float, float]) -> str:
-    return "(" + ", ".join(f"{x:g}" for x in c) + ")"
-
-
-def table(results: list[Comparison]) -> str:
-    """One markdown row per judged figure, then the reported ones."""
-    lines = ["| case | figure | target | policy | verdict | controller (best command) |", "|---|---|---|---|---|---|"]
-    for r in results:
-        name, ctl = r.compared.case.name, r.controller
-        ctl_cell = lambda fig: f"{_fmt(ctl.figures[fig])} at {_cmd(r.best_command)}"  # noqa: E731
-        for target in r.compared.case.targets:
-            unit = FIGURES[target.figure][0]
-            if r.policy is None:
-                value, verdict = "-", "-"
-            else:
-                v = r.policy.figures[target.figure]
-                value = _fmt(v)
-                verdict = "met" if target.met(v) else f"MISSED by {_fmt(target.miss(v))}" if v == v else "MISSED"
-            lines.append(f"| {name} | {target.figure} | {f'{target} {unit}'.strip()} | {value} | {verdict} | "
-                         f"{ctl_cell(target.figure)} |")
-        for fig in r.compared.case.reported:
-            pol = "-" if r.policy is None else _fmt(r.policy.figures[fig])
-            lines.append(f"| {name} | {fig} | - | {pol} | | {ctl_cell(fig)} |")
-    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -86,8 +56,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                           progress=lambda line: print(line, flush=True))
     wall = time.perf_counter() - start
     text = table(results)
-    judged = [t.met(r.policy.figures[t.figure]) for r in results if r.policy is not None for t in r.compared.case.targets]
-    print(f"\n{args.policy or 'controller alone'}, seeds {args.seeds}: policy targets met {sum(judged)}/{len(judged)}")
+    met, judged = policy_targets_met(results)
+    print(f"\n{args.policy or 'controller alone'}, seeds {args.seeds}: policy targets met {met}/{judged}")
     print(text)
     print(f"wall time {wall:.1f} s")
     out = {"policy": args.policy, "seeds": seeds, "wall_time_s": wall, "cases": [r.to_dict() for r in results]}

@@ -29,11 +29,11 @@ from typing import Any
 
 import numpy as np
 
-from tulip_gym.audit import (Command, CaseResult, ScriptedPush, Target, Trace, WalkCase, record_case,
+from tulip_gym.audit import (FIGURES, CaseResult, Command, ScriptedPush, Target, Trace, WalkCase, record_case,
                              summarize_trace)
 
 __all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "NOMINAL", "ENV_ID", "compare_all", "select",
-           "FORWARD_GRID"]
+           "FORWARD_GRID", "table", "policy_targets_met"]
 
 #: the env the policies of issue 14 act in (the controller runs in it too, with a zero residual)
 ENV_ID = "TulipWalk-v1"
@@ -134,6 +134,44 @@ def compare_all(cases: Sequence[ComparedCase], seeds: Sequence[int], policy: Cal
             progress(f"{case.name}: controller best at {best[2]}"
                      + ("" if pol is None else f", policy {'met' if pol.met else 'missed'}"))
     return out
+
+
+def _fmt(value: float) -> str:
+    return "nan" if value != value else f"{value:.3g}"
+
+
+def _cmd(c: tuple[float, float, float]) -> str:
+    return "(" + ", ".join(f"{x:g}" for x in c) + ")"
+
+
+def table(results: Sequence[Comparison]) -> str:
+    """The comparisons as one markdown table: per case a row per judged figure (target, the
+    policy's value and verdict, the controller's value at its best command), then the
+    reported figures."""
+    lines = ["| case | figure | target | policy | verdict | controller (best command) |", "|---|---|---|---|---|---|"]
+    for r in results:
+        name, ctl, at = r.compared.case.name, r.controller, _cmd(r.best_command)
+        for target in r.compared.case.targets:
+            unit = FIGURES[target.figure][0]
+            if r.policy is None:
+                value, verdict = "-", "-"
+            else:
+                v = r.policy.figures[target.figure]
+                value = _fmt(v)
+                verdict = "met" if target.met(v) else f"MISSED by {_fmt(target.miss(v))}" if v == v else "MISSED"
+            lines.append(f"| {name} | {target.figure} | {f'{target} {unit}'.strip()} | {value} | {verdict} | "
+                         f"{_fmt(ctl.figures[target.figure])} at {at} |")
+        for fig in r.compared.case.reported:
+            pol = "-" if r.policy is None else _fmt(r.policy.figures[fig])
+            lines.append(f"| {name} | {fig} | - | {pol} | | {_fmt(ctl.figures[fig])} at {at} |")
+    return "\n".join(lines)
+
+
+def policy_targets_met(results: Sequence[Comparison]) -> tuple[int, int]:
+    """(targets the policy met, targets judged) over ``results`` (none without a policy)."""
+    judged = [t.met(r.policy.figures[t.figure]) for r in results if r.policy is not None
+              for t in r.compared.case.targets]
+    return sum(judged), len(judged)
 
 
 def select(names: Sequence[str] | None, cases: Sequence[ComparedCase] | None = None) -> list[ComparedCase]:
