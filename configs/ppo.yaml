@@ -103,7 +103,7 @@ TulipWalk-v1:
   # Command tracking (tulip_gym/envs/joystick.py): the batched PPO settings of TulipWalk-v0;
   # commands from the task's own ranges, resampled every 4-8 s, 10 N pushes from random
   # directions every 2-4 s (v0's; with 20 N two 2M-step runs still fell within 6 s on
-  # average, where 10 N runs reach ~16 s by 2M), the model randomized per episode
+  # average; a 10 N run (the first reward) lasted ~9 s at 2M and ~17 s at 3.2M), the model randomized per episode
   # (tulip_gym/envs/randomization.py; ranges chosen to cover issue 14's robustness cases:
   # friction 0.5x, torso mass +-15 %), sensor noise, 0-20 ms action latency. The shipped
   # policy's matrix ran 3M of the 20M steps (policies/README.md).
