@@ -199,12 +199,12 @@ def _issue14_cases() -> tuple[ComparedCase, ...]:
                                            reported=("speed", "speed_error_1s", "heading_drift")),
                                   fwd, "speed_error"))
     for vy in (0.1, -0.1):
-        cands = tuple((0.0, vy * k, 0.0) for k in (0.5, 0.75, 1.0, 1.25, 1.5))
+        cands = tuple((0.0, round(vy * k, 4), 0.0) for k in (0.5, 0.75, 1.0, 1.25, 1.5))
         cases.append(ComparedCase(WalkCase(f"lateral_{vy:+g}", (0.0, vy, 0.0), env_kwargs=NOMINAL,
                                            targets=(no_fall, Target("lateral_error", "<=", 0.25 * abs(vy))),
                                            reported=("lateral_speed", "speed")), cands, "lateral_error"))
     for rate in (0.5, -0.5):
-        cands = tuple((0.0, 0.0, rate * k) for k in (0.8, 1.0, 1.2))
+        cands = tuple((0.0, 0.0, round(rate * k, 4)) for k in (0.8, 1.0, 1.2))
         cases.append(ComparedCase(WalkCase(f"yaw_{rate:+g}", (0.0, 0.0, rate), env_kwargs=NOMINAL,
                                            targets=(no_fall, Target("yaw_rate_error", "<=", 0.25 * abs(rate))),
                                            reported=("yaw_rate", "speed")), cands, "yaw_rate_error"))
