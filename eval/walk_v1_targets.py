@@ -3,6 +3,7 @@
     python eval/walk_v1_targets.py --policy policies/TulipWalk-v1 --json out/walk_v1_targets.json
     python eval/walk_v1_targets.py --policy runs/m14/res_s0 --cases forward_0.3 push_front_40N
     python eval/walk_v1_targets.py                     # the controller alone (configs/ppo.yaml's kwargs)
+    python eval/walk_v1_targets.py --policy runs/m14/res_s1 --policy-only --seeds 2000-2019   # selection
 
 Held-out seeds 1000-1019 by default (training draws from seeds 0-255 and their streams). Each
 case runs its seeds side by side in one vector env; the controller runs at every candidate
@@ -38,6 +39,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--seeds", default=HELD_OUT_SEEDS, help="seeds, e.g. 1000-1019 (default, held out)")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     ap.add_argument("--nthread", type=int, default=None, help="threads per vector env (default: the cores)")
+    ap.add_argument("--policy-only", action="store_true",
+                    help="skip the controller (e.g. to pick among policies on validation seeds 2000-2019)")
     args = ap.parse_args(argv)
     try:
         seeds = parse_seeds(args.seeds)
@@ -52,8 +55,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             ap.error(f"--policy {args.policy} acts in {c.env_id}, these targets are {ENV_ID}'s")
         policy, kwargs = c.policy, c.env_kwargs
     start = time.perf_counter()
+    if args.policy_only and policy is None:
+        ap.error("--policy-only needs --policy")
     results = compare_all(cases, seeds, policy, kwargs, nthread=args.nthread,
-                          progress=lambda line: print(line, flush=True))
+                          progress=lambda line: print(line, flush=True), controller=not args.policy_only)
     wall = time.perf_counter() - start
     text = table(results)
     met, judged = policy_targets_met(results)

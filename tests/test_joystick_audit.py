@@ -12,7 +12,7 @@ import pytest
 
 from scripts import load_script
 from tulip_gym.audit import Target, Trace, WalkCase, run_case, summarize_trace
-from tulip_gym.joystick_audit import ENV_ID, ISSUE14_CASES, NOMINAL, ComparedCase, compare_all, select
+from tulip_gym.joystick_audit import ENV_ID, ISSUE14_CASES, NOMINAL, ComparedCase, compare_all, select, table
 
 
 def _straight(case: WalkCase, fwd: float, lat: float, steps: int, dt: float) -> Trace:
@@ -109,3 +109,14 @@ def test_cli_runs_a_case(tmp_path) -> None:
     (case,) = data["cases"]
     assert case["policy"] is None and len(case["searched"]) == 3
     assert case["controller"]["figures"]["yaw_rate"] > 0.3  # it turns (left) at its best setting
+
+
+def test_policy_only_skips_the_controller() -> None:
+    cc = _short("fwd", (0.2, 0.0, 0.0), ((0.3, 0.0, 0.0),))
+    zero = lambda obs: np.zeros((obs.shape[0], 12))  # noqa: E731
+    (r,) = compare_all([cc], [1000], zero, {"residual": True}, nthread=1, controller=False)
+    assert r.controller is None and r.best_command is None and r.searched == []
+    assert r.policy is not None and r.policy.figures["speed"] > 0.1
+    assert "| fwd | falls | <= 0 |" in table([r])
+    with pytest.raises(ValueError, match="nothing to run"):
+        compare_all([cc], [1000], None, {}, controller=False)

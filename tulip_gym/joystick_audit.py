@@ -68,13 +68,13 @@ class ComparedCase:
 @dataclass
 class Comparison:
     """A case's outcome: the policy's result (None when only the controller ran), the
-    controller's at its best setting (``best_command``) and every setting tried: (command,
-    survival, primary figure)."""
+    controller's at its best setting (``best_command``; both None when only the policy ran) and
+    every setting tried: (command, survival, primary figure)."""
 
     compared: ComparedCase
     policy: CaseResult | None
-    controller: CaseResult
-    best_command: Command
+    controller: CaseResult | None  #: None when only the policy ran
+    best_command: Command | None
     searched: list[tuple[Command, float, float]]
 
     def to_dict(self) -> dict[str, Any]:
@@ -83,7 +83,8 @@ class Comparison:
             return float(x) if math.isfinite(x) else None
         return {"case": self.compared.case.name, "primary": self.compared.primary,
                 "policy": None if self.policy is None else self.policy.to_dict(),
-                "controller": self.controller.to_dict(), "controller_command": list(self.best_command),
+                "controller": None if self.controller is None else self.controller.to_dict(),
+                "controller_command": None if self.best_command is None else list(self.best_command),
                 "searched": [{"command": list(c), "survival": plain(s), self.compared.primary: plain(p)}
                              for c, s, p in self.searched]}
 
@@ -95,11 +96,14 @@ def _key(case: WalkCase) -> str:
 
 def compare_all(cases: Sequence[ComparedCase], seeds: Sequence[int], policy: Callable[[np.ndarray], Any] | None,
                 base_kwargs: Mapping[str, Any], nthread: int | None = None,
-                progress: Callable[[str], None] | None = None) -> list[Comparison]:
+                progress: Callable[[str], None] | None = None, controller: bool = True) -> list[Comparison]:
     """Run every case for ``policy`` (skipped when None) and for the controller at each
-    candidate command, on ``seeds``, in :data:`ENV_ID` with ``base_kwargs`` under the cases'
+    candidate command (skipped when ``controller`` is False, e.g. to pick among policies on
+    validation seeds), on ``seeds``, in :data:`ENV_ID` with ``base_kwargs`` under the cases'
     (the policy's training kwargs; the controller gets them with ``residual=True`` and a zero
     action). ``progress`` receives a line per case."""
+    if policy is None and not controller:
+        raise ValueError("compare_all has nothing to run: no policy and controller=False")
     seeds = tuple(int(s) for s in seeds)
     ctl_kwargs = {**base_kwargs, "residual": True}
     traces: dict[str, Trace] = {}
@@ -113,8 +117,9 @@ def compare_all(cases: Sequence[ComparedCase], seeds: Sequence[int], policy: Cal
             tr = record_case(case, seeds, nthread=nthread, policy=policy, env_id=ENV_ID, base_kwargs=base_kwargs)
             per_seed, figures = summarize_trace(case, tr)
             pol = CaseResult(case, seeds, per_seed, figures, time.perf_counter() - t0)
-        searched, best = [], None
-        for cmd in cc.candidates:
+        searched: list[tuple[Command, float, float]] = []
+        best: tuple[tuple[float, float], CaseResult, Command] | None = None
+        for cmd in cc.candidates if controller else ():
             run = replace(case, command=cmd, judged_against=target_cmd)
             key = _key(run)
             t0 = time.perf_counter()
@@ -127,12 +132,12 @@ def compare_all(cases: Sequence[ComparedCase], seeds: Sequence[int], policy: Cal
             rank = (-figures["survival"], prim if math.isfinite(prim) else math.inf)
             if best is None or rank < best[0]:
                 best = (rank, res, cmd)
-        assert best is not None
-        ctl = replace(best[1], case=replace(best[1].case, name=case.name))
-        out.append(Comparison(cc, pol, ctl, best[2], searched))
+        ctl = None if best is None else replace(best[1], case=replace(best[1].case, name=case.name))
+        out.append(Comparison(cc, pol, ctl, None if best is None else best[2], searched))
         if progress is not None:
-            progress(f"{case.name}: controller best at {best[2]}"
-                     + ("" if pol is None else f", policy {'met' if pol.met else 'missed'}"))
+            progress(f"{case.name}: " + ", ".join(
+                ([] if best is None else [f"controller best at {best[2]}"])
+                + ([] if pol is None else [f"policy {'met' if pol.met else 'missed'}"])))
     return out
 
 
@@ -150,7 +155,11 @@ def table(results: Sequence[Comparison]) -> str:
     reported figures."""
     lines = ["| case | figure | target | policy | verdict | controller (best command) |", "|---|---|---|---|---|---|"]
     for r in results:
-        name, ctl, at = r.compared.case.name, r.controller, _cmd(r.best_command)
+        name, ctl = r.compared.case.name, r.controller
+        at = "" if r.best_command is None else _cmd(r.best_command)
+
+        def ctl_cell(fig: str) -> str:
+            return "-" if ctl is None else f"{_fmt(ctl.figures[fig])} at {at}"
         for target in r.compared.case.targets:
             unit = FIGURES[target.figure][0]
             if r.policy is None:
@@ -160,10 +169,10 @@ def table(results: Sequence[Comparison]) -> str:
                 value = _fmt(v)
                 verdict = "met" if target.met(v) else f"MISSED by {_fmt(target.miss(v))}" if v == v else "MISSED"
             lines.append(f"| {name} | {target.figure} | {f'{target} {unit}'.strip()} | {value} | {verdict} | "
-                         f"{_fmt(ctl.figures[target.figure])} at {at} |")
+                         f"{ctl_cell(target.figure)} |")
         for fig in r.compared.case.reported:
             pol = "-" if r.policy is None else _fmt(r.policy.figures[fig])
-            lines.append(f"| {name} | {fig} | - | {pol} | | {_fmt(ctl.figures[fig])} at {at} |")
+            lines.append(f"| {name} | {fig} | - | {pol} | | {ctl_cell(fig)} |")
     return "\n".join(lines)
 
 
