@@ -402,3 +402,36 @@ def test_rl_zoo_trains_from_the_config(tmp_path) -> None:
     log_std = model.policy.log_std.detach()
     assert float(log_std[-1]) == pytest.approx(-0.5, abs=0.05)  # routine_pace, from the callback
     assert float(log_std[:12].max()) == pytest.approx(-2.5, abs=0.05)  # policy_kwargs' log_std_init
+
+
+def test_trained_agent_starts_a_new_run_from_its_weights(tmp_path_factory, tmp_path) -> None:
+    """--trained-agent: a new run (own folder, config, step counter at 0) whose policy starts as
+    the source model's and whose normalization starts from its statistics."""
+    env_id = tulip_gym.ENV_IDS[0]
+    src = runs.RunArtifacts(trained_run(env_id, tmp_path_factory))
+    args = train_parser().parse_args(["--env", env_id, "--run-dir", str(tmp_path / "ft"), "-i", str(src.model),
+                                      *TINY, "--total-timesteps", "128"])
+    start = trainer.prepare(args, [], {})
+    try:
+        source = PPO.load(src.model, device="cpu")
+        for (name, mine), theirs in zip(start.model.policy.state_dict().items(), source.policy.state_dict().values()):
+            np.testing.assert_array_equal(mine.numpy(), theirs.numpy(), err_msg=name)
+        np.testing.assert_array_equal(start.model.get_env().obs_rms.mean, _stats(src.vecnormalize).obs_rms.mean)
+        assert start.reset and start.model.num_timesteps == 0
+    finally:
+        start.lock.release()
+        start.model.get_env().close()
+
+
+def test_trained_agent_refusals(tmp_path_factory, tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    stand = runs.RunArtifacts(trained_run(tulip_gym.ENV_IDS[0], tmp_path_factory))
+    with pytest.raises(SystemExit):  # another env's observation
+        train_main(["--env", "TulipGetUp-v0", "--run-dir", str(tmp_path / "a"), "-i", str(stand.model), *TINY])
+    assert "observations of shape (64,), the env has (75,)" in capsys.readouterr().err  # the statistics' check
+    assert not (tmp_path / "a").exists() or not any((tmp_path / "a").iterdir())
+    with pytest.raises(SystemExit):
+        train_main(["--env", tulip_gym.ENV_IDS[0], "--run-dir", str(tmp_path / "b"), "-i", str(tmp_path / "no.zip")])
+    assert "no such model file" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train_main(["--resume", str(stand.root), "-i", str(stand.model)])
+    assert "give one of them" in capsys.readouterr().err

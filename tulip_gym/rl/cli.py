@@ -33,6 +33,7 @@ examples:
   python train/ppo.py --env TulipWalk                      # latest TulipWalk-v*, residual
   python train/ppo.py --env TulipStand --from-scratch -p n_steps=512 -p policy_kwargs.log_std_init=-1
   python train/ppo.py --resume runs/TulipStand-v0__0__20250101-120000
+  python train/ppo.py --env TulipWalk-v1 -i runs/old/best/best_model.zip --run-dir runs/finetune
 
 Hyperparameters come from the config (RL Baselines3 Zoo format, one entry per env id, plus
 its train_ppo section) and -p key=value overrides (values parsed as YAML; policy_kwargs.<k>,
@@ -49,7 +50,11 @@ checkpoint (exit code 130); --resume continues from the newest checkpoint or fin
     p.add_argument("--runs-root", default="runs", help="where default run folders go")
     p.add_argument("--resume", metavar="RUN_DIR",
                    help="continue a run from the newest of its checkpoints and final model")
-    p.add_argument("--trust", action="store_true", help=f"with --resume: {_TRUST_HELP}")
+    p.add_argument("-i", "--trained-agent", metavar="MODEL_ZIP",
+                   help="a new run that starts from this model's policy weights and normalization "
+                        "statistics (fine-tuning, as RL Zoo's -i), under this run's own config; "
+                        "the spaces must match")
+    p.add_argument("--trust", action="store_true", help=f"with --resume or --trained-agent: {_TRUST_HELP}")
     p.add_argument("-p", "--param", action="append", default=[], metavar="KEY=VALUE",
                    help="hyperparameter override (YAML value), repeatable")
     p.add_argument("--vec-env", choices=VEC_ENVS, default=DEFAULT_VEC_ENV,

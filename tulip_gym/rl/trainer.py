@@ -44,7 +44,7 @@ from tulip_gym.rl.config import (
 from tulip_gym.rl.errors import ArtifactError, ConfigError
 from tulip_gym.rl.factory import check_env_kwargs, new_model, resolve_vec_env, training_env
 from tulip_gym.rl.kwargs_syntax import format_kwargs_string, parse_kwargs_string
-from tulip_gym.rl.runs import RunArtifacts, RunLock, stats_or_legacy
+from tulip_gym.rl.runs import RunArtifacts, RunLock, stats_or_legacy, vecnormalize_for
 
 __all__ = ["Start", "prepare", "run", "resolve_config", "INTERRUPTED_EXIT_CODE", "COMMAND", "extra_callbacks"]
 
@@ -116,8 +116,10 @@ def _check_args(args: argparse.Namespace) -> None:
         torch.device(args.device)
     except RuntimeError as exc:
         raise ConfigError(f"--device {args.device!r} is not a torch device ({exc})") from None
-    if args.trust and not args.resume:
-        raise ConfigError("--trust only applies to --resume (a new run loads no files)")
+    if args.trust and not (args.resume or args.trained_agent):
+        raise ConfigError("--trust only applies to --resume and --trained-agent (a new run loads no files)")
+    if args.resume and args.trained_agent:
+        raise ConfigError("--trained-agent starts a new run; --resume continues one: give one of them")
 
 
 def resolve_config(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
@@ -171,10 +173,13 @@ def _prepare_new(args: argparse.Namespace, argv: list[str]) -> Start:
     if root.exists() and (not root.is_dir() or any(root.iterdir())):
         raise ConfigError(f"run folder {root} exists and is not empty; use --resume {root}")
     run_folder = RunArtifacts(root)
-    venv = training_env(env_id, cfg, args.seed, args.vec_env)
+    source = _read_trained_agent(args.trained_agent, cfg, args.trust) if args.trained_agent else None
+    venv = training_env(env_id, cfg, args.seed, args.vec_env, None if source is None else source[1])
     try:
         model = new_model(cfg, venv, args.seed, args.device, str(run_folder.tb), args.verbose)
         set_action_log_std(model.policy, log_std, action_names)
+        if source is not None:
+            _load_policy_weights(model, source[0], args.trained_agent)
         root.mkdir(parents=True, exist_ok=True)
         lock = RunLock(root)
         lock.acquire()
@@ -190,6 +195,37 @@ def _prepare_new(args: argparse.Namespace, argv: list[str]) -> Start:
               f"{resolve_vec_env(env_id, args.vec_env)})")
 
     return Start(run_folder, lock, env_id, cfg, model, cfg["n_timesteps"], True, record)
+
+
+def _read_trained_agent(path: str, cfg: dict[str, Any], trust: bool) -> tuple[bytes, Any]:
+    """(model zip bytes, normalization statistics or None) of ``--trained-agent``: signed by a
+    run on this machine unless ``trust``; statistics are needed when this run normalizes."""
+    model_path = Path(path)
+    if not model_path.is_file():
+        raise ConfigError(f"--trained-agent {path}: no such model file")
+    normalized = normalize_config(cfg) is not None
+    stats_path = vecnormalize_for(model_path) if normalized else None
+    if normalized and stats_path is None:
+        raise ConfigError(f"--trained-agent {path}: this run normalizes observations and the model has no "
+                          f"statistics file next to it")
+    pair = read_model_pair(model_path, stats_path, trust)
+    return pair.model_bytes, pair.stats
+
+
+def _load_policy_weights(model: Any, model_bytes: bytes, path: str) -> None:
+    """Copy the policy (networks and action log std) of the zip into ``model``; its
+    observation and action spaces must be the model's."""
+    from stable_baselines3 import PPO
+
+    src = PPO.load(io.BytesIO(model_bytes), device=model.device)
+    for what in ("observation_space", "action_space"):
+        mine, theirs = getattr(model, what), getattr(src, what)
+        if mine.shape != theirs.shape:
+            raise ConfigError(f"--trained-agent {path}: its {what} {theirs.shape} is not this run's {mine.shape}")
+    try:
+        model.policy.load_state_dict(src.policy.state_dict())
+    except RuntimeError as exc:
+        raise ConfigError(f"--trained-agent {path}: its policy does not fit this run's policy_kwargs ({exc})") from None
 
 
 def _learn(start: Start, args: argparse.Namespace) -> int:
