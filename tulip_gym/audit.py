@@ -21,9 +21,9 @@ time average; dt the control step, 0.02 s):
 * **Fall**: after a control step the torso is below ``fall_height`` (0.30 m) or its z axis is
   tilted more than ``fall_tilt`` (60 deg) from the vertical: the parameter table's numbers,
   tested here on the state (:func:`fallen_state`). The env's own termination ends the row's
-  episode (the vector env resets it in that step); its last state is read from the episode's
-  final observation (``torso_height`` and ``gravity_in_torso`` are that state's imu site), its
-  fall time is that step's end. A row that ends for another reason (a diverged simulation) is
+  episode (the vector env resets it in that step); its last state is read from the final info
+  (``torso_height`` above the ground under it and ``torso_tilt``, both of that state's imu
+  site: TulipWalk-v1's observation holds neither exactly), its fall time is that step's end. A row that ends for another reason (a diverged simulation) is
   ``ended`` and no survivor either. ``survivors`` = seeds neither fallen nor ended,
   ``survival`` their fraction (the push and perturbation targets' ">= 8/10" is ``survival``
   >= 0.8, for any number of seeds).
