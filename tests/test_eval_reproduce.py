@@ -34,3 +34,24 @@ def test_reproduce_getup_table(tmp_path):
     assert by["baseline"]["success"] == by["policy"]["success"] == "1.0"
     # the shipped policy (it also sets the routine's pace) stands up sooner than the routine
     assert float(by["policy"]["time_to_stand"]) < 0.85 * float(by["baseline"]["time_to_stand"])
+
+
+@pytest.mark.skipif(not (reproduce.POLICIES / "TulipWalk-v1").is_dir(), reason="no shipped TulipWalk-v1 policy")
+def test_reproduce_walk_v1_comparison(tmp_path):
+    """Issue 14's comparison for one case: the shipped policy and the controller at its best
+    command, judged from state, written as a table and JSON."""
+    import json
+
+    assert reproduce.main(["--episodes", "1", "--only", "walk_v1", "--cases", "forward_0.3", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "walk_v1" / "results.json").read_text())
+    (case,) = data["cases"]
+    assert data["seeds"] == [reproduce.HELD_OUT_SEED] and case["case"] == "forward_0.3"
+    assert case["controller_command"] in [c["command"] for c in case["searched"]]
+    assert case["policy"]["figures"]["falls"] == 0 and case["policy"]["figures"]["speed"] > 0.15
+    assert "| forward_0.3 | speed_error |" in (tmp_path / "walk_v1" / "table.md").read_text()
+
+
+def test_unknown_comparison_case_is_named(capsys):
+    with pytest.raises(SystemExit):
+        reproduce.main(["--only", "walk_v1", "--cases", "forward_9"])
+    assert "forward_9" in capsys.readouterr().err
