@@ -120,3 +120,17 @@ def test_policy_only_skips_the_controller() -> None:
     assert "| fwd | falls | <= 0 |" in table([r])
     with pytest.raises(ValueError, match="nothing to run"):
         compare_all([cc], [1000], None, {}, controller=False)
+
+
+def test_rank_error_counts_a_fall_as_no_tracking() -> None:
+    """Two seeds at a 0.3 command judged for 0.3: one tracks within 0.01, one fell: (0.01 + 0.3) / 2."""
+    from tulip_gym.audit import CaseResult
+    from tulip_gym.joystick_audit import rank_error
+
+    case = WalkCase("x", (0.35, 0.0, 0.0), judged_against=(0.3, 0.0, 0.0))
+    per_seed = {"speed_error": np.array([0.01, np.nan]), "fell": np.array([0.0, 1.0]), "ended": np.zeros(2)}
+    assert rank_error(CaseResult(case, (0, 1), per_seed, {}, 0.0), "speed_error") == pytest.approx(0.155)
+    tracking = [c for c in ISSUE14_CASES if not c.survival_first]
+    assert {c.case.name.split("_")[0] for c in tracking} == {"forward", "lateral", "yaw"}
+    with pytest.raises(ValueError, match="tracking case"):
+        ComparedCase(case, (), "survival", survival_first=False)

@@ -10,10 +10,13 @@ and so on). A :class:`ComparedCase` is one of the issue's cases: a :class:`~tuli
   noise, action latency and random pushes off; the ``randomized_*`` cases keep them).
 * The **gait controller** runs the same case, the same env and seeds, at each of the
   ``candidates`` commands, and is judged for the case's command (``WalkCase.judged_against``):
-  its **best setting** is the candidate with the highest survival, then the smallest
-  ``primary`` figure (the speed error for the forward and robustness cases, the lateral or
-  yaw-rate error for those). A controller that walks 0.35 m/s at a 0.45 command is compared
-  with the policy at a 0.4 command by its 0.05 m/s error, not by what it does at 0.4.
+  its **best setting** is the candidate with the smallest tracking error over all seeds, a
+  fallen seed counting as no tracking at all (its error the whole command: :func:`rank_error`)
+  for the tracking cases (``survival_first`` False: forward, lateral, yaw), and the candidate
+  with the most survivors, then the smallest ``primary`` figure over them, for the robustness
+  cases. A controller that walks 0.30 m/s at a 0.35 command is compared with the policy at a
+  0.3 command by its error at 0.35, not by what it does at 0.3; one that falls on 1 seed of 20
+  there is still preferred to standing still (error 0.3 on every seed).
 
 Runs that differ only in what they judge share one simulation (:func:`compare_all` caches the
 controller's traces per command and conditions).
@@ -33,7 +36,7 @@ from tulip_gym.audit import (FIGURES, CaseResult, Command, ScriptedPush, Target,
                              summarize_trace)
 
 __all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "NOMINAL", "ENV_ID", "compare_all", "select",
-           "FORWARD_GRID", "table", "policy_targets_met"]
+           "FORWARD_GRID", "table", "policy_targets_met", "rank_error"]
 
 #: the env the policies of issue 14 act in (the controller runs in it too, with a zero residual)
 ENV_ID = "TulipWalk-v1"
@@ -54,8 +57,13 @@ class ComparedCase:
     case: WalkCase
     candidates: tuple[Command, ...]
     primary: str
+    #: rank by survival first (robustness cases); False: by :func:`rank_error` (tracking cases)
+    survival_first: bool = True
 
     def __post_init__(self) -> None:
+        if not self.survival_first and self.primary not in _COMPONENT:
+            raise ValueError(f"case {self.case.name!r}: a tracking case ranks by one of {sorted(_COMPONENT)}, "
+                             f"got {self.primary!r}")
         own = self.case.schedule[0][1]
         if len(self.case.schedule) != 1:
             raise ValueError(f"case {self.case.name!r}: a compared case holds one command")
@@ -87,6 +95,19 @@ class Comparison:
                 "controller_command": None if self.best_command is None else list(self.best_command),
                 "searched": [{"command": list(c), "survival": plain(s), self.compared.primary: plain(p)}
                              for c, s, p in self.searched]}
+
+
+#: the command entry each tracking error measures
+_COMPONENT = {"speed_error": 0, "lateral_error": 1, "yaw_rate_error": 2}
+
+
+def rank_error(result: CaseResult, primary: str) -> float:
+    """The mean over all seeds of ``primary``'s per-seed error, a seed that fell (or ended)
+    counting the whole command entry it tracks (``abs(command)``: as if it had not moved)."""
+    target = abs(result.case.judged_commands(1, 1.0)[0, _COMPONENT[primary]])
+    err = np.asarray(result.per_seed[primary], dtype=float)
+    lost = (result.per_seed["fell"] > 0) | (result.per_seed["ended"] > 0) | ~np.isfinite(err)
+    return float(np.where(lost, target, err).mean())
 
 
 def _key(case: WalkCase) -> str:
@@ -129,7 +150,10 @@ def compare_all(cases: Sequence[ComparedCase], seeds: Sequence[int], policy: Cal
             res = CaseResult(run, seeds, per_seed, figures, time.perf_counter() - t0)
             prim = figures[cc.primary]
             searched.append((cmd, figures["survival"], prim))
-            rank = (-figures["survival"], prim if math.isfinite(prim) else math.inf)
+            if cc.survival_first:
+                rank = (-figures["survival"], prim if math.isfinite(prim) else math.inf)
+            else:
+                rank = (rank_error(res, cc.primary), -figures["survival"])
             if best is None or rank < best[0]:
                 best = (rank, res, cmd)
         ctl = None if best is None else replace(best[1], case=replace(best[1].case, name=case.name))
@@ -206,17 +230,19 @@ def _issue14_cases() -> tuple[ComparedCase, ...]:
             targets += (Target("path_drift", "<=", 0.2),)
         cases.append(ComparedCase(WalkCase(f"forward_{vx:g}", (vx, 0.0, 0.0), env_kwargs=NOMINAL, targets=targets,
                                            reported=("speed", "speed_error_1s", "heading_drift")),
-                                  fwd, "speed_error"))
+                                  fwd, "speed_error", survival_first=False))
     for vy in (0.1, -0.1):
         cands = tuple((0.0, round(vy * k, 4), 0.0) for k in (0.5, 0.75, 1.0, 1.25, 1.5))
         cases.append(ComparedCase(WalkCase(f"lateral_{vy:+g}", (0.0, vy, 0.0), env_kwargs=NOMINAL,
                                            targets=(no_fall, Target("lateral_error", "<=", 0.25 * abs(vy))),
-                                           reported=("lateral_speed", "speed")), cands, "lateral_error"))
+                                           reported=("lateral_speed", "speed")), cands, "lateral_error",
+                                  survival_first=False))
     for rate in (0.5, -0.5):
         cands = tuple((0.0, 0.0, round(rate * k, 4)) for k in (0.8, 1.0, 1.2))
         cases.append(ComparedCase(WalkCase(f"yaw_{rate:+g}", (0.0, 0.0, rate), env_kwargs=NOMINAL,
                                            targets=(no_fall, Target("yaw_rate_error", "<=", 0.25 * abs(rate))),
-                                           reported=("yaw_rate", "speed")), cands, "yaw_rate_error"))
+                                           reported=("yaw_rate", "speed")), cands, "yaw_rate_error",
+                                  survival_first=False))
     for vx in (0.1, 0.3, 0.5):  # the training's randomization, noise, latency and pushes: the policy's kwargs
         cases.append(ComparedCase(WalkCase(f"randomized_{vx:g}", (vx, 0.0, 0.0),
                                            targets=(Target("survival", ">=", 0.95),),
