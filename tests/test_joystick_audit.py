@@ -20,7 +20,7 @@ def _straight(case: WalkCase, fwd: float, lat: float, steps: int, dt: float) -> 
     t = np.arange(steps + 1) * dt
     com = np.stack([fwd * t, lat * t], axis=-1)[:, None, :]
     z = np.zeros((steps, 1))
-    return Trace(com, np.zeros((steps + 1, 1)), np.zeros((steps + 1, 1)), case.judged_commands(steps, dt), z, z,
+    return Trace(com, np.zeros((steps + 1, 1)), np.zeros((steps + 1, 1)), case.commands(steps, dt), z, z,
                  z, np.zeros((steps, 1, 2), dtype=bool), z, np.zeros(1, dtype=bool), np.zeros(1, dtype=bool),
                  np.full(1, np.nan), dt)
 
@@ -31,8 +31,9 @@ def test_figures_are_judged_against_the_other_command() -> None:
     dt = 0.02
     run = WalkCase("run", (0.45, 0.0, 0.0), duration=10.0)
     judged = WalkCase("judged", (0.45, 0.0, 0.0), duration=10.0, judged_against=(0.3, 0.0, 0.0))
-    _, own = summarize_trace(run, _straight(run, 0.3, 0.0, 500, dt))
-    _, other = summarize_trace(judged, _straight(judged, 0.3, 0.0, 500, dt))
+    trace = _straight(run, 0.3, 0.0, 500, dt)  # one run, summarized for both (as compare_all caches it)
+    _, own = summarize_trace(run, trace)
+    _, other = summarize_trace(judged, trace)
     assert own["speed_error"] == pytest.approx(0.15)
     assert other["speed_error"] == pytest.approx(0.0, abs=1e-12)
     with pytest.raises(ValueError, match="judged_against"):
@@ -130,6 +131,8 @@ def test_rank_error_counts_a_fall_as_no_tracking() -> None:
     case = WalkCase("x", (0.35, 0.0, 0.0), judged_against=(0.3, 0.0, 0.0))
     per_seed = {"speed_error": np.array([0.01, np.nan]), "fell": np.array([0.0, 1.0]), "ended": np.zeros(2)}
     assert rank_error(CaseResult(case, (0, 1), per_seed, {}, 0.0), "speed_error") == pytest.approx(0.155)
+    stand = WalkCase("y", (0.5, 0.0, 0.0), judged_against=(0.0, 0.0, 0.0))
+    assert rank_error(CaseResult(stand, (0, 1), per_seed, {}, 0.0), "speed_error") == math.inf
     tracking = [c for c in ISSUE14_CASES if not c.survival_first]
     assert {c.case.name.split("_")[0] for c in tracking} == {"forward", "lateral", "yaw"}
     with pytest.raises(ValueError, match="tracking case"):

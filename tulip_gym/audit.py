@@ -390,7 +390,7 @@ class Trace:
     com: np.ndarray  #: (K + 1, B, 2) COM xy after step k - 1 (index 0: the start); NaN once ended
     yaw: np.ndarray  #: (K + 1, B) torso yaw, unwrapped [rad]; NaN once ended
     heading: np.ndarray  #: (K + 1, B) commanded heading at the steps' starts [rad]
-    command: np.ndarray  #: (K, 3) the command each step is judged against (the case's or its ``judged_against``)
+    command: np.ndarray  #: (K, 3) the command of each step (what the robot was given)
     zmp_meas: np.ndarray  #: (K, B) [m]
     zmp_ref: np.ndarray  #: (K, B) [m]
     stance: np.ndarray  #: (K, B) stance code
@@ -420,7 +420,6 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int], policy: Callable[[n
     imu, com_idx = t.robot.imu_site, t.robot.sensor_slice("robot_com").start
     touch = np.array([t.robot.sensor_slice(f"{side}_foot_touch").start for side in P.SIDES])
     commands = case.commands(steps, dt)
-    judged = case.judged_commands(steps, dt)
     push = PushDriver(case.push, t.robot.torso_id, n, dt) if case.push is not None else None
     com = np.full((steps + 1, n, 2), np.nan)
     yaw = np.full((steps + 1, n), np.nan)
@@ -443,7 +442,7 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int], policy: Callable[[n
             push.write(f, k, heading[k])
         action = v.baseline_action() if policy is None else np.asarray(policy(obs))
         obs, _, term, trunc, info = envs.step(action)
-        heading[k + 1] = heading[k] + judged[k, 2] * dt
+        heading[k + 1] = heading[k] + commands[k, 2] * dt
         done = term | trunc
         for arr, key in ((zmp_meas, "zmp_meas"), (zmp_ref, "zmp_ref"), (stance, "stance"),
                          (winding, "winding_temp_max")):
@@ -465,17 +464,21 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int], policy: Callable[[n
         yaw[k + 1] = np.where(live, yaw[k] + _wrap(yaw_now - yaw[k]), np.nan)
         if not live.any():
             break
-    return Trace(com, yaw, heading, judged, zmp_meas, zmp_ref, stance, loaded, winding, fell, ended_other,
+    return Trace(com, yaw, heading, commands, zmp_meas, zmp_ref, stance, loaded, winding, fell, ended_other,
                  end_time, dt)
 
 
 def summarize_trace(case: WalkCase, tr: Trace) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """Per-seed arrays and the figures of a trace (see the module doc for the definitions)."""
-    dt, cmd = tr.dt, tr.command
+    dt = tr.dt
+    # the figures are measured against the case's command (or the one it is judged against),
+    # which need not be the trace's: one run can be summarized for several cases
+    cmd = case.judged_commands(tr.command.shape[0], dt)
+    psi = tr.heading[0] + np.concatenate([[0.0], np.cumsum(cmd[:, 2]) * dt])[:, None]  # (K + 1, 1)
     steps, n = tr.zmp_meas.shape
     k0 = round(case.transient / dt)
     survivor = ~(tr.fell | tr.ended)
-    fwd, lat = heading_velocity(tr.com, tr.heading[:-1] + cmd[:, None, 2] * dt / 2, dt)  # (K, B)
+    fwd, lat = heading_velocity(tr.com, psi[:-1] + cmd[:, None, 2] * dt / 2, dt)  # (K, B)
     span = (steps - k0) * dt
     speed = fwd[k0:].sum(0) * dt / span
     lateral = lat[k0:].sum(0) * dt / span
@@ -491,7 +494,7 @@ def summarize_trace(case: WalkCase, tr: Trace) -> tuple[dict[str, np.ndarray], d
         "speed_error_1s": np.abs(win - win_cmd[:, None]).mean(0),
         "lateral_speed": lateral, "lateral_error": np.abs(lateral - cmd_mean[1]),
         "yaw_rate": yaw_rate, "yaw_rate_error": np.abs(yaw_rate - cmd_mean[2]),
-        "heading_drift": np.degrees(np.abs(tr.yaw[-1] - tr.heading[-1])),
+        "heading_drift": np.degrees(np.abs(tr.yaw[-1] - psi[-1])),
         "com_displacement": np.linalg.norm(tr.com[-1] - tr.com[0], axis=-1),
         "path_drift": np.where(speed > 0, 10.0 * np.abs(lateral) / np.where(speed > 0, speed, 1.0), np.nan),
         "winding_temp_peak": np.nanmax(tr.winding, axis=0, initial=-np.inf),

@@ -103,10 +103,13 @@ _COMPONENT = {"speed_error": 0, "lateral_error": 1, "yaw_rate_error": 2}
 
 def rank_error(result: CaseResult, primary: str) -> float:
     """The mean over all seeds of ``primary``'s per-seed error, a seed that fell (or ended)
-    counting the whole command entry it tracks (``abs(command)``: as if it had not moved)."""
+    counting the whole command entry it tracks (``abs(command)``: as if it had not moved); at
+    a zero command, where that is no error, any fall gives inf (below every setting without)."""
     target = abs(result.case.judged_commands(1, 1.0)[0, _COMPONENT[primary]])
     err = np.asarray(result.per_seed[primary], dtype=float)
     lost = (result.per_seed["fell"] > 0) | (result.per_seed["ended"] > 0) | ~np.isfinite(err)
+    if lost.any() and target == 0:
+        return math.inf
     return float(np.where(lost, target, err).mean())
 
 
