@@ -224,3 +224,21 @@ def test_randomization_scales_the_perturbed_model() -> None:
         env.reset(seed=seed)
         np.testing.assert_allclose(env.model.body_mass[1:], nom.model.body_mass[1:] * env.randomization_draws["body_mass"],
                                    rtol=1e-12)
+
+
+def test_walk_distance_starts_from_the_randomized_model() -> None:
+    """The walk task's start COM is read after the episode's masses are drawn: an episode's
+    distance does not depend on the episode before it (the model it left behind)."""
+    import tulip_gym  # noqa: F401
+
+    kw = {"randomization": {"body_mass": (0.85, 1.15)}}
+
+    def distance(env, seed: int) -> float:
+        env.reset(seed=seed)
+        for _ in range(5):
+            env.step(env.unwrapped.baseline_action())
+        return float(env.unwrapped.episode_metrics()["distance"])
+
+    used, fresh = gym.make("TulipWalk-v1", **kw), gym.make("TulipWalk-v1", **kw)
+    distance(used, 7)
+    assert distance(used, 8) == distance(fresh, 8)

@@ -483,6 +483,7 @@ class TulipEnv(MujocoEnv):
         c.q_set, c.qd_set = c.q_ref.copy(), c.qd_ref.copy()
         self.robot.set_setpoints(self.data, c.q_set[0], c.qd_set[0])
         mujoco.mj_forward(self.model, self.data)
+        self.task.started(self._frame, one)
         return self._get_obs()
 
     def _randomize(self) -> None:

@@ -190,7 +190,8 @@ class BatchedTask:
     """A task's own math over a batch: what the single env (a batch of one) and the vector env
     call each step, in this order:
 
-    ``reset`` (rows starting an episode, after the physics reset) -> per step
+    ``reset`` (rows starting an episode, after the physics reset) -> ``started`` (once their
+    reset, the model's randomization included, is complete and forwarded) -> per step
     ``apply_task_action`` (task action entries) -> ``reference`` (the baseline's setpoints)
     -> (after ``reset`` and ``reference``: ``servo_gains``, written by the env) -> physics -> ``update`` (task state from the new physics state; rows that diverged are
     left as they are) -> ``evaluate`` (reward terms, termination, info) -> ``task_obs``
@@ -216,6 +217,10 @@ class BatchedTask:
         the base env's draws); returns their first (q_ref, qd_ref), (B, 12) (rows outside
         ``mask`` are ignored)."""
         return self.reference(frame, core)
+
+    def started(self, frame: Frame, mask: np.ndarray) -> None:
+        """The rows of ``mask`` have started their episode: the reset is complete (the model's
+        randomization written, the state forwarded); read what the episode is measured from."""
 
     def apply_task_action(self, task_action: np.ndarray) -> None:
         """Use the task's action entries (B, k), before ``reference``."""

@@ -43,8 +43,9 @@ loaded, after its ``perturbation=``: randomization scales the perturbed model's 
 Not randomized here: latency, sensor noise, pushes (``push_force`` has its own keywords).
 What the task computed from the model at construction keeps the nominal values (the walk
 task's weight ``m g`` for ``cost_of_transport``); a task that reads sensors at reset
-(``reset_reads_sensors``, the walk task's start COM) reads them before this reset's draws are
-applied, as the draws come last.
+(``reset_reads_sensors``: the walk controller's first call) reads them before this reset's
+draws are applied, as the draws come last; what an episode is measured from (the walk task's
+start COM) is read in ``BatchedTask.started``, after them.
 """
 
 from __future__ import annotations

@@ -219,7 +219,6 @@ class WalkTask(BatchedTask):
         ctl = self.controller
         ctl.reset(mask)
         ctl.set_command(command, mask)
-        self.x0 = np.where(mask, frame.sensordata[:, self._com_x], self.x0)
         self.margin_sum = np.where(mask, 0.0, self.margin_sum)
         self.margin_n = np.where(mask, 0, self.margin_n)
         out = ctl(self.sensors(frame), mask)
@@ -228,6 +227,11 @@ class WalkTask(BatchedTask):
                                 for new, old in zip(_fields(out), _fields(self.out))))
         self._zmp = None  # the rows' physics state is about to change
         return self.out.q_set, self.out.qd_set
+
+    def started(self, frame: Frame, mask: np.ndarray) -> None:
+        """The COM's start x, from the complete reset state (after the model's randomization:
+        the COM depends on the masses drawn)."""
+        self.x0 = np.where(mask, frame.sensordata[:, self._com_x], self.x0)
 
     def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
         """The gait controller's setpoints from the sensors of every env."""

@@ -291,6 +291,7 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         f.ctrl[np.ix_(ids, self._ctrl_pos)] = c.q_set[ids]
         f.ctrl[np.ix_(ids, self._ctrl_vel)] = c.qd_set[ids]
         self.physics.forward(ids)
+        self.task.started(f, mask)
         self._obs = k.observation(f, c, self.task.task_obs(f, c), self.task.privileged_obs)
 
     def _randomize(self, ids: np.ndarray) -> None:
