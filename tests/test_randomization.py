@@ -229,7 +229,6 @@ def test_randomization_scales_the_perturbed_model() -> None:
 def test_walk_distance_starts_from_the_randomized_model() -> None:
     """The walk task's start COM is read after the episode's masses are drawn: an episode's
     distance does not depend on the episode before it (the model it left behind)."""
-    import tulip_gym  # noqa: F401
 
     kw = {"randomization": {"body_mass": (0.85, 1.15)}}
 
