@@ -52,9 +52,7 @@ def compare(folder: str, out: Path, episodes: int, cases: list[str] | None) -> N
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
     results = JA.compare_all(JA.select(cases), seeds, policy, policy.spec.env_kwargs,
                              progress=lambda line: print(line, flush=True))
-    met, judged = JA.policy_targets_met(results)
-    text = (f"{folder} (shipped) against the gait controller at its best command, seeds {seeds[0]}-{seeds[-1]}: "
-            f"policy targets met {met}/{judged}\n\n{JA.table(results)}\n")
+    text = JA.report(results, f"{folder} (shipped)", seeds)
     print(text)
     out.mkdir(parents=True, exist_ok=True)
     (out / "table.md").write_text(text)

@@ -21,7 +21,7 @@ from typing import Any
 
 import tulip_gym  # noqa: F401  (registers the environments)
 from tulip_gym.audit import parse_seeds, write_json
-from tulip_gym.joystick_audit import ENV_ID, compare_all, policy_targets_met, select, table
+from tulip_gym.joystick_audit import ENV_ID, compare_all, report, select
 from tulip_gym.rl.config import load_config
 from tulip_gym.rl.evaluation import load_controller
 
@@ -54,16 +54,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if c.env_id != ENV_ID:
             ap.error(f"--policy {args.policy} acts in {c.env_id}, these targets are {ENV_ID}'s")
         policy, kwargs = c.policy, c.env_kwargs
-    start = time.perf_counter()
     if args.policy_only and policy is None:
         ap.error("--policy-only needs --policy")
+    start = time.perf_counter()
     results = compare_all(cases, seeds, policy, kwargs, nthread=args.nthread,
                           progress=lambda line: print(line, flush=True), controller=not args.policy_only)
     wall = time.perf_counter() - start
-    text = table(results)
-    met, judged = policy_targets_met(results)
-    print(f"\n{args.policy or 'controller alone'}, seeds {args.seeds}: policy targets met {met}/{judged}")
-    print(text)
+    text = report(results, args.policy or "controller alone", seeds)
+    print("\n" + text)
     print(f"wall time {wall:.1f} s")
     out = {"policy": args.policy, "seeds": seeds, "wall_time_s": wall, "cases": [r.to_dict() for r in results]}
     if args.json is not None:

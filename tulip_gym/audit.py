@@ -78,7 +78,7 @@ from tulip_gym.robot import params as P
 from tulip_gym.robot.perturb import ModelPerturbation
 
 __all__ = ["Command", "ScriptedPush", "PushDriver", "Target", "WalkCase", "CaseResult", "FIGURES", "ISSUE13_CASES", "TERRAIN_CASES",
-           "Trace", "run_case", "record_case", "make_case_env", "summarize_trace", "fallen_state", "torso_pose", "heading_velocity", "select_cases", "parse_seeds", "write_json"]
+           "Trace", "run_case", "record_case", "make_case_env", "summarize_trace", "fallen_state", "torso_pose", "heading_velocity", "select_cases", "parse_seeds", "write_json", "pick_named"]
 
 #: (vx [m/s], vy [m/s], yaw_rate [rad/s]): forward and lateral speed and turning rate
 Command = tuple[float, float, float]
@@ -588,8 +588,13 @@ def select_cases(names: Sequence[str] | None, cases: Sequence[WalkCase] | None =
     only); an unknown name raises a ValueError listing the names."""
     if names is None:
         return list(ISSUE13_CASES if cases is None else cases)
-    cases = list(ISSUE13_CASES + TERRAIN_CASES if cases is None else cases)
-    by_name = {c.name: c for c in cases}
+    return pick_named(list(ISSUE13_CASES + TERRAIN_CASES if cases is None else cases), names, lambda c: c.name)
+
+
+def pick_named(items: Sequence[Any], names: Sequence[str], name_of: Callable[[Any], str]) -> list[Any]:
+    """The items called ``names`` (in that order; ``name_of`` gives an item's name); an
+    unknown name raises a ValueError listing the names there are."""
+    by_name = {name_of(item): item for item in items}
     unknown = [n for n in names if n not in by_name]
     if unknown:
         raise ValueError(f"unknown cases {unknown}; the cases are {list(by_name)}")

@@ -32,11 +32,11 @@ from typing import Any
 
 import numpy as np
 
-from tulip_gym.audit import (FIGURES, CaseResult, Command, ScriptedPush, Target, Trace, WalkCase, record_case,
-                             summarize_trace)
+from tulip_gym.audit import (FIGURES, CaseResult, Command, ScriptedPush, Target, Trace, WalkCase, pick_named,
+                             record_case, summarize_trace)
 
 __all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "NOMINAL", "ENV_ID", "compare_all", "select",
-           "FORWARD_GRID", "table", "policy_targets_met", "rank_error"]
+           "FORWARD_GRID", "table", "report", "policy_targets_met", "rank_error"]
 
 #: the env the policies of issue 14 act in (the controller runs in it too, with a zero residual)
 ENV_ID = "TulipWalk-v1"
@@ -203,6 +203,14 @@ def table(results: Sequence[Comparison]) -> str:
     return "\n".join(lines)
 
 
+def report(results: Sequence[Comparison], who: str, seeds: Sequence[int]) -> str:
+    """A headline (``who``, the seeds, the policy's targets met) and :func:`table`."""
+    met, judged = policy_targets_met(results)
+    span = f"{seeds[0]}-{seeds[-1]}" if list(seeds) == list(range(seeds[0], seeds[-1] + 1)) else ",".join(map(str, seeds))
+    return (f"{who} against the gait controller at its best command, seeds {span}: policy targets met "
+            f"{met}/{judged}\n\n{table(results)}\n")
+
+
 def policy_targets_met(results: Sequence[Comparison]) -> tuple[int, int]:
     """(targets the policy met, targets judged) over ``results`` (none without a policy)."""
     judged = [t.met(r.policy.figures[t.figure]) for r in results if r.policy is not None
@@ -213,13 +221,7 @@ def policy_targets_met(results: Sequence[Comparison]) -> tuple[int, int]:
 def select(names: Sequence[str] | None, cases: Sequence[ComparedCase] | None = None) -> list[ComparedCase]:
     """The cases named (all when None); an unknown name raises a ValueError listing them."""
     cases = list(ISSUE14_CASES if cases is None else cases)
-    if names is None:
-        return cases
-    by_name = {c.case.name: c for c in cases}
-    unknown = [n for n in names if n not in by_name]
-    if unknown:
-        raise ValueError(f"unknown cases {unknown}; the cases are {list(by_name)}")
-    return [by_name[n] for n in names]
+    return cases if names is None else pick_named(cases, names, lambda c: c.case.name)
 
 
 def _issue14_cases() -> tuple[ComparedCase, ...]:

@@ -242,7 +242,8 @@ class GetUpTask(BatchedTask):
         scales = self.config.reward_scales
         terms = {n: scales[n] * getattr(self, f"_term_{n}")(core) for n in self.term_names}
         info = {f"reward_{n}": v for n, v in terms.items()}
-        info.update(self.kernel.step_info(frame, core, self.kernel.fallen(frame, core, self.tilt)))
+        info.update(self.kernel.step_info(frame, core, self.kernel.fallen(frame, core, self.tilt),
+                                          self.kernel.tilt(frame)))
         info["is_success"] = self.success
         info["routine_state"] = self.routine_state.state
         info["routine_clock"] = self.routine_clock(frame)

@@ -461,12 +461,13 @@ class TulipKernel:
             task_obs,
         ], axis=-1)
 
-    def step_info(self, frame: Frame, core: EnvCore, fallen: np.ndarray) -> dict[str, np.ndarray]:
-        """The base entries of a (not diverged) step's info, (B,) each."""
+    def step_info(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray) -> dict[str, np.ndarray]:
+        """The base entries of a (not diverged) step's info, (B,) each; ``tilt`` this state's
+        :meth:`tilt` (the task has it already for its fall test)."""
         return {
             "time": frame.time,
             "torso_height": self.torso_height(frame),
-            "torso_tilt": self.tilt(frame),
+            "torso_tilt": tilt,
             "fallen": fallen,
             "diverged": np.zeros(fallen.shape, dtype=bool),
             "energy": core.energy,

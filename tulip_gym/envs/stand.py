@@ -89,7 +89,7 @@ class StandTask(BatchedTask):
         scales = self.config.reward_scales
         terms = {n: scales[n] * getattr(self, f"_term_{n}")(frame, core, fallen, tilt) for n in self.term_names}
         info = {f"reward_{n}": v for n, v in terms.items()}
-        info.update(k.step_info(frame, core, fallen))
+        info.update(k.step_info(frame, core, fallen, tilt))
         info["survived"] = ~fallen
         info["pushes"] = core.push.count
         return terms, fallen, info

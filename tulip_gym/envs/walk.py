@@ -255,7 +255,7 @@ class WalkTask(BatchedTask):
         scales = self.config.reward_scales
         terms = {n: scales[n] * getattr(self, f"_term_{n}")(frame, core, fallen, tilt, zmp) for n in self.term_names}
         info = {f"reward_{n}": v for n, v in terms.items()}
-        info.update(k.step_info(frame, core, fallen))
+        info.update(k.step_info(frame, core, fallen, tilt))
         out = self.out
         info.update(command=self.controller.command.copy(), stance=out.stance, phase=out.phase, zmp_ref=out.zmp_ref,
                     zmp_meas=self._zmp_x(frame), zmp_margin=zmp.margin, pushes=core.push.count,
