@@ -101,9 +101,11 @@ TulipWalk-v0:
 
 TulipWalk-v1:
   # Command tracking (tulip_gym/envs/joystick.py): the batched PPO settings of TulipWalk-v0;
-  # commands from the task's own ranges, resampled every 4-8 s, 10 N pushes from random
-  # directions every 2-4 s (v0's; with 20 N two 2M-step runs still fell within 6 s on
-  # average; a 10 N run (the first reward) lasted ~9 s at 2M and ~17 s at 3.2M), the model randomized per episode
+  # commands from the task's own ranges, resampled every 4-8 s, pushes from random
+  # directions every 3-6 s of 0-40 N each (issue 14 judges 40 N; constant 20 N pushes from the
+  # start of training fell within 6 s on average after 2M steps, so the range keeps the
+  # 10 N pushes the first policies learned with and reaches the judged force; fine-tunes
+  # start from a 10 N policy with -i), the model randomized per episode
   # (tulip_gym/envs/randomization.py; ranges chosen to cover issue 14's robustness cases:
   # friction 0.5x, torso mass +-15 %), sensor noise, 0-20 ms action latency. The shipped
   # policy's matrix ran 3M of the 20M steps (policies/README.md).
@@ -119,7 +121,8 @@ TulipWalk-v1:
   policy_kwargs: "dict(log_std_init=-2.0, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
   env_kwargs:
     action_scale: 0.15
-    push_force: 10.0
+    push_force: [0.0, 40.0]
+    push_interval: [3.0, 6.0]
     randomization:
       floor_friction: [0.5, 1.25]
       body_mass: [0.85, 1.15]

@@ -81,6 +81,34 @@ def test_reward_terms_against_mujoco_state() -> None:
     assert env.task.segment[0] == 0
 
 
+def test_heading_and_straight_path_terms_against_mujoco_state() -> None:
+    """At a fixed command the heading term is the kernel of the torso's yaw (from MuJoCo's
+    body rotation) less the start yaw plus yaw_rate * t, and the cross-track offset is the
+    COM's displacement (MuJoCo's subtree COM) across the start heading less vy * t."""
+    c = JoystickConfig()
+    for cmd in ((0.3, 0.05, 0.0), (0.2, 0.0, 0.3)):
+        env = TulipJoystickEnv(command=cmd, randomization=None, sensor_noise=None)
+        env.reset(seed=2)
+        m, d = env.model, env.data
+        R = d.xmat[env.robot.torso_id].reshape(3, 3)
+        yaw0 = np.arctan2(R[1, 0], R[0, 0])
+        p0 = d.subtree_com[0, :2].copy()
+        normal = np.array([-np.sin(yaw0), np.cos(yaw0)])
+        for k in range(150):
+            _, _, term, _, info = env.step(ZERO)
+            assert not term
+            R = d.xmat[env.robot.torso_id].reshape(3, 3)
+            err = np.angle(np.exp(1j * (np.arctan2(R[1, 0], R[0, 0]) - yaw0 - cmd[2] * env.time)))
+            assert info["reward_heading"] == pytest.approx(
+                c.reward_scales["heading"] * np.exp(-err ** 2 / c.sigma_heading ** 2), rel=1e-6, abs=1e-9)
+            if cmd[2] == 0.0:
+                offset = (d.subtree_com[0, :2] - p0) @ normal - cmd[1] * env.time
+                assert env.task.cross_track[0] == pytest.approx(offset, abs=0.005)
+                assert info["reward_straight"] == pytest.approx(
+                    c.reward_scales["straight"] * np.exp(-env.task.cross_track[0] ** 2 / c.sigma_cross_track ** 2))
+        assert 0.0 < info["reward_straight"] <= c.reward_scales["straight"]
+
+
 def test_vector_env_equals_single_envs_with_resampling() -> None:
     """Env i of the vector env equals the single env seeded s + i bit for bit, with the
     schedule resampled several times per episode, resets and random residuals."""

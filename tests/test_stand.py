@@ -55,3 +55,22 @@ def test_absolute_action_spans_joint_ranges():
     env.step(env.baseline_action())
     q_set, _ = env.robot.setpoints(env.data)
     np.testing.assert_allclose(q_set, env._q_ref, atol=1e-6)  # float32 action
+
+
+def test_push_force_range_draws_each_push_in_range():
+    """A (lo, hi) push_force: the torso's applied force during each push has a magnitude
+    inside the range and differs between pushes; a reversed or negative range is an error."""
+    env = gym.make("TulipStand-v0", push_force=(5.0, 15.0), push_interval=(0.2, 0.3), push_duration=0.1)
+    env.reset(seed=3)
+    u = env.unwrapped
+    seen = set()
+    for _ in range(200):
+        env.step(np.zeros(12))
+        f = np.linalg.norm(u.data.xfrc_applied[u.robot.torso_id, :3])
+        if f > 0:
+            assert 5.0 - 1e-9 <= f <= 15.0 + 1e-9
+            seen.add(round(f, 6))
+    assert len(seen) >= 5
+    for bad in ((15.0, 5.0), (-1.0, 5.0), (1.0, 2.0, 3.0), float("inf")):
+        with pytest.raises(ValueError, match="push_force"):
+            gym.make("TulipStand-v0", push_force=bad)

@@ -70,7 +70,8 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from tulip_gym.control.pid import PidGains
 from tulip_gym.envs.config import TaskConfig
-from tulip_gym.envs.kernels import BatchedTask, EnvCore, MjDataFrame, TulipKernel, latency_substeps, row_to_python
+from tulip_gym.envs.kernels import (BatchedTask, EnvCore, MjDataFrame, TulipKernel, latency_substeps, push_force_range,
+                                    row_to_python)
 from tulip_gym.envs.randomization import DomainRandomization, DomainRandomizer
 from tulip_gym.envs.noise import SensorNoise, draw_keys
 from tulip_gym.envs.servos import ServoBank
@@ -116,7 +117,7 @@ class TulipEnv(MujocoEnv):
         timestep: float = P.TIMESTEP.value,
         control_dt: float = P.CONTROL_DT.value,
         reset_noise_scale: float = 0.01,
-        push_force: float = 0.0,
+        push_force: float | tuple[float, float] = 0.0,
         push_interval: tuple[float, float] = (2.0, 4.0),
         push_duration: float = 0.1,
         model_path: str = str(SCENE_XML),
@@ -169,13 +170,14 @@ class TulipEnv(MujocoEnv):
         self.max_episode_steps = steps
         if render_mode is not None:
             check_render_backend(render_mode)
-        if not (push_force >= 0 and push_duration >= 0 and 0 < push_interval[0] <= push_interval[1]
-                and math.isfinite(push_force) and math.isfinite(push_interval[1])):
+        force_lo, force_hi = push_force_range(push_force)
+        if not (push_duration >= 0 and 0 < push_interval[0] <= push_interval[1] and math.isfinite(push_interval[1])):
             raise ValueError(
-                f"pushes need force >= 0, duration >= 0 and 0 < interval min <= max; got "
-                f"{push_force}, {push_duration}, {push_interval}"
+                f"pushes need duration >= 0 and 0 < interval min <= max; got "
+                f"{push_duration}, {push_interval}"
             )
-        self.push_force = float(push_force)
+        #: [N] the pushes' force, a number or a (lo, hi) range each push's magnitude is drawn from
+        self.push_force = float(push_force) if force_lo == force_hi else (force_lo, force_hi)
         self.push_interval = (float(push_interval[0]), float(push_interval[1]))
         self.push_duration = float(push_duration)
         self._timestep = float(timestep)
@@ -220,7 +222,7 @@ class TulipEnv(MujocoEnv):
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(self._n_action,), dtype=np.float32)
         #: the task-independent per-step math, shared with the vector env (see module doc)
         self.kernel = TulipKernel(self.robot, n_action=self._n_action, residual=residual,
-                                  action_scale=self.action_scale, push_force=self.push_force,
+                                  action_scale=self.action_scale, push_force=(force_lo, force_hi),
                                   push_interval=self.push_interval, push_duration=self.push_duration,
                                   dt=self.dt, motor_model=motor_model,
                                   scale_torque=self.randomizer is not None, terrain=self.terrain,
@@ -581,8 +583,9 @@ class TulipEnv(MujocoEnv):
 
     def _apply_disturbance(self) -> None:
         """Random pushes (:meth:`TulipKernel.push <tulip_gym.envs.kernels.TulipKernel.push>`):
-        ``push_force`` N on the torso COM, horizontal in a uniformly random direction, for
-        ``push_duration`` s, every ``push_interval`` = (min, max) s (0 N = off), added to
+        ``push_force`` N (a number, or a (lo, hi) range each push's magnitude is drawn from) on
+        the torso COM, horizontal in a uniformly random direction, for ``push_duration`` s,
+        every ``push_interval`` = (min, max) s (0 N = off), added to
         whatever ``data.xfrc_applied`` holds for the torso (a force the user applies stays)."""
         xfrc = self.data.xfrc_applied[self.robot.torso_id, :3]
         xfrc[:] = self.kernel.push(self._core, self._frame.time, xfrc[None], [self.np_random])[0]

@@ -18,7 +18,13 @@ error that gives almost no gradient a few tenths of a m/s away (issue 14). Tulip
   sigma_w^2), w_z the torso's yaw rate (gyro about the world vertical); ``zmp`` the gait
   controller's ZMP reference as a shaping term, exp(-(zmp - zmp_ref)^2 / sigma_zmp^2) over
   a loaded stance foot; ``feet_air_time`` at a foot's touchdown its time in the air minus
-  ``air_time_target`` (0 at a zero command); ``alive`` 1; costs (<= 0): ``orientation``
+  ``air_time_target`` (0 at a zero command); ``heading`` exp(-wrap(psi - psi_ref)^2 /
+  sigma_psi^2), psi the torso's yaw and psi_ref the heading the command asks for (the yaw at
+  the command segment's start plus the integral of the yaw-rate command); ``straight``
+  exp(-e^2 / sigma_e^2), e the cross-track offset [m] from the commanded path: the integral
+  since the segment's start of the COM velocity across psi_ref minus the lateral command
+  (the velocity kernel hardly notices the 0.006 m/s of sideways speed that drift 0.2 m per
+  10 m at 0.3 m/s, issue 14's path target); ``alive`` 1; costs (<= 0): ``orientation``
   -|g_xy|^2 of gravity in the torso frame, ``action_rate`` -mean (a_t - a_{t-1})^2,
   ``power`` -sum |tau qd| [W] (physics rate), ``foot_slip`` -sum over loaded feet of the
   sole's horizontal speed^2 [m^2/s^2].
@@ -61,8 +67,8 @@ class JoystickConfig(WalkConfig):
     one command for the whole episode (no resampling, no zero command)."""
 
     reward_scales: dict[str, float] = field(default_factory=lambda: dict(
-        tracking_lin_vel=1.5, tracking_ang_vel=0.75, zmp=0.2, feet_air_time=0.5, alive=0.5, orientation=2.0,
-        action_rate=0.05, power=0.002, foot_slip=0.5))
+        tracking_lin_vel=1.5, tracking_ang_vel=0.75, zmp=0.2, feet_air_time=0.5, heading=0.5, straight=0.5,
+        alive=0.5, orientation=2.0, action_rate=0.05, power=0.002, foot_slip=0.5))
     command: tuple[float | tuple[float, float], ...] = ((0.0, 0.694), (-0.1, 0.1), (-0.5, 0.5))
     resample_interval: tuple[float, float] = (4.0, 8.0)  #: [s] between two drawn commands
     zero_command_prob: float = 0.1  #: probability that a drawn command is (0, 0, 0)
@@ -73,6 +79,10 @@ class JoystickConfig(WalkConfig):
     sigma_yaw_rate: float = 0.25  #: [rad/s] of the yaw-rate tracking kernel (half the largest command)
     sigma_zmp: float = 0.03  #: [m] of the ZMP shaping kernel
     air_time_target: float = 0.2  #: [s] air time per step that the air-time term pays from
+    #: [rad] of the heading kernel: 0.1 (5.7 deg; the v0 policy turned 6-7 deg, issue 14)
+    sigma_heading: float = 0.1
+    #: [m] of the cross-track kernel: 0.1, half issue 14's 0.2 m drift per 10 m
+    sigma_cross_track: float = 0.1
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -84,7 +94,8 @@ class JoystickConfig(WalkConfig):
                              f"in a {self.episode_time} s episode")
         if not 0 <= self.zero_command_prob <= 1:
             raise ValueError(f"zero_command_prob must be in [0, 1], got {self.zero_command_prob}")
-        for name in ("sigma_velocity", "sigma_yaw_rate", "sigma_zmp", "air_time_target"):
+        for name in ("sigma_velocity", "sigma_yaw_rate", "sigma_zmp", "air_time_target", "sigma_heading",
+                     "sigma_cross_track"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
 
@@ -116,6 +127,8 @@ class JoystickTask(WalkTask):
         self.was_loaded = np.ones((batch, 2), dtype=bool)
         self.sole_xy = z((batch, 2, 2))  #: (B, 2, 2) the soles' xy after the last step [m]
         self.prev_action = z((batch, kernel.n_action))  #: (B, n_action) the action of the step before
+        self.heading_ref = z(batch)  #: (B,) the heading the command asks for [rad] (module doc)
+        self.cross_track = z(batch)  #: (B,) the COM's offset across the commanded path [m]
         # this step's touchdowns, air time at them, foot-slip sum and action change (set in update)
         self._touchdown = z((batch, 2), dtype=bool)
         self._air_at_touchdown = z((batch, 2))
@@ -153,14 +166,25 @@ class JoystickTask(WalkTask):
         self.prev_action = np.where(mask[:, None], 0.0, self.prev_action)
         return out
 
+    def started(self, frame: Frame, mask: np.ndarray) -> None:
+        """v0's start COM; the commanded path starts at the robot's heading and position."""
+        super().started(frame, mask)
+        self._start_path(frame, mask)
+
+    def _start_path(self, frame: Frame, mask: np.ndarray) -> None:
+        self.heading_ref = np.where(mask, self.torso_yaw(frame), self.heading_ref)
+        self.cross_track = np.where(mask, 0.0, self.cross_track)
+
     def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
         """The schedule's command for the coming step (a row entering a new segment gets its
-        command), then the gait controller's setpoints."""
+        command, and its commanded path starts anew where it is), then the gait controller's
+        setpoints."""
         seg = (self.schedule_t <= frame.time[:, None] + 1e-9).sum(-1) - 1
         enter = seg != self.segment
         if enter.any():
             self.controller.set_command(self.schedule_cmd[self._rows, seg], enter)
             self.segment = seg
+            self._start_path(frame, enter)
         return super().reference(frame, core)
 
     def update(self, frame: Frame, core: EnvCore, live: np.ndarray) -> None:
@@ -179,6 +203,14 @@ class JoystickTask(WalkTask):
         self.sole_xy = xy
         self._action_change = core.last_action - self.prev_action
         self.prev_action = core.last_action.copy()
+        # the commanded path over the step: heading_ref turns at the yaw-rate command, the COM's
+        # velocity across it (normal (-sin, cos)) less the lateral command adds to the offset
+        cmd = self.controller.command
+        v = frame.sensordata[:, self._com_vel_xy]
+        h = self.heading_ref
+        across = -np.sin(h) * v[:, 0] + np.cos(h) * v[:, 1]
+        self.cross_track = np.where(live, self.cross_track + (across - cmd[:, 1]) * dt, self.cross_track)
+        self.heading_ref = np.where(live, h + cmd[:, 2] * dt, h)
 
     def evaluate(self, frame: Frame, core: EnvCore) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, np.ndarray]]:
         terms, fallen, info = super().evaluate(frame, core)
@@ -209,6 +241,15 @@ class JoystickTask(WalkTask):
         moving = np.abs(self.controller.command).sum(-1) > 0
         gain = np.where(self._touchdown, self._air_at_touchdown - self.config.air_time_target, 0.0).sum(-1)
         return np.where(moving, gain, 0.0)
+
+    def _term_heading(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                      zmp: MeasuredZmp) -> np.ndarray:
+        err = np.angle(np.exp(1j * (self.torso_yaw(frame) - self.heading_ref)))  # wrapped to (-pi, pi]
+        return np.exp(-err * err / self.config.sigma_heading ** 2)
+
+    def _term_straight(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                       zmp: MeasuredZmp) -> np.ndarray:
+        return np.exp(-self.cross_track ** 2 / self.config.sigma_cross_track ** 2)
 
     def _term_orientation(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                           zmp: MeasuredZmp) -> np.ndarray:

@@ -30,6 +30,7 @@ Rules that keep the kernels portable and the two envs bitwise equal:
 
 from __future__ import annotations
 
+import math
 import dataclasses
 from dataclasses import dataclass
 from collections.abc import Sequence
@@ -147,6 +148,18 @@ class EnvCore:
                    np.ones((batch, N_DRIVEN)), z(batch, dtype=np.uint64), z(batch, dtype=np.int64))
 
 
+def push_force_range(push_force: float | Sequence[float]) -> tuple[float, float]:
+    """(lo, hi) [N] of a ``push_force`` given as one number (lo = hi) or a (lo, hi) range;
+    a ValueError names a negative, non-finite or reversed one."""
+    pair = (push_force, push_force) if np.ndim(push_force) == 0 else tuple(push_force)
+    if len(pair) != 2:
+        raise ValueError(f"push_force must be a number or a (lo, hi) range [N], got {push_force!r}")
+    lo, hi = float(pair[0]), float(pair[1])
+    if not (0 <= lo <= hi and math.isfinite(hi)):
+        raise ValueError(f"push_force must be finite with 0 <= lo <= hi [N], got {push_force!r}")
+    return lo, hi
+
+
 def draw_uniform(rngs: Sequence[np.random.Generator], ids: np.ndarray, low: float, high: float,
                  size: int | None = None) -> np.ndarray:
     """One ``rngs[i].uniform(low, high, size)`` per env ``i`` of ``ids``: ``(len(ids),)`` or
@@ -258,7 +271,7 @@ class TulipKernel:
     them); the vector env reuses the kernel of a template single env."""
 
     def __init__(self, robot: TulipModel, *, n_action: int, residual: bool, action_scale: np.ndarray,
-                 push_force: float, push_interval: tuple[float, float], push_duration: float,
+                 push_force: tuple[float, float], push_interval: tuple[float, float], push_duration: float,
                  dt: float, motor_model: str = "continuous", scale_torque: bool = False,
                  terrain: Terrain = Terrain(), noise: SensorNoise = SensorNoise()) -> None:
         if motor_model not in MOTOR_MODELS:
@@ -286,6 +299,7 @@ class TulipKernel:
             if name.endswith("shoulder"):
                 lo[i], hi[i] = P.ABSOLUTE_SHOULDER_RANGE.value
         self.abs_center, self.abs_half = (hi + lo) / 2, (hi - lo) / 2
+        #: [N] (lo, hi): each push's magnitude, uniform in the range (lo == hi: that force, no draw)
         self.push_force = push_force
         self.push_interval = push_interval
         self.push_duration = push_duration
@@ -339,7 +353,8 @@ class TulipKernel:
     def push(self, core: EnvCore, time: np.ndarray, xfrc: np.ndarray,
              rngs: Sequence[np.random.Generator]) -> np.ndarray:
         """Random pushes: ``push_force`` N on the torso COM, horizontal in a uniformly random
-        direction, for ``push_duration`` s, every ``push_interval`` = (min, max) s (0 N: off).
+        direction, for ``push_duration`` s, every ``push_interval`` = (min, max) s (0 N: off);
+        a (lo, hi) ``push_force`` draws each push's magnitude uniformly in the range.
 
         ``xfrc`` (B, 3) is the torso's ``xfrc_applied`` force now; returns what it must be for
         the coming step (and updates ``core.push``). A push is added to whatever the torso's
@@ -360,8 +375,8 @@ class TulipKernel:
         if not any_start:
             core.push = dataclasses.replace(p, active=active)
             return xfrc
-        angle, interval = self._draw_push(rngs, starts)
-        vec = self.push_force * np.stack([np.cos(angle), np.sin(angle), np.zeros(angle.shape)], axis=-1)
+        angle, interval, force = self._draw_push(rngs, starts)
+        vec = force[:, None] * np.stack([np.cos(angle), np.sin(angle), np.zeros(angle.shape)], axis=-1)
         core.push = PushState(
             next_time=np.where(starts, time + interval, p.next_time),
             until=np.where(starts, time + self.push_duration, p.until),
@@ -372,19 +387,22 @@ class TulipKernel:
         )
         return _mask_rows(starts, xfrc + vec, xfrc)
 
-    def _draw_push(self, rngs: Sequence[np.random.Generator], starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(B,) each: a starting env's push direction, then its time to the next push (drawn
-        in that order from its generator); 0 for the others."""
-        angle, interval = np.zeros(starts.shape), np.zeros(starts.shape)
+    def _draw_push(self, rngs: Sequence[np.random.Generator],
+                   starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(B,) each: a starting env's push direction, its time to the next push and, for a
+        force range, its magnitude (drawn in that order from its generator); 0 for the others."""
+        angle, interval, force = np.zeros(starts.shape), np.zeros(starts.shape), np.zeros(starts.shape)
+        lo, hi = self.push_force
         for i in np.flatnonzero(starts):
             angle[i] = rngs[i].uniform(0, 2 * np.pi)
             interval[i] = rngs[i].uniform(*self.push_interval)
-        return angle, interval
+            force[i] = lo if lo == hi else rngs[i].uniform(lo, hi)
+        return angle, interval, force
 
     def first_push(self, rngs: Sequence[np.random.Generator], ids: np.ndarray) -> np.ndarray:
         """When each env of ``ids`` pushes first after a reset (time 0), drawn from its own
         generator; inf for all when pushes are off (nothing is drawn)."""
-        if self.push_force > 0:
+        if self.push_force[1] > 0:
             return 0.0 + draw_uniform(rngs, ids, *self.push_interval)
         return np.full(len(ids), np.inf)
 

@@ -334,12 +334,17 @@ class WalkTask(BatchedTask):
                                     self._sole_half)
         return MeasuredZmp(zx, zy, fn, world, total, Z.support_margin_xy(world, corners, loaded))
 
+    def torso_yaw(self, frame: Frame) -> np.ndarray:
+        """(B,): the torso's heading [rad], the yaw of its orientation sensor's quaternion
+        (w, x, y, z): atan2(2 (w z + x y), 1 - 2 (y^2 + z^2))."""
+        q = frame.sensordata[:, self._torso_quat]
+        w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+        return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
     def velocity_error(self, frame: Frame) -> np.ndarray:
         """(B, 2): the COM's horizontal velocity in the torso's heading frame minus the
         command's (vx, vy) [m/s]."""
-        q = frame.sensordata[:, self._torso_quat]
-        w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        yaw = self.torso_yaw(frame)
         c, s = np.cos(yaw), np.sin(yaw)
         v = frame.sensordata[:, self._com_vel_xy]
         cmd = self.controller.command
