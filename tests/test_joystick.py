@@ -89,7 +89,7 @@ def test_heading_and_straight_path_terms_against_mujoco_state() -> None:
     for cmd in ((0.3, 0.05, 0.0), (0.2, 0.0, 0.3)):
         env = TulipJoystickEnv(command=cmd, randomization=None, sensor_noise=None)
         env.reset(seed=2)
-        m, d = env.model, env.data
+        d = env.data
         R = d.xmat[env.robot.torso_id].reshape(3, 3)
         yaw0 = np.arctan2(R[1, 0], R[0, 0])
         p0 = d.subtree_com[0, :2].copy()
