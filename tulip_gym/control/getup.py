@@ -35,8 +35,9 @@ batch of one. :class:`StandCriterion` and :class:`StandTimer` work on ``(B,)`` a
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -46,11 +47,15 @@ from tulip_gym.robot import params as P
 
 __all__ = [
     "RoutineState",
+    "RoutineSenses",
+    "StateGuard",
     "GetUpRoutine",
     "StandTimer",
     "StandCriterion",
     "posture_vector",
     "thesis_postures",
+    "sensing_guards",
+    "sensing_routine",
     "getup_gains",
 ]
 
@@ -76,6 +81,52 @@ def posture_vector(posture: dict[str, float]) -> np.ndarray:
 def thesis_postures() -> np.ndarray:
     """The get-up postures of ``params.GETUP_POSTURES`` as a (n_states, 12) array [rad]."""
     return np.array([posture_vector(p) for p in P.GETUP_POSTURES.value])
+
+
+#: the sensing routine's states: settle, the three roll moves, then the thesis' seven
+#: (``params.GETUP_SENSING_POSTURES``); the roll returns to settle
+SENSING_SETTLE, SENSING_ROLL, SENSING_MAIN = 0, 1, 4
+
+
+def sensing_guards() -> tuple[StateGuard, ...]:
+    """The sensing routine's guards, one per state: the settle state's (on to the thesis'
+    postures, or to the roll when face up), the roll's (three swings, then settle again: a
+    roll that did not end face down rolls again), the thesis' states' (``params.GETUP_GUARDS``,
+    retry states shifted to the routine's numbering)."""
+    settle = P.GETUP_SETTLE.value
+    main = []
+    for g in P.GETUP_GUARDS.value:
+        g = dict(g)
+        if g.get("retry") is not None:
+            g["retry"] += SENSING_MAIN
+        main.append(StateGuard(**g))
+    return (StateGuard(max_rate=settle["max_rate"], timeout=settle["timeout"], next=SENSING_MAIN,
+                       next_if_supine=SENSING_ROLL),
+            StateGuard(swing=True), StateGuard(swing=True), StateGuard(swing=True, next=SENSING_SETTLE), *main)
+
+
+def sensing_routine(**overrides: object) -> GetUpRoutine:
+    """TulipGetUp-v1's routine: settle (hold the start pose until the torso rests), roll face
+    down if it lies face up (``params.GETUP_ROLL_*``), then the postures, durations and
+    impulse of ``params.GETUP_SENSING_*``; every state ends on its guard
+    (:func:`sensing_guards`), at most ``params.GETUP_MAX_RETRIES`` retries. The postures are
+    ``(start pose, 3 roll postures, 7 thesis postures)``; keywords override
+    :class:`GetUpRoutine`'s (``main_postures``: the 7 thesis-routine postures, (7, 12) [rad];
+    ``main_durations``: their 7 moves' durations [s])."""
+    main = overrides.pop("main_postures", None)
+    main = np.array([posture_vector(p) for p in P.GETUP_SENSING_POSTURES.value]) if main is None else np.asarray(main)
+    main_durations = overrides.pop("main_durations", P.GETUP_SENSING_DURATION.value)
+    settle = posture_vector(P.GETUP_PRONE_POSE.value)
+    roll = [posture_vector(p) for p in P.GETUP_ROLL_POSTURES.value]
+    postures = np.array([settle, *roll, *main])
+    durations = (P.GETUP_SETTLE.value["duration"], *P.GETUP_ROLL_DURATION.value, *main_durations)
+    kw: dict[str, object] = dict(
+        postures=postures, gains=[getup_gains(P.GETUP_BANDWIDTH.value[0])] * len(postures), duration=durations,
+        first_duration=P.GETUP_SETTLE.value["duration"], impulse_state=SENSING_MAIN + P.GETUP_IMPULSE_STATE.value,
+        impulse_duration=P.GETUP_SENSING_IMPULSE_DURATION.value, guards=sensing_guards(),
+        max_retries=P.GETUP_MAX_RETRIES.value)
+    kw.update(overrides)
+    return GetUpRoutine(**kw)  # type: ignore[arg-type]
 
 
 def getup_gains(bandwidth: dict[str, float], integral_ratio: float | None = None,
@@ -113,6 +164,7 @@ class RoutineState:
     q_set: np.ndarray  #: (B, 12) the last command's position setpoints [rad]
     qd_set: np.ndarray  #: (B, 12) the last command's velocity setpoints [rad/s]
     progress: np.ndarray  #: (B,) fraction of the current profile elapsed at the last command, [0, 1]
+    retries: np.ndarray  #: (B,) int: how often the row went back to a guard's ``retry`` state this episode
     #: (B,) bool: the last call started the row or changed its state, so its PID gains
     #: (the state's) are due before the coming physics step
     changed: np.ndarray
@@ -123,7 +175,61 @@ class RoutineState:
         z = np.zeros
         return cls(z(batch, dtype=np.int64), z(batch), np.ones(batch), z((batch, N_DRIVEN)), z(batch, dtype=bool),
                    z(batch), z((batch, N_DRIVEN)), z((batch, N_DRIVEN)), z((batch, N_DRIVEN)), z(batch),
-                   z(batch, dtype=bool))
+                   z(batch, dtype=np.int64), z(batch, dtype=bool))
+
+
+class RoutineSenses(NamedTuple):
+    """What a sensing routine reads besides its clock and the joint angles, (B, ...) arrays:
+    what Tulip's sensors give, or the model computes from them."""
+
+    up: np.ndarray  #: (B, 3) the world's vertical in the torso frame (the IMU's gravity direction, negated)
+    gyro: np.ndarray  #: (B, 3) the torso's angular velocity [rad/s] (the IMU's gyro)
+    sole_force: np.ndarray  #: (B, 2) each sole's normal force [N] (left, right; the ankle force sensors)
+    #: (B, 2) the whole-body COM minus the soles' midpoint, horizontal, world axes [m]: the forward
+    #: kinematics of the encoders with the IMU's attitude, on the robot's mass model
+    com_offset: np.ndarray
+
+
+@dataclass(frozen=True)
+class StateGuard:
+    """When one state of a sensing routine ends: past the middle of its profile, with every
+    check below that is set passing (its posture reached: summed |posture - q| <
+    ``tolerance``; the attitude, contact, COM and rate checks); or, as a fallback,
+    ``timeout`` s after its profile ended, when it goes back to state ``retry`` (at most the
+    routine's ``max_retries`` times an episode) or, without one, on as if it had passed.
+
+    ``up_range``, ``front_range``: (lo, hi) of the world vertical's component along the
+    torso's up (head) axis (cos of the tilt: 1 upright, 0 lying, -1 upside down) and along
+    its front axis (1 lying face up, -1 face down); ``feet_loaded``: both soles press with at
+    least the routine's ``min_sole_force``; ``max_com_offset`` [m]: the COM's horizontal
+    distance from the soles' midpoint; ``max_rate`` [rad/s]: the torso's angular speed
+    (settled). On its way the state goes to ``next`` (None: the state after it) or, lying
+    face up (the front-axis component > 0), to ``next_if_supine`` when that is set.
+
+    ``swing=True`` marks a state whose move is the point rather than its posture (a swing
+    that throws the body over, as the roll's): it ends when its profile ends, without checks."""
+
+    tolerance: float = math.inf
+    up_range: tuple[float, float] = (-1.0, 1.0)
+    front_range: tuple[float, float] = (-1.0, 1.0)
+    feet_loaded: bool = False
+    max_com_offset: float = math.inf
+    max_rate: float = math.inf
+    timeout: float = 1.0
+    retry: int | None = None
+    next: int | None = None
+    next_if_supine: int | None = None
+    swing: bool = False
+
+    def __post_init__(self) -> None:
+        if not (self.tolerance > 0 and self.max_com_offset > 0 and self.max_rate > 0):
+            raise ValueError(f"tolerance, max_com_offset and max_rate must be positive, got {self}")
+        for name in ("up_range", "front_range"):
+            lo, hi = getattr(self, name)
+            if not (-1.0 <= lo < hi <= 1.0):
+                raise ValueError(f"{name} must be (lo, hi) with -1 <= lo < hi <= 1, got {getattr(self, name)}")
+        if not (self.timeout >= 0 and math.isfinite(self.timeout)):
+            raise ValueError(f"timeout must be finite and >= 0 [s], got {self.timeout}")
 
 
 class GetUpRoutine:
@@ -150,6 +256,12 @@ class GetUpRoutine:
             forever for the epsilon criterion).
         first_duration: duration of the first move, from the measured start pose to
             posture 0 [s] (app. F starts with a 4 s move).
+        guards: one :class:`StateGuard` per state: a *sensing* routine, whose states end on
+            what the robot senses (:class:`RoutineSenses`, given to :meth:`step`), with
+            each guard's time-out only as a fallback; ``epsilon`` and ``timeout`` are then
+            not used. None: the thesis' transition (epsilon and ``timeout``).
+        max_retries: how often an episode may go back to a guard's ``retry`` state.
+        min_sole_force: [N] a sole counts as loaded for ``StateGuard.feet_loaded``.
     """
 
     def __init__(
@@ -166,6 +278,9 @@ class GetUpRoutine:
         impulse_joints: Sequence[str] = ("left_shoulder", "right_shoulder"),
         timeout: float | None = P.GETUP_TIMEOUT.value,
         first_duration: float = P.GETUP_FIRST_DURATION.value,
+        guards: Sequence[StateGuard] | None = None,
+        max_retries: int = 2,
+        min_sole_force: float = P.GETUP_MIN_SOLE_FORCE.value,
     ) -> None:
         self.postures = thesis_postures() if postures is None else np.array(postures, dtype=float)
         if self.postures.ndim != 2 or self.postures.shape[1] != N_DRIVEN or len(self.postures) < 1:
@@ -206,6 +321,42 @@ class GetUpRoutine:
         self.impulse_mask = np.array([n in impulse_joints for n in P.DRIVEN_JOINTS])
         self.timeout = timeout
         self.first_duration = float(first_duration)
+        self.guards = None if guards is None else tuple(guards)
+        if self.guards is not None:
+            if len(self.guards) != self.n_states or not all(isinstance(g, StateGuard) for g in self.guards):
+                raise ValueError(f"guards must be one StateGuard per state ({self.n_states}), got {guards!r}")
+            bad = [k for k, g in enumerate(self.guards) if g.retry is not None and not 0 <= g.retry < k]
+            if bad:
+                raise ValueError(f"a guard's retry must be an earlier state; states {bad} are not")
+            bad = [k for k, g in enumerate(self.guards)
+                   if any(n is not None and not 0 <= n < self.n_states for n in (g.next, g.next_if_supine))]
+            if bad:
+                raise ValueError(f"a guard's next states must index a state; states {bad} do not")
+        if not (isinstance(max_retries, (int, np.integer)) and max_retries >= 0):
+            raise ValueError(f"max_retries must be an int >= 0, got {max_retries!r}")
+        if not min_sole_force >= 0:
+            raise ValueError(f"min_sole_force must be >= 0 [N], got {min_sole_force}")
+        self.max_retries = int(max_retries)
+        self.min_sole_force = float(min_sole_force)
+        #: the guards as per-state arrays (n_states,), looked up per row (empty without guards)
+        self.guard_table = {} if self.guards is None else {
+            "tolerance": np.array([g.tolerance for g in self.guards]),
+            "up_lo": np.array([g.up_range[0] for g in self.guards]),
+            "up_hi": np.array([g.up_range[1] for g in self.guards]),
+            "front_lo": np.array([g.front_range[0] for g in self.guards]),
+            "front_hi": np.array([g.front_range[1] for g in self.guards]),
+            "feet": np.array([g.feet_loaded for g in self.guards]),
+            "com": np.array([g.max_com_offset for g in self.guards]),
+            "rate": np.array([g.max_rate for g in self.guards]),
+            "timeout": np.array([g.timeout for g in self.guards]),
+            "retry": np.array([-1 if g.retry is None else g.retry for g in self.guards]),
+            "swing": np.array([g.swing for g in self.guards]),
+            "next": np.array([min(k + 1, self.n_states - 1) if g.next is None else g.next
+                              for k, g in enumerate(self.guards)]),
+            "next_if_supine": np.array([(min(k + 1, self.n_states - 1) if g.next is None else g.next)
+                                        if g.next_if_supine is None else g.next_if_supine
+                                        for k, g in enumerate(self.guards)]),
+        }
         #: the gains per state, (n_states, 12) each, by name (kp, ki, kv): looked up per row
         self.gain_table = {name: np.stack([getattr(g, name) for g in self.gains]) for name in ("kp", "ki", "kv")}
 
@@ -230,30 +381,71 @@ class GetUpRoutine:
         (B, 12) at their time ``t`` (B,) to posture 0 in ``first_duration``."""
         q = self._check_q(q)
         rs.state = np.where(mask, 0, rs.state)
+        rs.retries = np.where(mask, 0, rs.retries)
         rs.impulse = rs.impulse & ~mask
         rs.t0 = np.where(mask, t, rs.t0)
         rs.duration = np.where(mask, self.first_duration, rs.duration)
         rs.q0 = _rows(mask, q, rs.q0)
         self._command(rs, mask, t, changed=np.asarray(mask, dtype=bool))
 
-    def step(self, rs: RoutineState, mask: np.ndarray, t: np.ndarray, q: np.ndarray) -> None:
+    def step(self, rs: RoutineState, mask: np.ndarray, t: np.ndarray, q: np.ndarray,
+             senses: RoutineSenses | None = None) -> None:
         """One control step of the rows of ``mask``: check each row's transition with its
-        measured angles ``q`` (B, 12) at its time ``t`` (B,), then set the setpoints for the
-        coming step (``rs.q_set``, ``rs.qd_set``); the other rows keep theirs."""
+        measured angles ``q`` (B, 12) at its time ``t`` (B,) (and, for a sensing routine, what
+        it senses), then set the setpoints for the coming step (``rs.q_set``, ``rs.qd_set``);
+        the other rows keep theirs."""
         q = self._check_q(q)
-        reached = (self.error(rs, q) < self.epsilon) & (t > rs.t0 + 0.5 * rs.duration)
-        if self.timeout is not None:
-            reached = reached | (t > (rs.t0 + rs.duration) + self.timeout)
-        advance = mask & (rs.state < self.final_state) & reached
+        if self.guards is None:
+            reached = (self.error(rs, q) < self.epsilon) & (t > rs.t0 + 0.5 * rs.duration)
+            if self.timeout is not None:
+                reached = reached | (t > (rs.t0 + rs.duration) + self.timeout)
+            back = np.zeros(rs.state.shape, dtype=bool)
+        else:
+            if senses is None:
+                raise ValueError("a routine with guards senses: step() needs its RoutineSenses")
+            reached, back = self._guarded(rs, t, q, senses)
+        live = mask & (rs.state != self.final_state)
+        advance, back = live & reached & ~back, live & back
         if advance.any():
-            self._advance(rs, advance, t)
-        self._command(rs, mask, t, changed=advance)
+            if self.guards is None:
+                target = np.minimum(rs.state + 1, self.final_state)
+            else:
+                g = self.guard_table
+                target = np.where(senses.up[:, 0] > 0, g["next_if_supine"][rs.state], g["next"][rs.state])
+            self._advance(rs, advance, t, target)
+        if back.any():
+            rs.retries = np.where(back, rs.retries + 1, rs.retries)
+            self._advance(rs, back, t, self.guard_table["retry"][rs.state])
+        self._command(rs, mask, t, changed=advance | back)
 
-    def _advance(self, rs: RoutineState, rows: np.ndarray, t: np.ndarray) -> None:
-        """Go to the next state in ``rows``; its profile starts from the current setpoints
-        (app. F), and leaving ``impulse_state`` starts the impulse joints' own profile."""
+    def check(self, rs: RoutineState, q: np.ndarray, senses: RoutineSenses) -> np.ndarray:
+        """(B,) bool: whether each row meets its state's guard now (posture, attitude, feet,
+        COM, rate; not the time conditions)."""
+        g, k = self.guard_table, rs.state
+        up_z, front = senses.up[:, 2], senses.up[:, 0]
+        loaded = np.all(senses.sole_force >= self.min_sole_force, axis=-1)
+        return ((self.error(rs, q) < g["tolerance"][k]) & (up_z >= g["up_lo"][k]) & (up_z <= g["up_hi"][k])
+                & (front >= g["front_lo"][k]) & (front <= g["front_hi"][k])
+                & (loaded | ~g["feet"][k]) & (np.hypot(*senses.com_offset.T) < g["com"][k])
+                & (np.linalg.norm(senses.gyro, axis=-1) < g["rate"][k]))
+
+    def _guarded(self, rs: RoutineState, t: np.ndarray, q: np.ndarray,
+                 senses: RoutineSenses) -> tuple[np.ndarray, np.ndarray]:
+        """(reached, back), (B,) bool each: the guard holds past the profile's middle, or its
+        time-out passed (then ``back`` where the guard has a retry state and retries are left)."""
+        g, k = self.guard_table, rs.state
+        swing = g["swing"][k]
+        ok = np.where(swing, t > rs.t0 + rs.duration, self.check(rs, q, senses) & (t > rs.t0 + 0.5 * rs.duration))
+        timed_out = ~ok & ~swing & (t > rs.t0 + rs.duration + g["timeout"][k])
+        back = timed_out & (g["retry"][k] >= 0) & (rs.retries < self.max_retries)
+        return ok | timed_out, back
+
+    def _advance(self, rs: RoutineState, rows: np.ndarray, t: np.ndarray, target: np.ndarray) -> None:
+        """Go to state ``target`` (B,) in ``rows``; its profile starts from the current
+        setpoints (app. F), and leaving ``impulse_state`` for the next state starts the
+        impulse joints' own profile."""
         leaving = rs.state
-        state = np.where(rows, np.minimum(leaving + 1, self.final_state), leaving)
+        state = np.where(rows, target, leaving)
         q0 = rs.q_set
         if self.duration is not None:
             duration = self.duration[state]
@@ -265,7 +457,7 @@ class GetUpRoutine:
         rs.t0 = np.where(rows, t, rs.t0)
         rs.duration = np.where(rows, duration, rs.duration)
         rs.q0 = _rows(rows, q0, rs.q0)
-        impulse = (leaving == self.impulse_state if self.impulse_state is not None
+        impulse = ((leaving == self.impulse_state) & (state == leaving + 1) if self.impulse_state is not None
                    else np.zeros(leaving.shape, dtype=bool))
         rs.impulse = np.where(rows, impulse, rs.impulse)
         rs.impulse_t0 = np.where(rows, t, rs.impulse_t0)

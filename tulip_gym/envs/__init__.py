@@ -34,6 +34,8 @@ _register("TulipStand-v0", "tulip_gym.envs.stand:TulipStandEnv",
           vector_entry_point="tulip_gym.vector:TulipStandVectorEnv")
 _register("TulipGetUp-v0", "tulip_gym.envs.getup:TulipGetUpEnv",
           vector_entry_point="tulip_gym.vector:TulipGetUpVectorEnv")
+_register("TulipGetUp-v1", "tulip_gym.envs.getup_v1:TulipGetUpV1Env",
+          vector_entry_point="tulip_gym.vector:TulipGetUpV1VectorEnv")
 _register("TulipWalk-v0", "tulip_gym.envs.walk:TulipWalkEnv",
           vector_entry_point="tulip_gym.vector:TulipWalkVectorEnv")
 _register("TulipWalk-v1", "tulip_gym.envs.joystick:TulipJoystickEnv",

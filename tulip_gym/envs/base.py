@@ -292,6 +292,13 @@ class TulipEnv(MujocoEnv):
         flat soles)."""
         return self._start_q.copy()
 
+    def start_poses(self, rngs: Any, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Each episode's start pose for the envs ``ids``, drawn from their generators
+        ``rngs`` (after the reset noise): root orientations (n, 4) (w, x, y, z) and the 14
+        joint angles (n, 14), before the reset noise and the placement on the ground. None
+        (the default, nothing drawn): ``START_KEYFRAME``'s pose in every episode."""
+        return None
+
     def _initial_root_quat(self) -> np.ndarray:
         """The root orientation of the start pose (``START_KEYFRAME``'s)."""
         return self._start_root_quat.copy()
@@ -459,10 +466,13 @@ class TulipEnv(MujocoEnv):
         qvel = np.zeros(self.model.nv)
         self.data.qpos[:] = qpos
         adr = self.robot.root_qpos_adr
-        self.data.qpos[adr + 3 : adr + 7] = self._initial_root_quat()
-        q0 = self._initial_qpos() + self.np_random.uniform(-noise, noise, N_JOINTS)
-        self.robot.set_qpos(self.data, q0)
-        qvel[self.robot.dof_adr] = self.np_random.uniform(-noise, noise, N_JOINTS)
+        noise_q = self.np_random.uniform(-noise, noise, N_JOINTS)
+        noise_qd = self.np_random.uniform(-noise, noise, N_JOINTS)
+        drawn = self.start_poses([self.np_random], np.zeros(1, dtype=int))
+        quat, q = (self._initial_root_quat(), self._initial_qpos()) if drawn is None else (drawn[0][0], drawn[1][0])
+        self.data.qpos[adr + 3 : adr + 7] = quat
+        self.robot.set_qpos(self.data, q + noise_q)
+        qvel[self.robot.dof_adr] = noise_qd
         self.data.qvel[:] = qvel
         self._place_on_ground()
         self.servos.reset(self.data)

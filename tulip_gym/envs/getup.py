@@ -65,7 +65,7 @@ from typing import Any
 
 import numpy as np
 
-from tulip_gym.control.getup import GetUpRoutine, RoutineState, StandCriterion, StandTimer
+from tulip_gym.control.getup import GetUpRoutine, RoutineSenses, RoutineState, StandCriterion, StandTimer
 from tulip_gym.control.pid import PidGains
 from tulip_gym.envs.base import N_DRIVEN, TulipEnv
 from tulip_gym.envs.config import TaskConfig, split_config
@@ -138,6 +138,8 @@ class GetUpTask(BatchedTask):
         self._q_adr = robot.qpos_adr[:N_DRIVEN]
         self._sole_geoms = np.array([robot.sole_geom[s] for s in P.SIDES])
         self._touch_adr = np.array([robot.sensor_slice(f"{s}_foot_touch").start for s in P.SIDES])
+        self._gyro = np.arange(robot.sensor_slice("torso_gyro").start, robot.sensor_slice("torso_gyro").stop)
+        self._com_xy = np.arange(robot.sensor_slice("robot_com").start, robot.sensor_slice("robot_com").start + 2)
         self.obs_layout = (("routine_state", routine.n_states), ("routine_progress", 1), ("routine_error", 1),
                            ("time_left", 1))
         names = list(config.reward_scales)
@@ -169,6 +171,16 @@ class GetUpTask(BatchedTask):
     def _joints(self, frame: Frame) -> np.ndarray:
         """(B, 12) the measured driven joint angles [rad]."""
         return frame.qpos[:, self._q_adr]
+
+    def senses(self, frame: Frame) -> RoutineSenses:
+        """What a sensing routine reads (:class:`RoutineSenses`): the IMU's up axis and gyro,
+        the soles' touch forces and the COM's horizontal offset from the soles' midpoint (the
+        simulator's exact values of what the encoders' kinematics and the IMU give; the
+        observation's sensor noise is not applied to them)."""
+        soles = frame.geom_xpos[:, self._sole_geoms, :2].mean(axis=1)
+        return RoutineSenses(up=frame.site_xmat[:, self.kernel.imu, 6:9], gyro=frame.sensordata[:, self._gyro],
+                             sole_force=frame.sensordata[:, self._touch_adr],
+                             com_offset=frame.sensordata[:, self._com_xy] - soles)
 
     def routine_clock(self, frame: Frame) -> np.ndarray:
         """(B,) the routine's time [s]: the sim time, shifted by the pace the policy chose."""
@@ -209,7 +221,9 @@ class GetUpTask(BatchedTask):
         self.clock_offset = np.where(self.rate != 1.0, self.clock_offset + (self.rate - 1.0) * self.kernel.dt,
                                      self.clock_offset)
         rs = self.routine_state
-        self.routine.step(rs, np.ones(rs.state.shape, dtype=bool), self.routine_clock(frame), self._joints(frame))
+        senses = None if self.routine.guards is None else self.senses(frame)
+        self.routine.step(rs, np.ones(rs.state.shape, dtype=bool), self.routine_clock(frame), self._joints(frame),
+                          senses)
         return rs.q_set, rs.qd_set
 
     def servo_gains(self) -> ServoGains:
@@ -303,6 +317,7 @@ class TulipGetUpEnv(TulipEnv):
     The task's math is :class:`GetUpTask` (``self.task``), over this env as a batch of one;
     the properties below read its row."""
 
+    CONFIG: type[GetUpConfig] = GetUpConfig  #: the task config's class (v1 extends it)
     #: lying face down: ``getup_prone_pose``, the root pitched +90 deg about y (torso front
     #: down, head forward along +x), as the MJCF keyframe ``prone`` holds it
     START_KEYFRAME = "prone"
@@ -313,7 +328,7 @@ class TulipGetUpEnv(TulipEnv):
         (``tempo_range``, ``gamma``, ...) override it, the rest go to
         :class:`~tulip_gym.envs.base.TulipEnv`. ``routine`` and ``criterion``: the scripted
         routine and the standing criterion (the thesis' by default)."""
-        self.config, kwargs = split_config(GetUpConfig(), config, kwargs)
+        self.config, kwargs = split_config(self.CONFIG(), config, kwargs)
         if self.config.tempo_range is not None and not kwargs.get("residual", True):
             raise ValueError("tempo_range (the routine's pace) needs residual=True: from scratch "
                              "the routine does not drive the joints")

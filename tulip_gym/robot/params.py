@@ -410,6 +410,88 @@ GETUP_TIMEOUT = _q("getup_timeout", 0.0, "s", "adaptation: app. F has no time-ou
                    "state also ends this long after its profile ended",
                    "with arms on the floor and knees against end-stops the summed error never "
                    "falls below epsilon = 0.03 rad, so the routine would stall in posture iii")
+# the sensing routine of TulipGetUp-v1 (issue 15): the same thesis postures i, ii and vii and
+# jerk-sine profiles, states 2-5 and the durations searched again with every state ending on
+# what the robot senses (params below); TulipGetUp-v0 keeps the rows above
+_SENSING_TUNED = ("adaptation: python eval/tune_getup.py (an evolution strategy over states 2-5's angles "
+                  "and the durations, every state guarded, scored on success over nominal, torso and "
+                  "whole-body mass +-15 % and floor friction 0.5x / 1.25x), rounded to 1 deg / 0.01 s")
+GETUP_SENSING_POSTURES = _q(
+    "getup_sensing_postures",
+    (
+        GETUP_POSTURES.value[0],
+        GETUP_POSTURES.value[1],
+        {"ankle_y": -68 * DEG, "knee": 69 * DEG, "hip_y": -151 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 260 * DEG},
+        {"ankle_y": -61 * DEG, "knee": 45 * DEG, "hip_y": -144 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 305 * DEG},
+        {"ankle_y": -68 * DEG, "knee": 151 * DEG, "hip_y": -151 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 352 * DEG},
+        {"ankle_y": -68 * DEG, "knee": 153 * DEG, "hip_y": -145 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 241 * DEG},
+        GETUP_POSTURES.value[6],
+    ),
+    "rad", _SENSING_TUNED,
+    "states 0, 1 and 6 are getup_postures' (thesis i, ii, vii); the v0 states 2-5 under the "
+    "guards below stand in 3 of the 7 search cases (nominal, friction 0.5x and 1.25x)",
+)
+GETUP_SENSING_DURATION = _q("getup_sensing_duration", (2.0, 2.0, 0.6, 1.21, 0.7, 2.12, 3.69), "s", _SENSING_TUNED,
+                            "the moves into states 0 and 1 are getup_state_duration's")
+GETUP_SENSING_IMPULSE_DURATION = _q("getup_sensing_impulse_duration", 0.3, "s", _SENSING_TUNED)
+GETUP_GUARDS = _q(
+    "getup_guards",
+    (
+        {"tolerance": 0.3, "timeout": 1.0},
+        {"tolerance": 0.3, "timeout": 1.0},
+        {"up_range": (-1.0, -0.8), "feet_loaded": True, "max_rate": 0.5, "timeout": 1.0},
+        {"up_range": (-1.0, -0.7), "feet_loaded": True, "max_rate": 0.5, "timeout": 1.0},
+        {"up_range": (0.25, 1.0), "max_com_offset": 0.08, "timeout": 0.5, "retry": 3},
+        {"up_range": (0.2, 1.0), "feet_loaded": True, "max_com_offset": 0.06, "max_rate": 0.3, "timeout": 1.0,
+         "retry": 3},
+        {},
+    ),
+    "rad, -, m, rad/s, s",
+    "assumption (issue 15: states end on what the robot senses, time-outs only as a fallback): "
+    "read off the nominal run of the v0 routine (docs/getup.md): the free moves 0-1 reach their "
+    "posture within 0.05 rad (tolerance 0.3 rad summed); the pike (2) and the wind-up (3) "
+    "stand inverted on the feet (torso up-axis z -0.97 / -0.85) and settle (< 0.1 rad/s); the "
+    "roll (4) is over when the torso has come up (z 0.34) with the COM 3 cm from the soles' "
+    "midpoint; the squat (5) holds z 0.38, COM 3 cm, both soles loaded",
+    "per state: summed posture error [rad], torso up-axis z range, both soles loaded, COM to "
+    "soles' midpoint [m], torso angular speed [rad/s], fallback time-out after the profile [s], "
+    "state to go back to on the time-out (a stalled roll winds up again)",
+)
+GETUP_SETTLE = _q(
+    "getup_settle",
+    {"duration": 0.5, "max_rate": 0.2, "timeout": 3.0},
+    "s, rad/s, s",
+    "assumption: TulipGetUp-v1's first state holds the start pose (0.5 s move) until the torso "
+    "turns slower than 0.2 rad/s (a side or random start has fallen and come to rest; the v0 "
+    "routine's states rest below 0.1 rad/s), at most 3 s after its move",
+    "then the routine rolls over if the robot lies face up, else starts the thesis' postures",
+)
+_ROLL_TUNED = ("adaptation (the thesis gets up from prone only): an evolution strategy over the three "
+               "postures (every joint, each side) and durations, scored on the torso's front axis 5 s "
+               "after a face-up start (-1 = face down) over nominal, torso mass 1.15x, body mass "
+               "0.85x and friction 0.5x (docs/getup.md), rounded to 1 deg / 0.01 s")
+GETUP_ROLL_POSTURES = _q(
+    "getup_roll_postures",
+    (
+        {"left_ankle_y": 34 * DEG, "left_knee": 32 * DEG, "left_hip_y": -50 * DEG, "left_hip_x": -2 * DEG,
+         "left_hip_z": 0 * DEG, "left_shoulder": 79 * DEG, "right_ankle_y": -68 * DEG, "right_knee": 33 * DEG,
+         "right_hip_y": -6 * DEG, "right_hip_x": 29 * DEG, "right_hip_z": 11 * DEG, "right_shoulder": 388 * DEG},
+        {"left_ankle_y": 43 * DEG, "left_knee": 114 * DEG, "left_hip_y": -31 * DEG, "left_hip_x": 27 * DEG,
+         "left_hip_z": 9 * DEG, "left_shoulder": 313 * DEG, "right_ankle_y": -28 * DEG, "right_knee": 49 * DEG,
+         "right_hip_y": -99 * DEG, "right_hip_x": 5 * DEG, "right_hip_z": 13 * DEG, "right_shoulder": 34 * DEG},
+        {"left_ankle_y": 8 * DEG, "left_knee": 1 * DEG, "left_hip_y": -129 * DEG, "left_hip_x": 18 * DEG,
+         "left_hip_z": -27 * DEG, "left_shoulder": 168 * DEG, "right_ankle_y": -60 * DEG, "right_knee": 20 * DEG,
+         "right_hip_y": -9 * DEG, "right_hip_x": 2 * DEG, "right_hip_z": 3 * DEG, "right_shoulder": 141 * DEG},
+    ),
+    "rad", _ROLL_TUNED,
+    "face up to face down over the right side: the left arm pushes into the floor behind, the "
+    "right leg swings up and across, the left leg follows (asymmetric: per joint name)",
+)
+GETUP_ROLL_DURATION = _q("getup_roll_duration", (0.29, 1.36, 1.45), "s", _ROLL_TUNED,
+                         "all three are swings (each ends with its profile); then the routine "
+                         "settles again (getup_settle) and looks whether it lies face down")
+GETUP_MAX_RETRIES = _q("getup_max_retries", 3, "-", "assumption: a stalled roll is tried again "
+                       "at most 3 times (each try ~3 s of the 20 s episode)")
 GETUP_STAND_HEIGHT = _q("getup_stand_height", 0.62, "m", "derived: torso COM height standing "
                         "straight on the floor in the generated model; a test checks it")
 GETUP_HEIGHT_FRACTION = _q("getup_height_fraction", 0.9, "-", "assumption (task): standing "

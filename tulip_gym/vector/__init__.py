@@ -16,12 +16,13 @@ See ``docs/vector.md`` for the design and how the other tasks plug in.
 import numpy as np
 
 from tulip_gym.envs.getup import TulipGetUpEnv
+from tulip_gym.envs.getup_v1 import TulipGetUpV1Env
 from tulip_gym.envs.joystick import TulipJoystickEnv
 from tulip_gym.envs.stand import TulipStandEnv
 from tulip_gym.envs.walk import TulipWalkEnv
 from tulip_gym.vector.env import TulipVectorEnv
 
-__all__ = ["TulipVectorEnv", "TulipStandVectorEnv", "TulipGetUpVectorEnv", "TulipWalkVectorEnv",
+__all__ = ["TulipVectorEnv", "TulipStandVectorEnv", "TulipGetUpVectorEnv", "TulipGetUpV1VectorEnv", "TulipWalkVectorEnv",
            "TulipJoystickVectorEnv", "SB3VecEnv"]
 
 
@@ -36,6 +37,13 @@ class TulipGetUpVectorEnv(TulipVectorEnv):
     state machine per env, its PID gains per simulation."""
 
     env_class = TulipGetUpEnv
+
+
+class TulipGetUpV1VectorEnv(TulipVectorEnv):
+    """TulipGetUp-v1 as a vector env (``gym.make_vec("TulipGetUp-v1", ...)``): each env's start
+    drawn from its generator, the sensing routine per env."""
+
+    env_class = TulipGetUpV1Env
 
 
 class TulipWalkVectorEnv(TulipVectorEnv):

@@ -262,8 +262,10 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         r = t.robot
         qpos = np.tile(self._qpos0, (len(ids), 1))
         root = r.root_qpos_adr
-        qpos[:, root + 3:root + 7] = self._start_quat
-        qpos[:, r.qpos_adr] = self._start_q + noise_q
+        drawn = t.start_poses(self._rngs, ids)
+        quat, start_q = (self._start_quat, self._start_q) if drawn is None else drawn
+        qpos[:, root + 3:root + 7] = quat
+        qpos[:, r.qpos_adr] = start_q + noise_q
         qvel = np.zeros((len(ids), t.model.nv))
         qvel[:, r.dof_adr] = noise_qd
         self.physics.reset(ids, qpos, qvel)

@@ -1,0 +1,165 @@
+"""Issue 15's figures: the sensing get-up routine, at its own and at its best constant pace,
+and a TulipGetUp-v1 policy, from every start and model change, judged from MuJoCo state.
+
+* :func:`run_getup` runs one (start, model case) on ``len(seeds)`` envs of the vector env
+  (env i reset with ``seeds[i]``) until every env has ended its first episode, for the
+  routine alone at a constant ``pace`` (zero residual) or for a policy. Each env's outcome is
+  judged from its torso's height and tilt over the episode (MuJoCo state, the ``torso_height``
+  and ``torso_tilt`` of every step's info): it **succeeded** when the episode terminated with
+  the torso at least 90 % of the standing height and within 15 deg of vertical for the last
+  ``hold_time + standing_time`` (2 + 3 s) of it; **time to stand** is the start of that
+  stretch; **energy** the episode's work integrated at the physics rate (the kernel's sum of
+  |tau qd| over every physics step) [J]. The env's own ``success`` flag is reported beside it
+  (``flag_agrees``).
+* :func:`best_pace`: the routine at each pace of a grid on the same seeds; the best is the
+  fastest pace at which the most seeds succeed (issue 15: "the fastest pace that still
+  succeeds on the held-out seeds").
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from tulip_gym.robot import params as P
+from tulip_gym.robot.perturb import ModelPerturbation
+
+__all__ = ["ENV_ID", "STARTS", "MODEL_CASES", "PACE_GRID", "GetUpOutcome", "run_getup", "best_pace"]
+
+ENV_ID = "TulipGetUp-v1"
+#: the fixed and drawn starts judged (``side`` is covered by both fixed sides)
+STARTS: tuple[str, ...] = ("prone", "supine", "left_side", "right_side", "random")
+#: issue 15's model changes (name -> ModelPerturbation fields)
+MODEL_CASES: dict[str, dict[str, Any]] = {
+    "nominal": {},
+    "torso_mass_1.15": {"body_mass": {"torso": 1.15}},
+    "torso_mass_0.85": {"body_mass": {"torso": 0.85}},
+    "robot_mass_1.15": {"robot_mass": 1.15},
+    "robot_mass_0.85": {"robot_mass": 0.85},
+    "floor_friction_0.5": {"floor_friction": 0.5},
+    "floor_friction_1.25": {"floor_friction": 1.25},
+}
+#: the routine's constant paces tried for its best setting (v0's routine stood at 1.6x, fell at 1.8x)
+PACE_GRID: tuple[float, ...] = tuple(round(1.0 + 0.1 * i, 1) for i in range(11))
+
+
+@dataclass(frozen=True)
+class GetUpOutcome:
+    """One (start, case, controller)'s episodes, per seed: ``success`` (from MuJoCo state,
+    module doc), ``time_to_stand`` [s] (NaN unless it succeeded), ``energy`` [J],
+    ``flag_agrees`` (the env's ``success`` equals the state's verdict)."""
+
+    seeds: tuple[int, ...]
+    success: np.ndarray
+    time_to_stand: np.ndarray
+    energy: np.ndarray
+    flag_agrees: np.ndarray
+
+    @property
+    def n_success(self) -> int:
+        return int(self.success.sum())
+
+    def mean_time(self) -> float:
+        """Mean time to stand over the seeds that succeeded [s] (NaN if none)."""
+        return float(np.mean(self.time_to_stand[self.success])) if self.success.any() else math.nan
+
+    def mean_energy(self) -> float:
+        """Mean episode energy over the seeds that succeeded [J] (NaN if none)."""
+        return float(np.mean(self.energy[self.success])) if self.success.any() else math.nan
+
+    def summary(self) -> dict[str, Any]:
+        return {"success": self.n_success, "of": len(self.seeds), "time_to_stand": self.mean_time(),
+                "energy": self.mean_energy(), "flag_agrees": bool(self.flag_agrees.all()),
+                "per_seed": {"seeds": list(self.seeds), "success": self.success.tolist(),
+                             "time_to_stand": self.time_to_stand.tolist(), "energy": self.energy.tolist()}}
+
+
+def _final(info: Mapping[str, Any], key: str, done: np.ndarray) -> np.ndarray:
+    """A step's info value per row, from ``final_info`` for the rows whose episode ended in it
+    (the vector env's info holds only ``final_info`` when every row ended in the step)."""
+    live = np.asarray(info[key], dtype=float) if key in info else np.full(done.shape, np.nan)
+    if not done.any():
+        return live
+    return np.where(done, np.asarray(info["final_info"][key], dtype=float), live)
+
+
+def run_getup(seeds: Sequence[int], start: str, case: str = "nominal", *, pace: float = 1.0,
+              policy: Callable[[np.ndarray], Any] | None = None, env_kwargs: Mapping[str, Any] | None = None,
+              nthread: int | None = None) -> GetUpOutcome:
+    """Run ``start`` under model case ``case`` (:data:`MODEL_CASES`) on ``seeds`` for the
+    routine at constant ``pace`` (``policy`` None) or for ``policy`` (a batch of observations
+    -> a batch of actions; ``pace`` must then be 1); ``env_kwargs`` go to the env under the
+    start and the case's perturbation (e.g. the policy's training kwargs)."""
+    seeds = tuple(int(s) for s in seeds)
+    if not seeds:
+        raise ValueError("run_getup needs at least one seed")
+    if case not in MODEL_CASES:
+        raise ValueError(f"unknown model case {case!r}; cases: {sorted(MODEL_CASES)}")
+    if policy is not None and pace != 1.0:
+        raise ValueError("a policy sets its own pace (tempo_range) or runs the scripted one: pace must be 1")
+    kwargs = dict(env_kwargs or {})
+    kwargs.update(start=start, perturbation=ModelPerturbation(**MODEL_CASES[case]))
+    if policy is None:
+        kwargs["routine_pace"] = pace
+        kwargs.pop("tempo_range", None)  # the routine alone: no pace entry
+    n = len(seeds)
+    extra = {} if nthread is None else {"nthread": nthread}
+    envs = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **extra, **kwargs)
+    try:
+        check = getattr(policy, "check_env", None)
+        if check is not None:
+            check(envs.unwrapped.template)
+        return _run(envs, seeds, policy)
+    finally:
+        envs.close()
+
+
+def _run(envs: Any, seeds: tuple[int, ...], policy: Callable[[np.ndarray], Any] | None) -> GetUpOutcome:
+    v = envs.unwrapped
+    t = v.template
+    n, dt = len(seeds), float(v.dt)
+    steps = t.max_episode_steps
+    need = int(round((t.criterion.hold_time + t.config.standing_time) / dt))
+    low = P.GETUP_HEIGHT_FRACTION.value * P.GETUP_STAND_HEIGHT.value
+    zero = np.zeros((n, *envs.single_action_space.shape), dtype=envs.single_action_space.dtype)
+    obs, _ = envs.reset(seed=list(seeds))
+    upright_run = np.zeros(n, dtype=int)  # steps the torso has been up without a break
+    live = np.ones(n, dtype=bool)
+    success, flag = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    t_stand, energy = np.full(n, np.nan), np.full(n, np.nan)
+    for k in range(steps):
+        action = zero if policy is None else np.asarray(policy(obs))
+        obs, _, term, trunc, info = envs.step(action)
+        done = term | trunc
+        up = (_final(info, "torso_height", done) >= low) & (_final(info, "torso_tilt", done) < P.GETUP_MAX_TILT.value)
+        upright_run = np.where(up, upright_run + 1, 0)
+        ended = live & done
+        if ended.any():
+            metrics = info["final_info"]["episode_metrics"]
+            ok = ended & term & (upright_run >= need)
+            success = success | ok
+            t_stand = np.where(ok, (k + 1 - upright_run) * dt, t_stand)
+            energy = np.where(ended, np.asarray(metrics["energy"], dtype=float), energy)
+            flag = np.where(ended, np.asarray(info["final_info"]["success"], dtype=bool), flag)
+            live = live & ~done
+        if not live.any():
+            break
+    return GetUpOutcome(seeds, success, t_stand, energy, flag == success)
+
+
+def best_pace(seeds: Sequence[int], start: str, case: str = "nominal", *, grid: Sequence[float] = PACE_GRID,
+              env_kwargs: Mapping[str, Any] | None = None, nthread: int | None = None
+              ) -> tuple[float, dict[float, GetUpOutcome]]:
+    """The routine at each constant pace of ``grid`` on ``seeds``: (the fastest pace with the
+    most successes, every pace's outcome)."""
+    if not grid:
+        raise ValueError("best_pace needs at least one pace")
+    runs = {float(p): run_getup(seeds, start, case, pace=float(p), env_kwargs=env_kwargs, nthread=nthread)
+            for p in grid}
+    most = max(o.n_success for o in runs.values())
+    return max(p for p, o in runs.items() if o.n_success == most), runs
