@@ -73,6 +73,44 @@ TulipGetUp-v0:
     action_scale: 0.1
     tempo_range: [0.7, 1.4]
 
+TulipGetUp-v1:
+  # Getting up from any fall (issue 15, tulip_gym/envs/getup_v1.py): random starts, the
+  # sensing routine as the baseline, TulipWalk-v1's batched PPO settings (256 envs, 16 steps
+  # each) and its training randomization (friction, masses, torso COM, motor limit, gains,
+  # ankle springs, damping, sensor noise, 0-20 ms latency). v0's joint residual scale (0.1
+  # rad) and small std; the policy may set the routine's pace (tempo_range; no reward pays
+  # for it, the task pays for standing sooner), its entry with v0's larger std.
+  <<: *ppo_defaults
+  n_timesteps: !!float 1e7
+  n_envs: 256
+  n_steps: 16
+  batch_size: 1024
+  n_epochs: 5
+  gamma: 0.995
+  learning_rate: !!float 1e-4
+  target_kl: 0.03
+  policy_kwargs: "dict(log_std_init=-2.5, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  callback:
+    - tulip_gym.rl.callbacks.ActionLogStd:
+        routine_pace: -0.5
+  env_kwargs:
+    start: random
+    gamma: 0.995
+    action_scale: 0.1
+    tempo_range: [0.7, 2.0]
+    randomization:
+      floor_friction: [0.5, 1.25]
+      body_mass: [0.85, 1.15]
+      torso_com_x: [-0.02, 0.02]
+      torso_com_y: [-0.01, 0.01]
+      torque_limit: [0.85, 1.0]
+      kp: [0.85, 1.15]
+      kv: [0.85, 1.15]
+      ankle_stiffness: [0.8, 1.2]
+      joint_damping: [0.5, 1.5]
+    sensor_noise: {gyro: 0.05, gravity: 0.02, joint_pos: 0.005, joint_vel: 0.1}
+    action_latency: [0.0, 0.02]
+
 TulipWalk-v0:
   # Batched (issue 12): 256 envs in one mujoco.batch.Batch (train/ppo.py's default vec env
   # "auto" = batch), a rollout of 4096 steps (16 per env), minibatches of 1024, 5 epochs:
@@ -148,3 +186,5 @@ train_ppo:
     n_eval_episodes: 20
     save_freq: 500000
   TulipWalk-v1: *walk_run
+  TulipGetUp-v1:
+    <<: *walk_run

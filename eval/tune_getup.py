@@ -5,6 +5,7 @@ on every model of ``SEARCH_CASES`` (nominal, torso and whole-body mass +-15 %, f
 
     python eval/tune_getup.py --generations 10 --out out/tune_getup.json
     python eval/tune_getup.py --start table --generations 5     # from params.GETUP_SENSING_*
+    python eval/tune_getup.py --part roll --generations 5 --processes 2   # the roll, from face up / the sides
 
 The search that set ``params.GETUP_SENSING_*`` ran from the v0 routine (the default start):
 3 generations with ``--no-guards`` (ES seed 0), then 1 guarded generation from that best (ES
@@ -25,27 +26,39 @@ import time
 from functools import partial
 from pathlib import Path
 
-from tulip_gym.getup_tuning import case_envs, score_routine, search_space, values_of
+from tulip_gym.getup_tuning import case_envs, roll_values, score_routine, search_space, values_of
 from tulip_gym.robot import params as P
 from tulip_gym.tuning import DiagonalES
 
 _ENVS: dict = {}
 
 
-def _score(values: dict[str, float], seed: int, guarded: bool) -> tuple[float, dict]:
+#: the starts each part is scored from: the thesis' states from prone, the roll from face up
+#: and both sides (which fall onto the back first)
+PART_STARTS = {"main": ("prone",), "roll": ("supine", "left_side", "right_side")}
+
+
+def _score(values: dict[str, float], seeds: tuple[int, ...], guarded: bool,
+           starts: tuple[str, ...]) -> tuple[float, dict]:
     if not _ENVS:  # one set of case envs per worker process
-        _ENVS.update(case_envs(guarded=guarded))
-    total, results = score_routine(values, _ENVS, seed, guarded)
-    return total, {n: (r.success, round(r.time_to_stand, 2)) for n, r in results.items()}
+        _ENVS.update(case_envs(guarded=guarded, starts=starts))
+    total, out = 0.0, {}
+    for seed in seeds:
+        score, results = score_routine(values, _ENVS, seed, guarded)
+        total += score
+        out.update({f"{n}@{seed}": (r.success, round(r.time_to_stand, 2)) for n, r in results.items()})
+    return total, out
 
 
-def start_values(start: str) -> dict[str, float]:
+def start_values(start: str, part: str = "main") -> dict[str, float]:
     """``v0``: the TulipGetUp-v0 routine's; ``table``: the sensing routine's; else a previous
-    ``--out`` JSON file's ``params``."""
+    ``--out`` JSON file's ``params``; of the thesis' states (``part`` main) or the roll."""
     if start == "v0":
+        if part != "main":
+            raise SystemExit("--start v0 has no roll (the v0 routine starts prone)")
         return values_of(P.GETUP_POSTURES.value, P.GETUP_STATE_DURATION.value, P.GETUP_IMPULSE_DURATION.value)
-    table = values_of(P.GETUP_SENSING_POSTURES.value, P.GETUP_SENSING_DURATION.value,
-                      P.GETUP_SENSING_IMPULSE_DURATION.value)
+    table = roll_values() if part == "roll" else values_of(
+        P.GETUP_SENSING_POSTURES.value, P.GETUP_SENSING_DURATION.value, P.GETUP_SENSING_IMPULSE_DURATION.value)
     if start == "table":
         return table
     path = Path(start)
@@ -64,18 +77,25 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--popsize", type=int, default=12)
     ap.add_argument("--sigma", type=float, default=0.12, help="initial step, in units of each value's range")
     ap.add_argument("--seed", type=int, default=0, help="the evolution strategy's seed")
-    ap.add_argument("--episode-seed", type=int, default=3000, help="the episodes' seed (held-out seeds: 1000-1019)")
-    ap.add_argument("--start", default="v0", help="v0, table or a previous --out JSON")
+    ap.add_argument("--episode-seeds", type=int, nargs="+", default=[3000],
+                    help="the episodes' seeds, each case run from each (held-out seeds: 1000-1019)")
+    ap.add_argument("--starts", nargs="+", default=None, help="the starts scored (default: the part's)")
+    ap.add_argument("--part", choices=sorted(PART_STARTS), default="main",
+                    help="main: the thesis' states 2-5 from prone; roll: the roll from face up and the sides")
+    ap.add_argument("--start", default=None, help="v0 (main's default), table (roll's default) or a previous --out JSON")
     ap.add_argument("--no-guards", action="store_true", help="the thesis' time-driven transitions (v0)")
     ap.add_argument("--processes", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("out/tune_getup.json"))
     args = ap.parse_args(argv)
     if args.generations < 1 or args.processes < 1:
         ap.error("--generations and --processes must be >= 1")
-    start = start_values(args.start)
+    if args.part == "roll" and args.no_guards:
+        ap.error("the roll is part of the sensing routine: --part roll takes no --no-guards")
+    start = start_values(args.start or ("v0" if args.part == "main" else "table"), args.part)
     es = DiagonalES(search_space(start), start, sigma=args.sigma, popsize=args.popsize, seed=args.seed)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    score = partial(_score, seed=args.episode_seed, guarded=not args.no_guards)
+    starts = tuple(args.starts or PART_STARTS[args.part])
+    score = partial(_score, seeds=tuple(args.episode_seeds), guarded=not args.no_guards, starts=starts)
     best: dict = {"score": -1.0}
     with mp.get_context("fork").Pool(args.processes) as pool:
         for g in range(args.generations):
@@ -87,7 +107,8 @@ def main(argv: list[str] | None = None) -> dict:
             i = max(range(len(values)), key=values.__getitem__)
             if values[i] > best["score"]:
                 best = {"score": values[i], "cases": scored[i][1], "params": es.point(pts[i]), "generation": g,
-                        "guarded": not args.no_guards, "episode_seed": args.episode_seed}
+                        "part": args.part, "starts": starts, "guarded": not args.no_guards,
+                        "episode_seeds": args.episode_seeds}
                 args.out.write_text(json.dumps(best, indent=1))
             print(f"gen {g:3d}: best {values[i]:.2f} mean {sum(values) / len(values):.2f} best so far "
                   f"{best['score']:.2f} sigma {es.sigma:.3f} {time.time() - t0:.0f} s", flush=True)

@@ -85,10 +85,10 @@ def test_timeout_advances_or_retries_at_most_max_retries():
     assert times[0][0] == pytest.approx(1.5 + 2.5, abs=0.03)
 
 
-def test_settle_branches_on_lying_face_up_and_swings_end_with_their_profile():
-    guards = [StateGuard(max_rate=0.2, next=3, next_if_supine=1), StateGuard(swing=True), StateGuard(swing=True),
+def test_settle_branches_unless_face_down_and_swings_end_with_their_profile():
+    guards = [StateGuard(max_rate=0.2, next=3, next_unless_face_down=1), StateGuard(swing=True), StateGuard(swing=True),
               StateGuard()]
-    for front, path in ((-0.9, [3]), (0.9, [1, 2, 3])):
+    for front, path in ((-0.9, [3]), (0.9, [1, 2, 3]), (-0.4, [1, 2, 3])):  # face down, up, on a side
         row = Row(routine(guards))
         s = senses(up=(front, 0.0, 0.1))
         seen, t = [], 0.0
@@ -108,7 +108,7 @@ def test_sensing_routine_layout():
     r = sensing_routine()
     assert r.n_states == SENSING_MAIN + len(P.GETUP_SENSING_POSTURES.value)
     g = r.guard_table
-    assert g["next"][0] == SENSING_MAIN and g["next_if_supine"][0] == SENSING_ROLL
+    assert g["next"][0] == SENSING_MAIN and g["next_unless_face_down"][0] == SENSING_ROLL
     assert g["next"][SENSING_ROLL + 2] == 0  # after the roll it settles and looks again
     assert r.impulse_state == SENSING_MAIN + P.GETUP_IMPULSE_STATE.value
     thesis = np.array([[p[n.split("_", 1)[1]] for n in P.DRIVEN_JOINTS] for p in P.GETUP_POSTURES.value])
@@ -122,7 +122,7 @@ def test_bad_guards():
     with pytest.raises(ValueError, match="positive"):
         StateGuard(max_rate=0.0)
     with pytest.raises(ValueError, match="timeout"):
-        StateGuard(timeout=math.inf)
+        StateGuard(timeout=-1.0)
     with pytest.raises(ValueError, match="earlier state"):
         routine([StateGuard(retry=1), StateGuard()])
     with pytest.raises(ValueError, match="index a state"):

@@ -29,7 +29,8 @@ import numpy as np
 from tulip_gym.robot import params as P
 from tulip_gym.robot.perturb import ModelPerturbation
 
-__all__ = ["ENV_ID", "STARTS", "MODEL_CASES", "PACE_GRID", "GetUpOutcome", "run_getup", "best_pace"]
+__all__ = ["ENV_ID", "STARTS", "MODEL_CASES", "PACE_GRID", "NOMINAL", "RANDOMIZED", "GetUpOutcome", "GetUpRow", "run_getup",
+           "best_pace", "compare", "table"]
 
 ENV_ID = "TulipGetUp-v1"
 #: the fixed and drawn starts judged (``side`` is covered by both fixed sides)
@@ -163,3 +164,86 @@ def best_pace(seeds: Sequence[int], start: str, case: str = "nominal", *, grid: 
             for p in grid}
     most = max(o.n_success for o in runs.values())
     return max(p for p, o in runs.items() if o.n_success == most), runs
+
+
+#: kwargs that switch a training config's randomization off: the nominal robot, exact
+#: sensors, no latency, no pushes (the model cases judge the routine on these)
+NOMINAL: dict[str, Any] = {"randomization": None, "sensor_noise": None, "action_latency": (0.0, 0.0),
+                           "push_force": 0.0}
+#: the pseudo-case of the training randomization (the kwargs as given, nominal perturbation)
+RANDOMIZED = "randomized"
+
+
+@dataclass(frozen=True)
+class GetUpRow:
+    """One (start, case) of the comparison: the routine at its own pace, at its best constant
+    pace (None where no pace grid ran) and the policy (None without one)."""
+
+    start: str
+    case: str
+    routine: GetUpOutcome
+    best_pace: float | None = None
+    best: GetUpOutcome | None = None
+    policy: GetUpOutcome | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"start": self.start, "case": self.case, "routine": self.routine.summary(),
+                "best_pace": self.best_pace, "best": None if self.best is None else self.best.summary(),
+                "policy": None if self.policy is None else self.policy.summary()}
+
+
+def compare(starts: Sequence[str], cases: Sequence[str], seeds: Sequence[int], *,
+            env_kwargs: Mapping[str, Any] | None = None, policy: Callable[[np.ndarray], Any] | None = None,
+            pace_cases: Sequence[str] = (RANDOMIZED,), grid: Sequence[float] = PACE_GRID,
+            nthread: int | None = None, progress: Callable[[str], None] | None = None) -> list[GetUpRow]:
+    """Every (start, case): the routine at pace 1, at its best constant pace (for the cases of
+    ``pace_cases``) and ``policy`` (if given), on the same seeds. ``case`` :data:`RANDOMIZED`
+    runs ``env_kwargs`` as given (a training config's randomization); the model cases run
+    them with :data:`NOMINAL` on top and the case's perturbation."""
+    rows = []
+    for start in starts:
+        for case in cases:
+            if case == RANDOMIZED:
+                model, kw = "nominal", dict(env_kwargs or {})
+            else:
+                model, kw = case, {**dict(env_kwargs or {}), **NOMINAL}
+            routine = run_getup(seeds, start, model, env_kwargs=kw, nthread=nthread)
+            pace, best = None, None
+            if case in pace_cases:
+                pace, runs = best_pace(seeds, start, model, grid=grid, env_kwargs=kw, nthread=nthread)
+                best = runs[pace]
+            learned = None if policy is None else run_getup(seeds, start, model, policy=policy, env_kwargs=kw,
+                                                             nthread=nthread)
+            rows.append(GetUpRow(start, case, routine, pace, best, learned))
+            if progress is not None:
+                progress(f"{start:10s} {case:20s} " + _cells(rows[-1]))
+    return rows
+
+
+def _cell(o: GetUpOutcome | None) -> str:
+    if o is None:
+        return "-"
+    return f"{o.n_success}/{len(o.seeds)}, {o.mean_time():.2f} s, {o.mean_energy():.1f} J"
+
+
+def _cells(r: GetUpRow) -> str:
+    best = "-" if r.best is None else f"{r.best_pace:.1f}x: {_cell(r.best)}"
+    return f"routine {_cell(r.routine)} | best pace {best} | policy {_cell(r.policy)}"
+
+
+def table(rows: Sequence[GetUpRow]) -> str:
+    """A markdown table: per (start, case) the routine at its pace, at its best constant pace
+    and the policy: successes / seeds, mean time to stand and energy over the successes; the
+    policy's time against the best pace's and its energy against the routine's."""
+    lines = ["| start | case | routine (1.0x) | routine at its best pace | policy | policy time / best pace | "
+             "policy energy / routine |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        best = "-" if r.best is None else f"{r.best_pace:.1f}x: {_cell(r.best)}"
+        t_ratio = e_ratio = "-"
+        if r.policy is not None:
+            ref = r.best if r.best is not None else r.routine
+            t_ratio = f"{r.policy.mean_time() / ref.mean_time():.2f}"
+            e_ratio = f"{r.policy.mean_energy() / r.routine.mean_energy():.2f}"
+        lines.append(f"| {r.start} | {r.case} | {_cell(r.routine)} | {best} | {_cell(r.policy)} | {t_ratio} | "
+                     f"{e_ratio} |")
+    return "\n".join(lines)

@@ -44,6 +44,7 @@ _RANGE_MARGIN = 2.0
 _SPAN = 40.0  #: [deg] each angle's search interval around its start value, either side
 _DURATION_BOUNDS = (0.6, 4.0)  #: [s] of each searched move
 _IMPULSE_BOUNDS = (0.1, 1.0)  #: [s] of the shoulders' impulse move
+_ROLL_DURATION_BOUNDS = (0.2, 2.0)  #: [s] of each roll move (swings)
 
 
 def _joint_bounds_deg(kind: str) -> tuple[float, float]:
@@ -64,12 +65,25 @@ def values_of(postures: Sequence[Mapping[str, float]], durations: Sequence[float
     return out
 
 
+def roll_values() -> dict[str, float]:
+    """The roll's searched values from the table: ``r<k>_<joint name>`` [deg] (each joint of
+    each side) and ``rd<k>`` [s] for the three roll moves (``params.GETUP_ROLL_*``)."""
+    out = {f"r{k}_{name}": math.degrees(v) for k, p in enumerate(P.GETUP_ROLL_POSTURES.value) for name, v in p.items()}
+    out.update({f"rd{k}": float(d) for k, d in enumerate(P.GETUP_ROLL_DURATION.value)})
+    return out
+
+
 def search_space(start: Mapping[str, float]) -> dict[str, tuple[float, float]]:
-    """Bounds of each searched value: angles +-40 deg around ``start`` within the joint
-    ranges, durations 0.6-4 s, the impulse 0.1-1 s."""
+    """Bounds of each searched value: the thesis states' angles +-40 deg around ``start``
+    within the joint ranges, their durations 0.6-4 s, the impulse 0.1-1 s; the roll's angles
+    over the joint ranges, its durations 0.2-2 s."""
     bounds: dict[str, tuple[float, float]] = {}
     for name, v in start.items():
-        if name.startswith("s"):
+        if name.startswith("rd"):
+            bounds[name] = _ROLL_DURATION_BOUNDS
+        elif name.startswith("r"):
+            bounds[name] = _joint_bounds_deg(name.split("_", 2)[2])
+        elif name.startswith("s"):
             lo, hi = _joint_bounds_deg(name.split("_", 1)[1])
             bounds[name] = (max(lo, v - _SPAN), min(hi, v + _SPAN))
         elif name == "impulse":
@@ -85,19 +99,29 @@ def routine_from(values: Mapping[str, float], guarded: bool = True) -> GetUpRout
     guards); ``guarded=False``: the 7 postures with the thesis' time-driven transitions of v0."""
     postures = [dict(p) for p in P.GETUP_SENSING_POSTURES.value]
     durations = list(P.GETUP_SENSING_DURATION.value)
+    roll = [dict(p) for p in P.GETUP_ROLL_POSTURES.value]
+    roll_durations = list(P.GETUP_ROLL_DURATION.value)
+    unknown = []
     for name, v in values.items():
-        if name.startswith("s"):
-            k, joint = name[1:].split("_", 1)
-            postures[int(k)][joint] = math.radians(v)
+        head, _, joint = name.partition("_")
+        if name.startswith("rd"):
+            roll_durations[int(name[2:])] = float(v)
+        elif name.startswith("r") and joint in roll[0]:
+            roll[int(head[1:])][joint] = math.radians(v)
+        elif name.startswith("s") and joint in SEARCHED_JOINTS:
+            postures[int(head[1:])][joint] = math.radians(v)
         elif name.startswith("d"):
             durations[int(name[1:])] = float(v)
-    unknown = [n for n in values if not (n.startswith(("s", "d")) or n == "impulse")]
+        elif name != "impulse":
+            unknown.append(name)
     if unknown:
         raise ValueError(f"unknown searched values {unknown}")
     main = np.array([posture_vector(p) for p in postures])
     impulse = float(values.get("impulse", P.GETUP_SENSING_IMPULSE_DURATION.value))
     if guarded:
-        return sensing_routine(main_postures=main, main_durations=durations, impulse_duration=impulse)
+        return sensing_routine(main_postures=main, main_durations=durations, impulse_duration=impulse,
+                               roll_postures=np.array([posture_vector(p) for p in roll]),
+                               roll_durations=roll_durations)
     return GetUpRoutine(main, duration=durations, impulse_duration=impulse)
 
 
@@ -143,14 +167,22 @@ def score_routine(values: Mapping[str, float], envs: Mapping[str, gym.Env], seed
     results: dict[str, CaseResult] = {}
     for name, env in envs.items():
         results[name] = run_routine(env, routine, seed)
-        if name == "nominal" and not results[name].success:
+        if name.startswith("nominal") and not results[name].success:
             break
     return sum(r.score for r in results.values()), results
 
 
-def case_envs(cases: Mapping[str, dict] = SEARCH_CASES, guarded: bool = True) -> dict[str, gym.Env]:
-    """One env per case (its ModelPerturbation), "nominal" first if present: TulipGetUp-v1 from
-    prone for the guarded routine, TulipGetUp-v0 for ``guarded=False``."""
+def case_envs(cases: Mapping[str, dict] = SEARCH_CASES, guarded: bool = True,
+              starts: Sequence[str] = ("prone",)) -> dict[str, gym.Env]:
+    """One env per case (its ModelPerturbation) and start, named ``case`` (one start) or
+    ``case/start``, "nominal" first: TulipGetUp-v1 for the guarded routine, TulipGetUp-v0
+    (prone) for ``guarded=False``."""
+    if not guarded and tuple(starts) != ("prone",):
+        raise ValueError("the v0 routine starts prone only")
     order = sorted(cases, key=lambda n: n != "nominal")
-    kw = {"id": "TulipGetUp-v1", "start": "prone"} if guarded else {"id": "TulipGetUp-v0"}
-    return {n: gym.make(**kw, perturbation=ModelPerturbation(**cases[n])) for n in order}
+    out = {}
+    for n in order:
+        for start in starts:
+            kw = {"id": "TulipGetUp-v1", "start": start} if guarded else {"id": "TulipGetUp-v0"}
+            out[n if len(starts) == 1 else f"{n}/{start}"] = gym.make(**kw, perturbation=ModelPerturbation(**cases[n]))
+    return out

@@ -36,7 +36,7 @@ batch of one. :class:`StandCriterion` and :class:`StandTimer` work on ``(B,)`` a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple, Sequence
 
 import numpy as np
@@ -90,9 +90,9 @@ SENSING_SETTLE, SENSING_ROLL, SENSING_MAIN = 0, 1, 4
 
 def sensing_guards() -> tuple[StateGuard, ...]:
     """The sensing routine's guards, one per state: the settle state's (on to the thesis'
-    postures, or to the roll when face up), the roll's (three swings, then settle again: a
-    roll that did not end face down rolls again), the thesis' states' (``params.GETUP_GUARDS``,
-    retry states shifted to the routine's numbering)."""
+    postures, or to the roll unless face down), the roll's (three swings, then settle again:
+    a roll that did not end face down rolls again), the thesis' states' (``params.GETUP_GUARDS``,
+    retry states shifted to the routine's numbering; a fall from the stand settles again)."""
     settle = P.GETUP_SETTLE.value
     main = []
     for g in P.GETUP_GUARDS.value:
@@ -100,8 +100,9 @@ def sensing_guards() -> tuple[StateGuard, ...]:
         if g.get("retry") is not None:
             g["retry"] += SENSING_MAIN
         main.append(StateGuard(**g))
+    main[-1] = replace(main[-1], next=SENSING_SETTLE)  # fallen from the stand: start over
     return (StateGuard(max_rate=settle["max_rate"], timeout=settle["timeout"], next=SENSING_MAIN,
-                       next_if_supine=SENSING_ROLL),
+                       next_unless_face_down=SENSING_ROLL, face_down_below=settle["face_down_below"]),
             StateGuard(swing=True), StateGuard(swing=True), StateGuard(swing=True, next=SENSING_SETTLE), *main)
 
 
@@ -112,14 +113,20 @@ def sensing_routine(**overrides: object) -> GetUpRoutine:
     (:func:`sensing_guards`), at most ``params.GETUP_MAX_RETRIES`` retries. The postures are
     ``(start pose, 3 roll postures, 7 thesis postures)``; keywords override
     :class:`GetUpRoutine`'s (``main_postures``: the 7 thesis-routine postures, (7, 12) [rad];
-    ``main_durations``: their 7 moves' durations [s])."""
+    ``main_durations``: their 7 moves' durations [s]; ``roll_postures``, ``roll_durations``:
+    the roll's 3)."""
     main = overrides.pop("main_postures", None)
     main = np.array([posture_vector(p) for p in P.GETUP_SENSING_POSTURES.value]) if main is None else np.asarray(main)
     main_durations = overrides.pop("main_durations", P.GETUP_SENSING_DURATION.value)
+    roll = overrides.pop("roll_postures", None)
+    roll = [posture_vector(p) for p in P.GETUP_ROLL_POSTURES.value] if roll is None else list(np.asarray(roll))
+    roll_durations = overrides.pop("roll_durations", P.GETUP_ROLL_DURATION.value)
+    if len(roll) != SENSING_MAIN - SENSING_ROLL or len(roll_durations) != len(roll):
+        raise ValueError(f"the roll has {SENSING_MAIN - SENSING_ROLL} postures and durations, got {len(roll)} "
+                         f"and {len(roll_durations)}")
     settle = posture_vector(P.GETUP_PRONE_POSE.value)
-    roll = [posture_vector(p) for p in P.GETUP_ROLL_POSTURES.value]
     postures = np.array([settle, *roll, *main])
-    durations = (P.GETUP_SETTLE.value["duration"], *P.GETUP_ROLL_DURATION.value, *main_durations)
+    durations = (P.GETUP_SETTLE.value["duration"], *roll_durations, *main_durations)
     kw: dict[str, object] = dict(
         postures=postures, gains=[getup_gains(P.GETUP_BANDWIDTH.value[0])] * len(postures), duration=durations,
         first_duration=P.GETUP_SETTLE.value["duration"], impulse_state=SENSING_MAIN + P.GETUP_IMPULSE_STATE.value,
@@ -195,8 +202,10 @@ class StateGuard:
     """When one state of a sensing routine ends: past the middle of its profile, with every
     check below that is set passing (its posture reached: summed |posture - q| <
     ``tolerance``; the attitude, contact, COM and rate checks); or, as a fallback,
-    ``timeout`` s after its profile ended, when it goes back to state ``retry`` (at most the
-    routine's ``max_retries`` times an episode) or, without one, on as if it had passed.
+    ``timeout`` s after its profile ended (inf: never), when it goes back to state ``retry``
+    (at most the routine's ``max_retries`` times an episode) or, without one, on as if it had
+    passed. The last state of a routine ends only when its guard names a ``next`` (so that a
+    robot that falls while rising can start over).
 
     ``up_range``, ``front_range``: (lo, hi) of the world vertical's component along the
     torso's up (head) axis (cos of the tilt: 1 upright, 0 lying, -1 upside down) and along
@@ -204,7 +213,8 @@ class StateGuard:
     least the routine's ``min_sole_force``; ``max_com_offset`` [m]: the COM's horizontal
     distance from the soles' midpoint; ``max_rate`` [rad/s]: the torso's angular speed
     (settled). On its way the state goes to ``next`` (None: the state after it) or, lying
-    face up (the front-axis component > 0), to ``next_if_supine`` when that is set.
+    face up or on a side (the front-axis component at least ``face_down_below``), to
+    ``next_unless_face_down`` when that is set.
 
     ``swing=True`` marks a state whose move is the point rather than its posture (a swing
     that throws the body over, as the roll's): it ends when its profile ends, without checks."""
@@ -218,18 +228,21 @@ class StateGuard:
     timeout: float = 1.0
     retry: int | None = None
     next: int | None = None
-    next_if_supine: int | None = None
+    next_unless_face_down: int | None = None
+    face_down_below: float = -0.7
     swing: bool = False
 
     def __post_init__(self) -> None:
         if not (self.tolerance > 0 and self.max_com_offset > 0 and self.max_rate > 0):
             raise ValueError(f"tolerance, max_com_offset and max_rate must be positive, got {self}")
+        if not -1.0 <= self.face_down_below <= 1.0:
+            raise ValueError(f"face_down_below must be in [-1, 1], got {self.face_down_below}")
         for name in ("up_range", "front_range"):
             lo, hi = getattr(self, name)
             if not (-1.0 <= lo < hi <= 1.0):
                 raise ValueError(f"{name} must be (lo, hi) with -1 <= lo < hi <= 1, got {getattr(self, name)}")
-        if not (self.timeout >= 0 and math.isfinite(self.timeout)):
-            raise ValueError(f"timeout must be finite and >= 0 [s], got {self.timeout}")
+        if not self.timeout >= 0:
+            raise ValueError(f"timeout must be >= 0 [s] (inf: no fallback), got {self.timeout}")
 
 
 class GetUpRoutine:
@@ -329,7 +342,7 @@ class GetUpRoutine:
             if bad:
                 raise ValueError(f"a guard's retry must be an earlier state; states {bad} are not")
             bad = [k for k, g in enumerate(self.guards)
-                   if any(n is not None and not 0 <= n < self.n_states for n in (g.next, g.next_if_supine))]
+                   if any(n is not None and not 0 <= n < self.n_states for n in (g.next, g.next_unless_face_down))]
             if bad:
                 raise ValueError(f"a guard's next states must index a state; states {bad} do not")
         if not (isinstance(max_retries, (int, np.integer)) and max_retries >= 0):
@@ -351,11 +364,12 @@ class GetUpRoutine:
             "timeout": np.array([g.timeout for g in self.guards]),
             "retry": np.array([-1 if g.retry is None else g.retry for g in self.guards]),
             "swing": np.array([g.swing for g in self.guards]),
+            "face_down_below": np.array([g.face_down_below for g in self.guards]),
             "next": np.array([min(k + 1, self.n_states - 1) if g.next is None else g.next
                               for k, g in enumerate(self.guards)]),
-            "next_if_supine": np.array([(min(k + 1, self.n_states - 1) if g.next is None else g.next)
-                                        if g.next_if_supine is None else g.next_if_supine
-                                        for k, g in enumerate(self.guards)]),
+            "next_unless_face_down": np.array([(min(k + 1, self.n_states - 1) if g.next is None else g.next)
+                                               if g.next_unless_face_down is None else g.next_unless_face_down
+                                               for k, g in enumerate(self.guards)]),
         }
         #: the gains per state, (n_states, 12) each, by name (kp, ki, kv): looked up per row
         self.gain_table = {name: np.stack([getattr(g, name) for g in self.gains]) for name in ("kp", "ki", "kv")}
@@ -404,14 +418,15 @@ class GetUpRoutine:
             if senses is None:
                 raise ValueError("a routine with guards senses: step() needs its RoutineSenses")
             reached, back = self._guarded(rs, t, q, senses)
-        live = mask & (rs.state != self.final_state)
-        advance, back = live & reached & ~back, live & back
+        if self.guards is None:
+            target = np.minimum(rs.state + 1, self.final_state)
+        else:  # the final state leaves only for a ``next`` of its own (a fall: start over)
+            g = self.guard_table
+            face_down = senses.up[:, 0] < g["face_down_below"][rs.state]
+            target = np.where(face_down, g["next"][rs.state], g["next_unless_face_down"][rs.state])
+        live = mask & (target != rs.state)
+        advance, back = live & reached & ~back, mask & back
         if advance.any():
-            if self.guards is None:
-                target = np.minimum(rs.state + 1, self.final_state)
-            else:
-                g = self.guard_table
-                target = np.where(senses.up[:, 0] > 0, g["next_if_supine"][rs.state], g["next"][rs.state])
             self._advance(rs, advance, t, target)
         if back.any():
             rs.retries = np.where(back, rs.retries + 1, rs.retries)

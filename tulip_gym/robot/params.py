@@ -441,10 +441,10 @@ GETUP_GUARDS = _q(
         {"tolerance": 0.3, "timeout": 1.0},
         {"up_range": (-1.0, -0.8), "feet_loaded": True, "max_rate": 0.5, "timeout": 1.0},
         {"up_range": (-1.0, -0.7), "feet_loaded": True, "max_rate": 0.5, "timeout": 1.0},
-        {"up_range": (0.25, 1.0), "max_com_offset": 0.08, "timeout": 0.5, "retry": 3},
+        {"up_range": (0.25, 1.0), "max_com_offset": 0.08, "timeout": 1.0, "retry": 3},
         {"up_range": (0.2, 1.0), "feet_loaded": True, "max_com_offset": 0.06, "max_rate": 0.3, "timeout": 1.0,
          "retry": 3},
-        {},
+        {"up_range": (-1.0, 0.5), "max_rate": 0.3, "timeout": float("inf")},
     ),
     "rad, -, m, rad/s, s",
     "assumption (issue 15: states end on what the robot senses, time-outs only as a fallback): "
@@ -452,19 +452,23 @@ GETUP_GUARDS = _q(
     "posture within 0.05 rad (tolerance 0.3 rad summed); the pike (2) and the wind-up (3) "
     "stand inverted on the feet (torso up-axis z -0.97 / -0.85) and settle (< 0.1 rad/s); the "
     "roll (4) is over when the torso has come up (z 0.34) with the COM 3 cm from the soles' "
-    "midpoint; the squat (5) holds z 0.38, COM 3 cm, both soles loaded",
+    "midpoint; the squat (5) holds z 0.38, COM 3 cm, both soles loaded; the stand (6) ends only "
+    "when the robot has fallen (torso more than 60 deg from vertical, at rest; no time-out): the "
+    "routine then starts over (settle)",
     "per state: summed posture error [rad], torso up-axis z range, both soles loaded, COM to "
     "soles' midpoint [m], torso angular speed [rad/s], fallback time-out after the profile [s], "
     "state to go back to on the time-out (a stalled roll winds up again)",
 )
 GETUP_SETTLE = _q(
     "getup_settle",
-    {"duration": 0.5, "max_rate": 0.2, "timeout": 3.0},
-    "s, rad/s, s",
+    {"duration": 0.5, "max_rate": 0.2, "timeout": 3.0, "face_down_below": -0.7},
+    "s, rad/s, s, -",
     "assumption: TulipGetUp-v1's first state holds the start pose (0.5 s move) until the torso "
     "turns slower than 0.2 rad/s (a side or random start has fallen and come to rest; the v0 "
-    "routine's states rest below 0.1 rad/s), at most 3 s after its move",
-    "then the routine rolls over if the robot lies face up, else starts the thesis' postures",
+    "routine's states rest below 0.1 rad/s), at most 3 s after its move; face down = the "
+    "torso's front axis within 45 deg of straight down (a robot left on its side after a roll, "
+    "front axis -0.4, has a leg pinned under it and cannot reach the thesis' first posture)",
+    "then the routine starts the thesis' postures when face down, else rolls (again)",
 )
 _ROLL_TUNED = ("adaptation (the thesis gets up from prone only): an evolution strategy over the three "
                "postures (every joint, each side) and durations, scored on the torso's front axis 5 s "
@@ -473,21 +477,21 @@ _ROLL_TUNED = ("adaptation (the thesis gets up from prone only): an evolution st
 GETUP_ROLL_POSTURES = _q(
     "getup_roll_postures",
     (
-        {"left_ankle_y": 34 * DEG, "left_knee": 32 * DEG, "left_hip_y": -50 * DEG, "left_hip_x": -2 * DEG,
-         "left_hip_z": 0 * DEG, "left_shoulder": 79 * DEG, "right_ankle_y": -68 * DEG, "right_knee": 33 * DEG,
-         "right_hip_y": -6 * DEG, "right_hip_x": 29 * DEG, "right_hip_z": 11 * DEG, "right_shoulder": 388 * DEG},
-        {"left_ankle_y": 43 * DEG, "left_knee": 114 * DEG, "left_hip_y": -31 * DEG, "left_hip_x": 27 * DEG,
-         "left_hip_z": 9 * DEG, "left_shoulder": 313 * DEG, "right_ankle_y": -28 * DEG, "right_knee": 49 * DEG,
-         "right_hip_y": -99 * DEG, "right_hip_x": 5 * DEG, "right_hip_z": 13 * DEG, "right_shoulder": 34 * DEG},
-        {"left_ankle_y": 8 * DEG, "left_knee": 1 * DEG, "left_hip_y": -129 * DEG, "left_hip_x": 18 * DEG,
-         "left_hip_z": -27 * DEG, "left_shoulder": 168 * DEG, "right_ankle_y": -60 * DEG, "right_knee": 20 * DEG,
-         "right_hip_y": -9 * DEG, "right_hip_x": 2 * DEG, "right_hip_z": 3 * DEG, "right_shoulder": 141 * DEG},
+        {"left_ankle_y": 32 * DEG, "left_knee": 49 * DEG, "left_hip_y": -72 * DEG, "left_hip_x": -4 * DEG,
+         "left_hip_z": -3 * DEG, "left_shoulder": 54 * DEG, "right_ankle_y": -68 * DEG, "right_knee": 30 * DEG,
+         "right_hip_y": -5 * DEG, "right_hip_x": 28 * DEG, "right_hip_z": 6 * DEG, "right_shoulder": 385 * DEG},
+        {"left_ankle_y": 43 * DEG, "left_knee": 106 * DEG, "left_hip_y": -29 * DEG, "left_hip_x": 27 * DEG,
+         "left_hip_z": 12 * DEG, "left_shoulder": 296 * DEG, "right_ankle_y": -28 * DEG, "right_knee": 42 * DEG,
+         "right_hip_y": -94 * DEG, "right_hip_x": 1 * DEG, "right_hip_z": 15 * DEG, "right_shoulder": 45 * DEG},
+        {"left_ankle_y": 10 * DEG, "left_knee": 0 * DEG, "left_hip_y": -116 * DEG, "left_hip_x": 19 * DEG,
+         "left_hip_z": -23 * DEG, "left_shoulder": 243 * DEG, "right_ankle_y": -58 * DEG, "right_knee": 36 * DEG,
+         "right_hip_y": -13 * DEG, "right_hip_x": 3 * DEG, "right_hip_z": 6 * DEG, "right_shoulder": 148 * DEG},
     ),
     "rad", _ROLL_TUNED,
     "face up to face down over the right side: the left arm pushes into the floor behind, the "
     "right leg swings up and across, the left leg follows (asymmetric: per joint name)",
 )
-GETUP_ROLL_DURATION = _q("getup_roll_duration", (0.29, 1.36, 1.45), "s", _ROLL_TUNED,
+GETUP_ROLL_DURATION = _q("getup_roll_duration", (0.40, 1.35, 1.45), "s", _ROLL_TUNED,
                          "all three are swings (each ends with its profile); then the routine "
                          "settles again (getup_settle) and looks whether it lies face down")
 GETUP_MAX_RETRIES = _q("getup_max_retries", 3, "-", "assumption: a stalled roll is tried again "

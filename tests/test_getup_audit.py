@@ -1,0 +1,75 @@
+"""Issue 15's harness (tulip_gym/getup_audit.py, eval/getup_v1_targets.py) and the sensing
+routine's search space (tulip_gym/getup_tuning.py)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import tulip_gym  # noqa: F401
+from tulip_gym.control.getup import sensing_routine
+from tulip_gym.getup_audit import best_pace, run_getup
+from tulip_gym.getup_tuning import roll_values, routine_from, search_space, values_of
+from tulip_gym.robot import params as P
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "eval"))
+import getup_v1_targets  # noqa: E402
+
+SEEDS = (1000, 1001)
+
+
+def test_outcome_from_state_agrees_with_single_env_episodes() -> None:
+    """Success, time to stand and energy from the vector run equal the single env's own
+    episode metrics, seed by seed (the state verdict and the env's flag agree)."""
+    out = run_getup(SEEDS, "prone", nthread=1)
+    assert out.success.all() and out.flag_agrees.all()
+    for i, seed in enumerate(SEEDS):
+        env = gym.make("TulipGetUp-v1", start="prone")
+        env.reset(seed=seed)
+        while True:
+            _, _, term, trunc, info = env.step(np.zeros(12, dtype=np.float32))
+            if term or trunc:
+                break
+        m = info["episode_metrics"]
+        assert out.time_to_stand[i] == pytest.approx(m["time_to_stand"], abs=0.021)
+        assert out.energy[i] == pytest.approx(m["energy"], rel=1e-9)
+
+
+def test_zero_policy_is_the_routine_and_best_pace_prefers_the_fastest_that_stands() -> None:
+    zero = lambda obs: np.zeros((len(obs), 12), dtype=np.float32)  # noqa: E731
+    routine, learned = run_getup(SEEDS, "prone", nthread=1), run_getup(SEEDS, "prone", policy=zero, nthread=1)
+    np.testing.assert_array_equal(routine.time_to_stand, learned.time_to_stand)
+    pace, runs = best_pace(SEEDS, "prone", grid=(1.0, 1.3, 6.0), nthread=1)
+    assert runs[6.0].n_success < len(SEEDS)  # six times the scripted clock: the robot cannot follow
+    assert pace == 1.3 and runs[1.3].mean_time() < runs[1.0].mean_time()
+    with pytest.raises(ValueError, match="pace must be 1"):
+        run_getup(SEEDS, "prone", pace=1.3, policy=zero)
+    with pytest.raises(ValueError, match="unknown model case"):
+        run_getup(SEEDS, "prone", "heavy")
+
+
+def test_searched_values_round_trip_to_the_table_routine() -> None:
+    table = {**values_of(P.GETUP_SENSING_POSTURES.value, P.GETUP_SENSING_DURATION.value,
+                         P.GETUP_SENSING_IMPULSE_DURATION.value), **roll_values()}
+    r, ref = routine_from(table), sensing_routine()
+    np.testing.assert_allclose(r.postures, ref.postures, atol=1e-12)
+    np.testing.assert_allclose(r.duration, ref.duration)
+    bounds = search_space(table)
+    assert all(lo <= table[n] <= hi for n, (lo, hi) in bounds.items())
+    assert bounds["rd0"] == (0.2, 2.0) and bounds["d2"] == (0.6, 4.0)
+    with pytest.raises(ValueError, match="unknown searched values"):
+        routine_from({"x9": 1.0})
+
+
+def test_targets_cli_prints_the_table_and_writes_json(tmp_path: Path, capsys) -> None:
+    out = getup_v1_targets.main(["--starts", "prone", "--cases", "nominal", "--seeds", "1000-1001", "--paces", "1.0",
+                                 "1.3", "--pace-cases", "nominal", "--nthread", "1", "--json", str(tmp_path / "g.json")])
+    text = capsys.readouterr().out
+    assert "| prone | nominal | 2/2" in text and "1.3x: 2/2" in text
+    saved = json.loads((tmp_path / "g.json").read_text())
+    assert saved["rows"][0]["best_pace"] == 1.3 and out["rows"][0]["routine"]["success"] == 2
