@@ -23,8 +23,7 @@ from typing import Any
 import tulip_gym  # noqa: F401  (registers the environments)
 from tulip_gym.audit import parse_seeds, write_json
 from tulip_gym.getup_audit import ENV_ID, MODEL_CASES, PACE_GRID, RANDOMIZED, STARTS, compare, table
-from tulip_gym.rl.config import load_config
-from tulip_gym.rl.evaluation import load_controller
+from tulip_gym.rl.evaluation import policy_or_config
 
 __all__ = ["main"]
 
@@ -53,13 +52,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ap.error(str(exc))
     if any(not p > 0 for p in args.paces):
         ap.error(f"--paces must be positive, got {args.paces}")
-    if args.policy is None:
-        policy, kwargs = None, dict(load_config(CONFIG, ENV_ID).get("env_kwargs", {}))
-    else:
-        c = load_controller("policy", args.policy)
-        if c.env_id != ENV_ID:
-            ap.error(f"--policy {args.policy} acts in {c.env_id}, these targets are {ENV_ID}'s")
-        policy, kwargs = c.policy, c.env_kwargs
+    try:
+        policy, kwargs = policy_or_config(ENV_ID, args.policy, CONFIG)
+    except ValueError as exc:
+        ap.error(str(exc))
     begin = time.perf_counter()
     rows = compare(args.starts, args.cases, seeds, env_kwargs=kwargs, policy=policy, pace_cases=args.pace_cases,
                    grid=args.paces, nthread=args.nthread, progress=lambda line: print(line, flush=True))

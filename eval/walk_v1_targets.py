@@ -22,8 +22,7 @@ from typing import Any
 import tulip_gym  # noqa: F401  (registers the environments)
 from tulip_gym.audit import parse_seeds, write_json
 from tulip_gym.joystick_audit import ENV_ID, compare_all, report, select
-from tulip_gym.rl.config import load_config
-from tulip_gym.rl.evaluation import load_controller
+from tulip_gym.rl.evaluation import policy_or_config
 
 __all__ = ["main"]
 
@@ -47,13 +46,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         cases = select(args.cases)
     except ValueError as exc:
         ap.error(str(exc))
-    if args.policy is None:
-        policy, kwargs = None, dict(load_config(CONFIG, ENV_ID).get("env_kwargs", {}))
-    else:
-        c = load_controller("policy", args.policy)
-        if c.env_id != ENV_ID:
-            ap.error(f"--policy {args.policy} acts in {c.env_id}, these targets are {ENV_ID}'s")
-        policy, kwargs = c.policy, c.env_kwargs
+    try:
+        policy, kwargs = policy_or_config(ENV_ID, args.policy, CONFIG)
+    except ValueError as exc:
+        ap.error(str(exc))
     if args.policy_only and policy is None:
         ap.error("--policy-only needs --policy")
     start = time.perf_counter()

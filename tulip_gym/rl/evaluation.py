@@ -70,6 +70,21 @@ def load_controller(name: str, source: str | Path, trust: bool = False) -> Contr
     return Controller(name, run.env_id, dict(run.env_kwargs), run)
 
 
+def policy_or_config(env_id: str, source: str | Path | None, config: str | Path) -> tuple[Any, dict[str, Any]]:
+    """(policy, env kwargs) for a comparison in ``env_id``: the learned controller of
+    ``source`` (run folder, model .zip or export) with its training kwargs, or, without one,
+    None and the ``env_kwargs`` of ``config``'s entry for ``env_id``. A ValueError names a
+    policy that acts in another env."""
+    if source is None:
+        from tulip_gym.rl.config import load_config
+
+        return None, dict(load_config(config, env_id).get("env_kwargs", {}))
+    c = load_controller("policy", source)
+    if c.env_id != env_id:
+        raise ValueError(f"--policy {source} acts in {c.env_id}, these targets are {env_id}'s")
+    return c.policy, c.env_kwargs
+
+
 def baseline_for(env_id: str, env_kwargs: dict[str, Any]) -> Controller:
     """The scripted baseline in the same env (residual mode, zero action)."""
     return Controller("baseline", env_id, {**env_kwargs, "residual": True}, None)
