@@ -79,23 +79,25 @@ TulipGetUp-v1:
   # each) and its training randomization (friction, masses, torso COM, motor limit, gains,
   # ankle springs, damping, sensor noise, 0-20 ms latency). v0's joint residual scale (0.1
   # rad) and small std; the policy may set the routine's pace (tempo_range; no reward pays
-  # for it, the task pays for standing sooner), its entry with v0's larger std.
+  # for it, the task pays for standing sooner), its entry with a larger std (0.37). gamma
+  # 0.998 (a 10 s horizon: the stand comes 10-20 s after the start; a first run at 0.995
+  # with the first reward scales lost get-ups over 1.4M steps).
   <<: *ppo_defaults
   n_timesteps: !!float 1e7
   n_envs: 256
   n_steps: 16
   batch_size: 1024
   n_epochs: 5
-  gamma: 0.995
+  gamma: 0.998
   learning_rate: !!float 1e-4
   target_kl: 0.03
   policy_kwargs: "dict(log_std_init=-2.5, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
   callback:
     - tulip_gym.rl.callbacks.ActionLogStd:
-        routine_pace: -0.5
+        routine_pace: -1.0
   env_kwargs:
     start: random
-    gamma: 0.995
+    gamma: 0.998
     action_scale: 0.1
     tempo_range: [0.7, 2.0]
     randomization:

@@ -10,7 +10,10 @@ on every model of ``SEARCH_CASES`` (nominal, torso and whole-body mass +-15 %, f
 The search that set ``params.GETUP_SENSING_*`` ran from the v0 routine (the default start):
 3 generations with ``--no-guards`` (ES seed 0), then 1 guarded generation from that best (ES
 seed 1), both on episode seed 1000 and the guarded one in TulipGetUp-v0's 7-state task (the
-settle and roll states came after), then rounded to 1 deg / 0.01 s.
+settle and roll states came after), then rounded to 1 deg / 0.01 s; then the roll (``--part
+roll --generations 8 --processes 2 --sigma 0.1``, seed 3000) and last the thesis' states under
+the training randomization (``--randomized --start table --starts prone supine
+--episode-seeds 3000 ... 3011 --generations 8 --sigma 0.08``: generation 6's best).
 
 Prints each generation's best and mean score (a case that stands scores 10 + a time bonus
 below 1, so the integer part counts the cases that stand) and writes the best values to
@@ -26,11 +29,13 @@ import time
 from functools import partial
 from pathlib import Path
 
-from tulip_gym.getup_tuning import case_envs, roll_values, score_routine, search_space, values_of
+from tulip_gym.getup_tuning import case_envs, roll_values, score_randomized, score_routine, search_space, values_of
+from tulip_gym.rl.config import load_config
 from tulip_gym.robot import params as P
 from tulip_gym.tuning import DiagonalES
 
 _ENVS: dict = {}
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "ppo.yaml"
 
 
 #: the starts each part is scored from: the thesis' states from prone, the roll from face up
@@ -48,6 +53,11 @@ def _score(values: dict[str, float], seeds: tuple[int, ...], guarded: bool,
         total += score
         out.update({f"{n}@{seed}": (r.success, round(r.time_to_stand, 2)) for n, r in results.items()})
     return total, out
+
+
+def _score_randomized(values: dict[str, float], seeds: tuple[int, ...], starts: tuple[str, ...],
+                      env_kwargs: dict) -> tuple[float, dict]:
+    return score_randomized(values, seeds, starts, env_kwargs)
 
 
 def start_values(start: str, part: str = "main") -> dict[str, float]:
@@ -84,6 +94,9 @@ def main(argv: list[str] | None = None) -> dict:
                     help="main: the thesis' states 2-5 from prone; roll: the roll from face up and the sides")
     ap.add_argument("--start", default=None, help="v0 (main's default), table (roll's default) or a previous --out JSON")
     ap.add_argument("--no-guards", action="store_true", help="the thesis' time-driven transitions (v0)")
+    ap.add_argument("--randomized", action="store_true",
+                    help="score under configs/ppo.yaml's TulipGetUp-v1 randomization (each episode seed its own "
+                         "model) instead of the model cases")
     ap.add_argument("--processes", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("out/tune_getup.json"))
     args = ap.parse_args(argv)
@@ -95,7 +108,14 @@ def main(argv: list[str] | None = None) -> dict:
     es = DiagonalES(search_space(start), start, sigma=args.sigma, popsize=args.popsize, seed=args.seed)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     starts = tuple(args.starts or PART_STARTS[args.part])
-    score = partial(_score, seeds=tuple(args.episode_seeds), guarded=not args.no_guards, starts=starts)
+    if args.randomized:
+        if args.no_guards:
+            ap.error("--randomized scores the sensing routine (TulipGetUp-v1): no --no-guards")
+        kwargs = dict(load_config(CONFIG, "TulipGetUp-v1").get("env_kwargs", {}))
+        kwargs.pop("start", None)
+        score = partial(_score_randomized, seeds=tuple(args.episode_seeds), starts=starts, env_kwargs=kwargs)
+    else:
+        score = partial(_score, seeds=tuple(args.episode_seeds), guarded=not args.no_guards, starts=starts)
     best: dict = {"score": -1.0}
     with mp.get_context("fork").Pool(args.processes) as pool:
         for g in range(args.generations):
@@ -108,6 +128,7 @@ def main(argv: list[str] | None = None) -> dict:
             if values[i] > best["score"]:
                 best = {"score": values[i], "cases": scored[i][1], "params": es.point(pts[i]), "generation": g,
                         "part": args.part, "starts": starts, "guarded": not args.no_guards,
+                        "randomized": args.randomized,
                         "episode_seeds": args.episode_seeds}
                 args.out.write_text(json.dumps(best, indent=1))
             print(f"gen {g:3d}: best {values[i]:.2f} mean {sum(values) / len(values):.2f} best so far "

@@ -14,7 +14,7 @@ import pytest
 import tulip_gym  # noqa: F401
 from tulip_gym.control.getup import sensing_routine
 from tulip_gym.getup_audit import best_pace, run_getup
-from tulip_gym.getup_tuning import roll_values, routine_from, search_space, values_of
+from tulip_gym.getup_tuning import roll_values, routine_from, score_randomized, search_space, values_of
 from tulip_gym.robot import params as P
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "eval"))
@@ -24,8 +24,8 @@ SEEDS = (1000, 1001)
 
 
 def test_outcome_from_state_agrees_with_single_env_episodes() -> None:
-    """Success, time to stand and energy from the vector run equal the single env's own
-    episode metrics, seed by seed (the state verdict and the env's flag agree)."""
+    """Success and energy from the vector run equal the single env's own episode metrics, seed
+    by seed (the state verdict and the env's flag agree); the time to stand is close."""
     out = run_getup(SEEDS, "prone", nthread=1)
     assert out.success.all() and out.flag_agrees.all()
     for i, seed in enumerate(SEEDS):
@@ -36,7 +36,9 @@ def test_outcome_from_state_agrees_with_single_env_episodes() -> None:
             if term or trunc:
                 break
         m = info["episode_metrics"]
-        assert out.time_to_stand[i] == pytest.approx(m["time_to_stand"], abs=0.021)
+        # the torso enters the standing band (the state's time) no later than the env's hold
+        # starts (its criterion also wants both soles flat and loaded)
+        assert m["time_to_stand"] - 1.0 <= out.time_to_stand[i] <= m["time_to_stand"] + 0.021
         assert out.energy[i] == pytest.approx(m["energy"], rel=1e-9)
 
 
@@ -73,3 +75,18 @@ def test_targets_cli_prints_the_table_and_writes_json(tmp_path: Path, capsys) ->
     assert "| prone | nominal | 2/2" in text and "1.3x: 2/2" in text
     saved = json.loads((tmp_path / "g.json").read_text())
     assert saved["rows"][0]["best_pace"] == 1.3 and out["rows"][0]["routine"]["success"] == 2
+
+
+def test_randomized_score_counts_the_seeds_that_stand() -> None:
+    """score_randomized runs the candidate routine (an env kwarg) on per-seed model draws: the
+    table's routine from prone stands on these two seeds; a routine whose stand posture is
+    the squat's never does."""
+    table = values_of(P.GETUP_SENSING_POSTURES.value, P.GETUP_SENSING_DURATION.value,
+                      P.GETUP_SENSING_IMPULSE_DURATION.value)
+    kw = {"randomization": {"body_mass": (0.95, 1.05)}}
+    score, out = score_randomized(table, SEEDS, ("prone",), kw)
+    assert out["prone"][0] == 2 and 20.0 < score < 22.0
+    squat = routine_from(table)
+    squat.postures[-1] = squat.postures[-2]  # "stand" in the squat: the torso never comes up
+    o = run_getup(SEEDS, "prone", env_kwargs={**kw, "routine": squat}, nthread=1)
+    assert o.n_success == 0

@@ -16,6 +16,10 @@ moves' durations were searched so that the routine stands on models it was not t
   scores 10 + (T - time to stand) / T (T the episode time), one that does not the final
   torso height over the standing height (at most 1); a candidate that fails the nominal
   model is not run on the others.
+* :func:`score_randomized`: one candidate on a training config's randomization instead: per
+  start, one vector env of the seeds (each its own draw of the model), scored 10 per seed
+  that stands (:func:`tulip_gym.getup_audit.run_getup`, judged from MuJoCo state) plus the
+  same time bonus.
 """
 
 from __future__ import annotations
@@ -23,12 +27,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from tulip_gym.control.getup import GetUpRoutine, posture_vector, sensing_routine
-from tulip_gym.getup_audit import MODEL_CASES
+from tulip_gym.envs.getup_v1 import GetUpV1Config
+from tulip_gym.getup_audit import MODEL_CASES, run_getup
 from tulip_gym.robot import params as P
 from tulip_gym.robot.perturb import ModelPerturbation
 
@@ -170,6 +176,20 @@ def score_routine(values: Mapping[str, float], envs: Mapping[str, gym.Env], seed
         if name.startswith("nominal") and not results[name].success:
             break
     return sum(r.score for r in results.values()), results
+
+
+def score_randomized(values: Mapping[str, float], seeds: Sequence[int], starts: Sequence[str],
+                     env_kwargs: Mapping[str, Any]) -> tuple[float, dict[str, tuple[int, float]]]:
+    """The candidate's score under the randomization of ``env_kwargs`` (module doc) and, per
+    start, (seeds that stood, their mean time to stand [s])."""
+    routine = routine_from(values)
+    limit = GetUpV1Config().episode_time
+    total, out = 0.0, {}
+    for start in starts:
+        o = run_getup(seeds, start, env_kwargs={**env_kwargs, "routine": routine}, nthread=1)
+        total += 10.0 * o.n_success + float(np.sum((limit - o.time_to_stand[o.success]) / limit))
+        out[start] = (o.n_success, round(o.mean_time(), 2))
+    return total, out
 
 
 def case_envs(cases: Mapping[str, dict] = SEARCH_CASES, guarded: bool = True,

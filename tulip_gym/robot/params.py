@@ -414,26 +414,28 @@ GETUP_TIMEOUT = _q("getup_timeout", 0.0, "s", "adaptation: app. F has no time-ou
 # jerk-sine profiles, states 2-5 and the durations searched again with every state ending on
 # what the robot senses (params below); TulipGetUp-v0 keeps the rows above
 _SENSING_TUNED = ("adaptation: python eval/tune_getup.py (an evolution strategy over states 2-5's angles "
-                  "and the durations, every state guarded, scored on success over nominal, torso and "
-                  "whole-body mass +-15 % and floor friction 0.5x / 1.25x), rounded to 1 deg / 0.01 s")
+                  "and the durations, every state guarded), first scored on success over nominal, torso and "
+                  "whole-body mass +-15 % and floor friction 0.5x / 1.25x, then (--randomized) on 12 draws "
+                  "of TulipGetUp-v1's training randomization from prone and face up, where it stood in 21 "
+                  "of 24 (the first values in 17); rounded to 1 deg / 0.01 s")
 GETUP_SENSING_POSTURES = _q(
     "getup_sensing_postures",
     (
         GETUP_POSTURES.value[0],
         GETUP_POSTURES.value[1],
-        {"ankle_y": -68 * DEG, "knee": 69 * DEG, "hip_y": -151 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 260 * DEG},
-        {"ankle_y": -61 * DEG, "knee": 45 * DEG, "hip_y": -144 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 305 * DEG},
-        {"ankle_y": -68 * DEG, "knee": 151 * DEG, "hip_y": -151 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 352 * DEG},
-        {"ankle_y": -68 * DEG, "knee": 153 * DEG, "hip_y": -145 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 241 * DEG},
+        {"ankle_y": -68 * DEG, "knee": 81 * DEG, "hip_y": -140 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 260 * DEG},
+        {"ankle_y": -62 * DEG, "knee": 60 * DEG, "hip_y": -150 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 308 * DEG},
+        {"ankle_y": -68 * DEG, "knee": 152 * DEG, "hip_y": -155 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 360 * DEG},
+        {"ankle_y": -66 * DEG, "knee": 150 * DEG, "hip_y": -158 * DEG, "hip_x": 0.0, "hip_z": 0.0, "shoulder": 244 * DEG},
         GETUP_POSTURES.value[6],
     ),
     "rad", _SENSING_TUNED,
     "states 0, 1 and 6 are getup_postures' (thesis i, ii, vii); the v0 states 2-5 under the "
     "guards below stand in 3 of the 7 search cases (nominal, friction 0.5x and 1.25x)",
 )
-GETUP_SENSING_DURATION = _q("getup_sensing_duration", (2.0, 2.0, 0.6, 1.21, 0.7, 2.12, 3.69), "s", _SENSING_TUNED,
+GETUP_SENSING_DURATION = _q("getup_sensing_duration", (2.0, 2.0, 0.79, 1.12, 0.74, 2.25, 3.38), "s", _SENSING_TUNED,
                             "the moves into states 0 and 1 are getup_state_duration's")
-GETUP_SENSING_IMPULSE_DURATION = _q("getup_sensing_impulse_duration", 0.3, "s", _SENSING_TUNED)
+GETUP_SENSING_IMPULSE_DURATION = _q("getup_sensing_impulse_duration", 0.25, "s", _SENSING_TUNED)
 GETUP_GUARDS = _q(
     "getup_guards",
     (
