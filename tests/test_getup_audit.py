@@ -4,7 +4,6 @@ routine's search space (tulip_gym/getup_tuning.py)."""
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -12,13 +11,13 @@ import numpy as np
 import pytest
 
 import tulip_gym  # noqa: F401
+from scripts import load_script
 from tulip_gym.control.getup import sensing_routine
 from tulip_gym.getup_audit import best_pace, run_getup
 from tulip_gym.getup_tuning import roll_values, routine_from, score_randomized, search_space, values_of
 from tulip_gym.robot import params as P
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "eval"))
-import getup_v1_targets  # noqa: E402
+getup_v1_targets = load_script("eval/getup_v1_targets.py")
 
 SEEDS = (1000, 1001)
 

@@ -374,14 +374,15 @@ def test_action_log_std_callback_sets_an_untrained_model_only() -> None:
         callbacks.ActionLogStd(routine_pace="wide")
 
 
-def test_getup_config_trains_with_the_pace_std(tmp_path) -> None:
+@pytest.mark.parametrize("env,pace_log_std", [("TulipGetUp-v0", -0.5), ("TulipGetUp", -1.0)])  # bare name: v1
+def test_getup_config_trains_with_the_pace_std(tmp_path, env: str, pace_log_std: float) -> None:
     run_dir = tmp_path / "run"
-    assert train_main(["--env", "TulipGetUp", "--total-timesteps", "128", "--run-dir", str(run_dir),
+    assert train_main(["--env", env, "--total-timesteps", "128", "--run-dir", str(run_dir),
                        *TINY, "-p", "save_freq=0", "-p", "eval_freq=0"]) == 0
     model = PPO.load(run_dir / "model.zip", device="cpu")
     log_std = model.policy.log_std.detach()
     assert log_std.shape == (13,)
-    assert float(log_std[-1]) == pytest.approx(-0.5, abs=0.05)  # routine_pace, one small update
+    assert float(log_std[-1]) == pytest.approx(pace_log_std, abs=0.05)  # routine_pace, one small update
     assert float(log_std[:12].max()) == pytest.approx(-2.5, abs=0.05)
 
 

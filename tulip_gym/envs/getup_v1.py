@@ -22,8 +22,9 @@ the vector env ``gym.make_vec("TulipGetUp-v1", ...)``):
   band (height >= 90 % of the standing height, tilt < 15 deg; a sole may lift and land). It
   ends (``terminated``) when the phase is complete (``info["success"]`` True) or when the
   torso leaves the band (a fall); else it is truncated at ``episode_time`` (25 s).
-  ``info["success"]`` and ``info["time_to_stand"]`` (the stand's start as v0, NaN until it
-  stood) are in every step's info and in ``info["episode_metrics"]``.
+  ``info["success"]`` and ``info["time_to_stand"]`` (the stand's start as v0; inf until it
+  stood) are in every step's info, and in ``info["episode_metrics"]`` at the end (there NaN
+  unless it succeeded, as v0).
 * **Rewards** (scales in :class:`GetUpV1Config`, ``info["reward_<term>"]``): ``progress``
   v0's potential-based shaping over the routine's states (its discounted sum telescopes);
   ``success`` on the step it stood, 1 - time_to_stand / episode_time (so standing sooner
@@ -161,7 +162,8 @@ class GetUpV1Task(GetUpTask):
         terms, _, info = super().evaluate(frame, core)
         info["is_success"] = self.complete
         info["success"] = self.complete
-        info["time_to_stand"] = self.time_to_stand()
+        t = self.time_to_stand()
+        info["time_to_stand"] = np.where(np.isfinite(t), t, np.inf)  # inf (not NaN: equal to itself) until it stood
         info["stood"] = np.isfinite(self.stood_at)
         return terms, self.complete | self.fell, info
 
