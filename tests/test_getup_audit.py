@@ -65,6 +65,8 @@ def test_searched_values_round_trip_to_the_table_routine() -> None:
     assert bounds["rd0"] == (0.2, 2.0) and bounds["d2"] == (0.6, 4.0)
     with pytest.raises(ValueError, match="unknown searched values"):
         routine_from({"x9": 1.0})
+    with pytest.raises(ValueError, match="guarded=True"):
+        routine_from({"rd0": 0.5}, guarded=False)
 
 
 def test_targets_cli_prints_the_table_and_writes_json(tmp_path: Path, capsys) -> None:

@@ -122,6 +122,8 @@ def routine_from(values: Mapping[str, float], guarded: bool = True) -> GetUpRout
             unknown.append(name)
     if unknown:
         raise ValueError(f"unknown searched values {unknown}")
+    if not guarded and any(n.startswith("r") for n in values):
+        raise ValueError("the roll belongs to the sensing routine: roll values need guarded=True")
     main = np.array([posture_vector(p) for p in postures])
     impulse = float(values.get("impulse", P.GETUP_SENSING_IMPULSE_DURATION.value))
     if guarded:
