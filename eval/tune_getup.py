@@ -55,11 +55,6 @@ def _score(values: dict[str, float], seeds: tuple[int, ...], guarded: bool,
     return total, out
 
 
-def _score_randomized(values: dict[str, float], seeds: tuple[int, ...], starts: tuple[str, ...],
-                      env_kwargs: dict) -> tuple[float, dict]:
-    return score_randomized(values, seeds, starts, env_kwargs)
-
-
 def start_values(start: str, part: str = "main") -> dict[str, float]:
     """``v0``: the TulipGetUp-v0 routine's; ``table``: the sensing routine's; else a previous
     ``--out`` JSON file's ``params``; of the thesis' states (``part`` main) or the roll."""
@@ -113,7 +108,7 @@ def main(argv: list[str] | None = None) -> dict:
             ap.error("--randomized scores the sensing routine (TulipGetUp-v1): no --no-guards")
         kwargs = dict(load_config(CONFIG, "TulipGetUp-v1").get("env_kwargs", {}))
         kwargs.pop("start", None)
-        score = partial(_score_randomized, seeds=tuple(args.episode_seeds), starts=starts, env_kwargs=kwargs)
+        score = partial(score_randomized, seeds=tuple(args.episode_seeds), starts=starts, env_kwargs=kwargs)
     else:
         score = partial(_score, seeds=tuple(args.episode_seeds), guarded=not args.no_guards, starts=starts)
     best: dict = {"score": -1.0}

@@ -6,7 +6,8 @@ and a TulipGetUp-v1 policy, from every start and model change, judged from MuJoC
   routine alone at a constant ``pace`` (zero residual) or for a policy. Each env's outcome is
   judged from its torso's height and tilt over the episode (MuJoCo state, the ``torso_height``
   and ``torso_tilt`` of every step's info): it **succeeded** when the episode terminated with
-  the torso at least 90 % of the standing height and within 15 deg of vertical for the last
+  the torso in the standing band (``StandCriterion.upright``: at least 90 % of the standing
+  height, within 15 deg of vertical) for the last
   ``hold_time + standing_time`` (2 + 3 s) of it; **time to stand** is the start of that
   stretch; **energy** the episode's work integrated at the physics rate (the kernel's sum of
   |tau qd| over every physics step) [J]. The env's own ``success`` flag is reported beside it
@@ -26,7 +27,6 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from tulip_gym.robot import params as P
 from tulip_gym.robot.perturb import ModelPerturbation
 
 __all__ = ["ENV_ID", "STARTS", "MODEL_CASES", "PACE_GRID", "NOMINAL", "RANDOMIZED", "GetUpOutcome", "GetUpRow", "run_getup",
@@ -126,7 +126,6 @@ def _run(envs: Any, seeds: tuple[int, ...], policy: Callable[[np.ndarray], Any] 
     n, dt = len(seeds), float(v.dt)
     steps = t.max_episode_steps
     need = int(round((t.criterion.hold_time + t.config.standing_time) / dt))
-    low = P.GETUP_HEIGHT_FRACTION.value * P.GETUP_STAND_HEIGHT.value
     zero = np.zeros((n, *envs.single_action_space.shape), dtype=envs.single_action_space.dtype)
     obs, _ = envs.reset(seed=list(seeds))
     upright_run = np.zeros(n, dtype=int)  # steps the torso has been up without a break
@@ -137,7 +136,7 @@ def _run(envs: Any, seeds: tuple[int, ...], policy: Callable[[np.ndarray], Any] 
         action = zero if policy is None else np.asarray(policy(obs))
         obs, _, term, trunc, info = envs.step(action)
         done = term | trunc
-        up = (_final(info, "torso_height", done) >= low) & (_final(info, "torso_tilt", done) < P.GETUP_MAX_TILT.value)
+        up = t.criterion.upright(_final(info, "torso_tilt", done), _final(info, "torso_height", done))
         upright_run = np.where(up, upright_run + 1, 0)
         ended = live & done
         if ended.any():

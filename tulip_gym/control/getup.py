@@ -352,6 +352,8 @@ class GetUpRoutine:
         self.max_retries = int(max_retries)
         self.min_sole_force = float(min_sole_force)
         #: the guards as per-state arrays (n_states,), looked up per row (empty without guards)
+        nexts = [] if self.guards is None else [min(k + 1, self.n_states - 1) if g.next is None else g.next
+                                                for k, g in enumerate(self.guards)]
         self.guard_table = {} if self.guards is None else {
             "tolerance": np.array([g.tolerance for g in self.guards]),
             "up_lo": np.array([g.up_range[0] for g in self.guards]),
@@ -365,11 +367,9 @@ class GetUpRoutine:
             "retry": np.array([-1 if g.retry is None else g.retry for g in self.guards]),
             "swing": np.array([g.swing for g in self.guards]),
             "face_down_below": np.array([g.face_down_below for g in self.guards]),
-            "next": np.array([min(k + 1, self.n_states - 1) if g.next is None else g.next
-                              for k, g in enumerate(self.guards)]),
-            "next_unless_face_down": np.array([(min(k + 1, self.n_states - 1) if g.next is None else g.next)
-                                               if g.next_unless_face_down is None else g.next_unless_face_down
-                                               for k, g in enumerate(self.guards)]),
+            "next": np.array(nexts),
+            "next_unless_face_down": np.array([n if g.next_unless_face_down is None else g.next_unless_face_down
+                                               for n, g in zip(nexts, self.guards)]),
         }
         #: the gains per state, (n_states, 12) each, by name (kp, ki, kv): looked up per row
         self.gain_table = {name: np.stack([getattr(g, name) for g in self.gains]) for name in ("kp", "ki", "kv")}
@@ -414,13 +414,11 @@ class GetUpRoutine:
             if self.timeout is not None:
                 reached = reached | (t > (rs.t0 + rs.duration) + self.timeout)
             back = np.zeros(rs.state.shape, dtype=bool)
-        else:
+            target = np.minimum(rs.state + 1, self.final_state)
+        else:  # the final state leaves only for a ``next`` of its own (a fall: start over)
             if senses is None:
                 raise ValueError("a routine with guards senses: step() needs its RoutineSenses")
             reached, back = self._guarded(rs, t, q, senses)
-        if self.guards is None:
-            target = np.minimum(rs.state + 1, self.final_state)
-        else:  # the final state leaves only for a ``next`` of its own (a fall: start over)
             g = self.guard_table
             face_down = senses.up[:, 0] < g["face_down_below"][rs.state]
             target = np.where(face_down, g["next"][rs.state], g["next_unless_face_down"][rs.state])
@@ -532,12 +530,16 @@ class StandCriterion:
         if self.min_sole_force < 0:
             raise ValueError(f"min_sole_force must be >= 0, got {self.min_sole_force}")
 
+    def upright(self, tilt: np.ndarray, height: np.ndarray) -> np.ndarray:
+        """(B,) bool: the torso in the standing band (tilt below ``max_tilt``, height at least
+        ``height_fraction`` of ``stand_height``), whatever the soles do."""
+        return (tilt < self.max_tilt) & (height >= self.height_fraction * self.stand_height)
+
     def standing(self, tilt: np.ndarray, height: np.ndarray, sole_tilts: np.ndarray,
                  sole_forces: np.ndarray) -> np.ndarray:
         """(B,) bool: whether each row stands now, from its torso tilt [rad] and height [m]
         (B,), and its soles' tilts [rad] and touch forces [N] (B, 2) (left, right)."""
-        return ((tilt < self.max_tilt) & (height >= self.height_fraction * self.stand_height)
-                & np.all(sole_tilts < self.max_sole_tilt, axis=-1)
+        return (self.upright(tilt, height) & np.all(sole_tilts < self.max_sole_tilt, axis=-1)
                 & np.all(sole_forces >= self.min_sole_force, axis=-1))
 
 

@@ -75,7 +75,7 @@ from tulip_gym.control.ik import (SIDE_SIGNS, LegAngles, LegGeometry, check_work
 from tulip_gym.control.pid import PidGains
 from tulip_gym.robot import params as P
 
-__all__ = ["WalkState", "WalkOutput", "WalkParams", "WalkController", "standing_pose", "check_command",
+__all__ = ["WalkState", "WalkOutput", "WalkParams", "WalkController", "standing_pose", "check_command", "wrap_angle",
            "COMMAND_RANGE", "COMMAND_NAMES", "STANCE_LEFT", "STANCE_RIGHT", "STANCE_DOUBLE", "STANCE_NAMES"]
 
 #: the stance codes of :attr:`WalkOutput.stance` (and the envs' observation and info)
@@ -246,7 +246,7 @@ def _rot_rp(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
     return np.stack([cp, sp * sr, sp * cr, np.zeros(cr.shape), cr, -sr, -sp, cp * sr, cp * cr], axis=-1)
 
 
-def _wrap(angle: np.ndarray) -> np.ndarray:
+def wrap_angle(angle: np.ndarray) -> np.ndarray:
     """An angle in [-pi, pi) [rad]."""
     return (angle + np.pi) % (2 * np.pi) - np.pi
 
@@ -451,7 +451,7 @@ class WalkController:
                     stance_td[:, 1] * (1 - p.sway * ph) - p.k_vy * vy_cmd * np.minimum(elapsed, T * p.max_swing))
         # heading: the stance foot's yaw relative to the torso that turns the torso to the
         # desired heading; the swing foot turns to lead it at touchdown
-        stance_yaw = _wrap(foot_yaw - heading)
+        stance_yaw = wrap_angle(foot_yaw - heading)
         swing_yaw = lift_yaw + (p.yaw_lead * yaw_rate * T - lift_yaw) * blend
         zmp_ref = np.full(self.batch, p.zmp_nominal)
 

@@ -256,8 +256,7 @@ class GetUpTask(BatchedTask):
         scales = self.config.reward_scales
         terms = {n: scales[n] * getattr(self, f"_term_{n}")(core) for n in self.term_names}
         info = {f"reward_{n}": v for n, v in terms.items()}
-        info.update(self.kernel.step_info(frame, core, self.kernel.fallen(frame, core, self.tilt),
-                                          self.kernel.tilt(frame)))
+        info.update(self.kernel.step_info(frame, core, self.kernel.fallen(frame, core, self.tilt), self.tilt))
         info["is_success"] = self.success
         info["routine_state"] = self.routine_state.state
         info["routine_clock"] = self.routine_clock(frame)
@@ -318,6 +317,7 @@ class TulipGetUpEnv(TulipEnv):
     the properties below read its row."""
 
     CONFIG: type[GetUpConfig] = GetUpConfig  #: the task config's class (v1 extends it)
+    TASK: type[GetUpTask] = GetUpTask  #: the task's class (v1 extends it)
     #: lying face down: ``getup_prone_pose``, the root pitched +90 deg about y (torso front
     #: down, head forward along +x), as the MJCF keyframe ``prone`` holds it
     START_KEYFRAME = "prone"
@@ -338,7 +338,7 @@ class TulipGetUpEnv(TulipEnv):
         super().__init__(**kwargs)
 
     def make_task(self, batch: int = 1) -> GetUpTask:
-        return GetUpTask(self.config, self.kernel, self.routine, self.criterion, batch=batch,
+        return self.TASK(self.config, self.kernel, self.routine, self.criterion, batch=batch,
                          max_episode_steps=self.max_episode_steps, episode_time=self.episode_time)
 
     def _task_action_names(self) -> tuple[str, ...]:

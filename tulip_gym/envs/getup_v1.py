@@ -123,7 +123,6 @@ class GetUpV1Task(GetUpTask):
     def __init__(self, config: GetUpV1Config, *args: Any, **kwargs: Any) -> None:
         super().__init__(config, *args, **kwargs)
         batch = len(self.rate)
-        self.stood_at = np.full(batch, np.nan)  #: (B,) when the robot stood (the hold completed) [s]
         self.complete = np.zeros(batch, dtype=bool)  #: (B,) the standing phase is complete
         self.fell = np.zeros(batch, dtype=bool)  #: (B,) the standing phase broke
         self._fell_now = np.zeros(batch, dtype=bool)
@@ -132,7 +131,6 @@ class GetUpV1Task(GetUpTask):
               rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
         out = super().reset(frame, core, mask, rngs)
         self.rate = np.where(mask, self.config.routine_pace, self.rate)
-        self.stood_at = np.where(mask, np.nan, self.stood_at)
         self.complete = self.complete & ~mask
         self.fell = self.fell & ~mask
         self._fell_now = self._fell_now & ~mask
@@ -143,18 +141,21 @@ class GetUpV1Task(GetUpTask):
         when the hold completes, breaks on a step that does not stand, completes
         ``standing_time`` after its start."""
         super().update(frame, core, live)
-        self.stood_at = np.where(self.done_now, frame.time, self.stood_at)
-        in_phase = live & np.isfinite(self.stood_at) & ~self.complete & ~self.fell
-        c = self.criterion  # a fall: the torso leaves the standing band (a sole may lift and land)
-        upright = (self.tilt < c.max_tilt) & (self.height >= c.height_fraction * c.stand_height)
+        in_phase = live & self.stood() & ~self.complete & ~self.fell
+        # a fall: the torso leaves the standing band (a sole may lift and land)
+        upright = self.criterion.upright(self.tilt, self.height)
         self._fell_now = in_phase & ~upright
         self.fell = self.fell | self._fell_now
-        done = in_phase & upright & (frame.time - self.stood_at >= self.config.standing_time - 1e-9)
+        done = in_phase & upright & (frame.time - self.timer.first_success >= self.config.standing_time - 1e-9)
         self.complete = self.complete | done
+
+    def stood(self) -> np.ndarray:
+        """(B,) bool: the hold has completed this episode (the timer's first success)."""
+        return np.isfinite(self.timer.first_success)
 
     def time_to_stand(self) -> np.ndarray:
         """(B,) when the stand began (the hold's start, as v0) [s]; NaN until it stood."""
-        return self.stood_at - self.criterion.hold_time
+        return self.timer.first_success - self.criterion.hold_time
 
     def evaluate(self, frame: Frame, core: EnvCore) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, np.ndarray]]:
         """v0's terms and info; terminated when the phase completes or breaks; ``success``
@@ -164,7 +165,7 @@ class GetUpV1Task(GetUpTask):
         info["success"] = self.complete
         t = self.time_to_stand()
         info["time_to_stand"] = np.where(np.isfinite(t), t, np.inf)  # inf (not NaN: equal to itself) until it stood
-        info["stood"] = np.isfinite(self.stood_at)
+        info["stood"] = self.stood()
         return terms, self.complete | self.fell, info
 
     def episode_metrics(self, frame: Frame, core: EnvCore) -> dict[str, np.ndarray]:
@@ -173,7 +174,7 @@ class GetUpV1Task(GetUpTask):
         out = super().episode_metrics(frame, core)
         out["success"] = np.where(self.complete, 1.0, 0.0)
         out["time_to_stand"] = np.where(self.complete, self.time_to_stand(), np.nan)
-        out["stood"] = np.where(np.isfinite(self.stood_at), 1.0, 0.0)
+        out["stood"] = np.where(self.stood(), 1.0, 0.0)
         return out
 
     # ------------------------------------------------------------------ reward terms (unscaled), (core) -> (B,)
@@ -182,7 +183,7 @@ class GetUpV1Task(GetUpTask):
         return np.where(self.done_now, np.maximum(0.0, 1.0 - t / self.episode_time), 0.0)
 
     def _term_standing(self, core: EnvCore) -> np.ndarray:
-        in_phase = np.isfinite(self.stood_at) & ~self._fell_now
+        in_phase = self.stood() & ~self._fell_now
         return np.where(in_phase, 1.0, 0.0)
 
     def _term_fall(self, core: EnvCore) -> np.ndarray:
@@ -195,13 +196,10 @@ class TulipGetUpV1Env(TulipGetUpEnv):
     base env; ``routine`` defaults to :func:`~tulip_gym.control.getup.sensing_routine`."""
 
     CONFIG = GetUpV1Config
+    TASK = GetUpV1Task
 
     def __init__(self, *, routine: GetUpRoutine | None = None, **kwargs: Any) -> None:
         super().__init__(routine=routine or sensing_routine(), **kwargs)
-
-    def make_task(self, batch: int = 1) -> GetUpV1Task:
-        return GetUpV1Task(self.config, self.kernel, self.routine, self.criterion, batch=batch,
-                           max_episode_steps=self.max_episode_steps, episode_time=self.episode_time)
 
     def start_poses(self, rngs: Any, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """Each episode's root orientation for ``start`` (module doc): ``side`` draws the side

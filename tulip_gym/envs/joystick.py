@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from tulip_gym.control.walk import WalkParams
+from tulip_gym.control.walk import WalkParams, wrap_angle
 from tulip_gym.envs.base import N_DRIVEN
 from tulip_gym.envs.kernels import EnvCore, Frame, TulipKernel, draw_uniform
 from tulip_gym.envs.walk import MeasuredZmp, TulipWalkEnv, WalkConfig, WalkTask, command_ranges
@@ -244,7 +244,7 @@ class JoystickTask(WalkTask):
 
     def _term_heading(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                       zmp: MeasuredZmp) -> np.ndarray:
-        err = np.angle(np.exp(1j * (self.torso_yaw(frame) - self.heading_ref)))  # wrapped to (-pi, pi]
+        err = wrap_angle(self.torso_yaw(frame) - self.heading_ref)
         return np.exp(-err * err / self.config.sigma_heading ** 2)
 
     def _term_straight(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
