@@ -229,7 +229,7 @@ class StateGuard:
     retry: int | None = None
     next: int | None = None
     next_unless_face_down: int | None = None
-    face_down_below: float = -0.7
+    face_down_below: float = P.GETUP_SETTLE.value["face_down_below"]
     swing: bool = False
 
     def __post_init__(self) -> None:
@@ -292,7 +292,7 @@ class GetUpRoutine:
         timeout: float | None = P.GETUP_TIMEOUT.value,
         first_duration: float = P.GETUP_FIRST_DURATION.value,
         guards: Sequence[StateGuard] | None = None,
-        max_retries: int = 2,
+        max_retries: int = P.GETUP_MAX_RETRIES.value,
         min_sole_force: float = P.GETUP_MIN_SOLE_FORCE.value,
     ) -> None:
         self.postures = thesis_postures() if postures is None else np.array(postures, dtype=float)
