@@ -443,7 +443,7 @@ GETUP_GUARDS = _q(
         {"tolerance": 0.3, "timeout": 1.0},
         {"up_range": (-1.0, -0.8), "feet_loaded": True, "max_rate": 0.5, "timeout": 1.0},
         {"up_range": (-1.0, -0.7), "feet_loaded": True, "max_rate": 0.5, "timeout": 1.0},
-        {"up_range": (0.25, 1.0), "max_com_offset": 0.08, "timeout": 1.0, "retry": 3},
+        {"up_range": (0.25, 1.0), "max_com_offset": 0.08, "timeout": 1.0, "retry": 2},
         {"up_range": (0.2, 1.0), "feet_loaded": True, "max_com_offset": 0.06, "max_rate": 0.3, "timeout": 1.0,
          "retry": 3},
         {"up_range": (-1.0, 0.5), "max_rate": 0.3, "timeout": float("inf")},
@@ -459,7 +459,11 @@ GETUP_GUARDS = _q(
     "routine then starts over (settle)",
     "per state: summed posture error [rad], torso up-axis z range, both soles loaded, COM to "
     "soles' midpoint [m], torso angular speed [rad/s], fallback time-out after the profile [s], "
-    "state to go back to on the time-out (a stalled roll winds up again)",
+    "state to go back to on the time-out (a stalled tuck-roll (4) goes back to the pike (2) and "
+    "winds up from a settled stance: on the robot 15 % heavier 18/20 held-out seeds stand, "
+    "against 15/20 when it winds up again from where it stalled (3), python "
+    "eval/getup_v1_targets.py --starts prone --cases robot_mass_1.15; a stalled squat (5) winds "
+    "up again)",
 )
 GETUP_SETTLE = _q(
     "getup_settle",
