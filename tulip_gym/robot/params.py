@@ -460,10 +460,10 @@ GETUP_GUARDS = _q(
     "per state: summed posture error [rad], torso up-axis z range, both soles loaded, COM to "
     "soles' midpoint [m], torso angular speed [rad/s], fallback time-out after the profile [s], "
     "state to go back to on the time-out (a stalled tuck-roll (4) goes back to the pike (2) and "
-    "winds up from a settled stance: on the robot 15 % heavier 18/20 held-out seeds stand, "
-    "against 15/20 when it winds up again from where it stalled (3), python "
-    "eval/getup_v1_targets.py --starts prone --cases robot_mass_1.15; a stalled squat (5) winds "
-    "up again)",
+    "winds up from a settled stance: from prone 18/20 held-out seeds stand on the robot 15 % "
+    "heavier and 20/20 at friction 1.25x, against 15/20 and 7/20 when it winds up again from "
+    "where it stalled (3), python eval/getup_v1_targets.py --starts prone --cases "
+    "robot_mass_1.15 floor_friction_1.25; a stalled squat (5) winds up again)",
 )
 GETUP_SETTLE = _q(
     "getup_settle",
