@@ -3,17 +3,22 @@ state, the standing phase, the constant pace, the reward terms, the vector env."
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from test_vector_equivalence import assert_same, assert_step_same, make_pair
 
 import tulip_gym  # noqa: F401
+from tulip_gym.control.getup import StandCriterion
 from tulip_gym.envs.getup_v1 import GetUpV1Config, TulipGetUpV1Env
+from tulip_gym.rl.config import load_config
 from tulip_gym.robot import params as P
 from tulip_gym.robot.perturb import ModelPerturbation
 
 ZERO = np.zeros(12, dtype=np.float32)
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "ppo.yaml"
 
 
 def torso_axes(env) -> np.ndarray:
@@ -143,3 +148,35 @@ def test_vector_env_equals_single_envs_from_random_starts() -> None:
         a = rng.uniform(-0.3, 0.3, (n, 12)).astype(np.float32)
         assert_step_same(vec.step(a), ref.step(a), k)
     vec.close(), ref.close()
+
+
+def test_contact_hold_counts_a_chattering_stand() -> None:
+    """Under the training's noise and latency the standing robot's feet chatter: a sole reads
+    0 N for single samples while the torso stays upright (seed 2006 from prone, validation).
+    Without the contact hold (v0's test, this sample only) every 2 s hold breaks and the
+    episode runs out; with v1's 0.1 s hold it stands. Judged from the sensor and the torso."""
+    kwargs = dict(load_config(CONFIG, "TulipGetUp-v1")["env_kwargs"])
+    kwargs.pop("tempo_range")
+    kwargs["start"] = "prone"
+    assert StandCriterion(contact_hold=P.GETUP_CONTACT_HOLD.value).window(0.02) == 6
+    assert StandCriterion().window(0.02) == 1
+    with pytest.raises(ValueError, match="contact_hold"):
+        StandCriterion(contact_hold=-0.1)
+    outcome = {}
+    for name, criterion in [("none", StandCriterion()), ("v1", None)]:
+        env = TulipGetUpV1Env(criterion=criterion, **kwargs)
+        env.reset(seed=2006)
+        chatter, upright, term = 0, [], False
+        while True:
+            _, _, term, trunc, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+            if env.data.time > 10.0:  # stood up by then (the stand begins near 7.5 s)
+                up = env.task.criterion.upright(env.task.tilt, env.task.height)[0]
+                upright.append(up)
+                chatter += int(up and env.task.sole_forces[0].min() < P.GETUP_MIN_SOLE_FORCE.value)
+            if term or trunc:
+                break
+        outcome[name] = (bool(info["success"]), term, chatter, all(upright))
+    none, v1 = outcome["none"], outcome["v1"]
+    assert none[3] and none[2] >= 5  # upright to the end, and a sole lost its reading >= 5 times
+    assert not none[0] and not none[1]  # the hold never completed: truncated at the time limit
+    assert v1[0] and v1[1] and v1[3]  # with the hold it stood, held the phase and stayed upright

@@ -513,7 +513,9 @@ class StandCriterion:
     Standing = torso tilt below ``max_tilt``, torso height at least ``height_fraction`` of
     ``stand_height``, and both soles flat on the ground (each sole's normal within
     ``max_sole_tilt`` of vertical and pressing with at least ``min_sole_force``); success =
-    standing without a break for ``hold_time``.
+    standing without a break for ``hold_time``. ``contact_hold`` [s] is how long a sole's
+    press counts (a debounce of the touch sensor): its caller passes each sole's largest force
+    over the last ``contact_hold`` (:meth:`window`; 0: this sample's).
     """
 
     stand_height: float = P.GETUP_STAND_HEIGHT.value
@@ -522,6 +524,7 @@ class StandCriterion:
     max_sole_tilt: float = P.GETUP_MAX_SOLE_TILT.value
     min_sole_force: float = P.GETUP_MIN_SOLE_FORCE.value
     hold_time: float = P.GETUP_HOLD_TIME.value
+    contact_hold: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("stand_height", "height_fraction", "max_tilt", "max_sole_tilt", "hold_time"):
@@ -529,6 +532,13 @@ class StandCriterion:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.min_sole_force < 0:
             raise ValueError(f"min_sole_force must be >= 0, got {self.min_sole_force}")
+        if not (self.contact_hold >= 0 and math.isfinite(self.contact_hold)):
+            raise ValueError(f"contact_hold must be >= 0 and finite [s], got {self.contact_hold}")
+
+    def window(self, dt: float) -> int:
+        """The samples, at the control period ``dt`` [s], whose largest sole force counts:
+        this one and those of the last ``contact_hold``."""
+        return 1 + int(round(self.contact_hold / dt))
 
     def upright(self, tilt: np.ndarray, height: np.ndarray) -> np.ndarray:
         """(B,) bool: the torso in the standing band (tilt below ``max_tilt``, height at least
@@ -538,7 +548,8 @@ class StandCriterion:
     def standing(self, tilt: np.ndarray, height: np.ndarray, sole_tilts: np.ndarray,
                  sole_forces: np.ndarray) -> np.ndarray:
         """(B,) bool: whether each row stands now, from its torso tilt [rad] and height [m]
-        (B,), and its soles' tilts [rad] and touch forces [N] (B, 2) (left, right)."""
+        (B,), and its soles' tilts [rad] and touch forces [N] (B, 2) (left, right; each the
+        largest over the :meth:`window`)."""
         return (self.upright(tilt, height) & np.all(sole_tilts < self.max_sole_tilt, axis=-1)
                 & np.all(sole_forces >= self.min_sole_force, axis=-1))
 

@@ -161,6 +161,8 @@ class GetUpTask(BatchedTask):
         self.height = z(batch)  #: (B,) this step's torso height [m]
         self.sole_tilts = z((batch, len(P.SIDES)))  #: (B, 2) [rad]
         self.sole_forces = z((batch, len(P.SIDES)))  #: (B, 2) [N]
+        #: (B, 2, window) the soles' forces over the criterion's contact hold, newest last [N]
+        self.sole_force_window = z((batch, len(P.SIDES), criterion.window(kernel.dt)))
         self.standing = z(batch, dtype=bool)  #: (B,) this step meets the standing criterion
         self.success = z(batch, dtype=bool)  #: (B,) the hold has been completed this episode
         self.done_now = z(batch, dtype=bool)  #: (B,) ... in this step
@@ -200,6 +202,7 @@ class GetUpTask(BatchedTask):
         rs = self.routine_state
         self.routine.reset(rs, mask, self.routine_clock(frame), self._joints(frame))
         self.timer.reset(mask)
+        self.sole_force_window = np.where(mask[:, None, None], 0.0, self.sole_force_window)
         self.success = self.success & ~mask
         self.done_now = self.done_now & ~mask
         self.standing = self.standing & ~mask
@@ -241,7 +244,9 @@ class GetUpTask(BatchedTask):
         live2 = live[:, None]
         self.sole_tilts = np.where(live2, np.arccos(np.minimum(np.maximum(xmat, -1.0), 1.0)), self.sole_tilts)
         self.sole_forces = np.where(live2, frame.sensordata[:, self._touch_adr], self.sole_forces)
-        standing = self.criterion.standing(self.tilt, self.height, self.sole_tilts, self.sole_forces)
+        window = np.concatenate([self.sole_force_window[..., 1:], self.sole_forces[..., None]], axis=-1)
+        self.sole_force_window = np.where(live[:, None, None], window, self.sole_force_window)
+        standing = self.criterion.standing(self.tilt, self.height, self.sole_tilts, self.sole_force_window.max(axis=-1))
         self.standing = np.where(live, standing, self.standing)
         held = self.timer.update(live, frame.time, standing)
         self.done_now = np.where(live, held & ~self.success, self.done_now)

@@ -46,9 +46,10 @@ from typing import Any
 
 import numpy as np
 
-from tulip_gym.control.getup import GetUpRoutine, sensing_routine
+from tulip_gym.control.getup import GetUpRoutine, StandCriterion, sensing_routine
 from tulip_gym.envs.getup import GetUpConfig, GetUpTask, TulipGetUpEnv
 from tulip_gym.envs.kernels import EnvCore, Frame
+from tulip_gym.robot import params as P
 
 __all__ = ["START_POSES", "GetUpV1Config", "GetUpV1Task", "TulipGetUpV1Env", "start_quaternion"]
 
@@ -193,13 +194,17 @@ class GetUpV1Task(GetUpTask):
 class TulipGetUpV1Env(TulipGetUpEnv):
     """TulipGetUp-v1 (module doc). ``config``: a :class:`GetUpV1Config`; keywords ``w_<term>``
     and its field names (``start``, ``routine_pace``, ...) override it, the rest go to the
-    base env; ``routine`` defaults to :func:`~tulip_gym.control.getup.sensing_routine`."""
+    base env; ``routine`` defaults to :func:`~tulip_gym.control.getup.sensing_routine`,
+    ``criterion`` to the thesis' standing test with ``params.GETUP_CONTACT_HOLD`` (a sole's
+    press counts for 0.1 s: a debounce of the touch sensor)."""
 
     CONFIG = GetUpV1Config
     TASK = GetUpV1Task
 
-    def __init__(self, *, routine: GetUpRoutine | None = None, **kwargs: Any) -> None:
-        super().__init__(routine=routine or sensing_routine(), **kwargs)
+    def __init__(self, *, routine: GetUpRoutine | None = None, criterion: StandCriterion | None = None,
+                 **kwargs: Any) -> None:
+        super().__init__(routine=routine or sensing_routine(),
+                         criterion=criterion or StandCriterion(contact_hold=P.GETUP_CONTACT_HOLD.value), **kwargs)
 
     def start_poses(self, rngs: Any, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """Each episode's root orientation for ``start`` (module doc): ``side`` draws the side

@@ -513,6 +513,13 @@ GETUP_MAX_SOLE_TILT = _q("getup_max_sole_tilt", 10 * DEG, "rad", "assumption (ta
 GETUP_MIN_SOLE_FORCE = _q("getup_min_sole_force", 5.0, "N", "assumption (task): a sole is on "
                           "the ground when its touch sensor reads >= 5 N (4 % of the weight)")
 GETUP_HOLD_TIME = _q("getup_hold_time", 2.0, "s", "assumption (task): standing must hold 2 s")
+GETUP_CONTACT_HOLD = _q("getup_contact_hold", 0.1, "s", "assumption (TulipGetUp-v1's standing test): a sole "
+                        "that pressed with getup_min_sole_force within the last 0.1 s (5 control steps) "
+                        "counts as on the ground, a debounce of the touch sensor: under the training's "
+                        "sensor noise and latency the standing robot's feet chatter (~17 Hz) and a "
+                        "sole reads 0 N for single 20 ms samples while the torso stays within 1 deg of "
+                        "upright, which broke every 2 s hold (validation seeds 2006 and 2016 from prone "
+                        "stood 18 s without a success); TulipGetUp-v0 keeps 0 (this sample only)")
 GETUP_EPISODE_TIME = _q("getup_episode_time", 20.0, "s", "assumption (task): get up within "
                         "20 s simulated (thesis table 3.1: 12 s)")
 
