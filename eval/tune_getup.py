@@ -6,6 +6,8 @@ on every model of ``SEARCH_CASES`` (nominal, torso and whole-body mass +-15 %, f
     python eval/tune_getup.py --generations 10 --out out/tune_getup.json
     python eval/tune_getup.py --start table --generations 5     # from params.GETUP_SENSING_*
     python eval/tune_getup.py --part roll --generations 5 --processes 2   # the roll, from face up / the sides
+    python eval/tune_getup.py --part roll --randomized --roll-horizon 7 --episode-seeds 3000 3001 3002
+                                                     # the roll alone, face down within 7 s
 
 The search that set ``params.GETUP_SENSING_*`` ran from the v0 routine (the default start):
 3 generations with ``--no-guards`` (ES seed 0), then 1 guarded generation from that best (ES
@@ -29,7 +31,8 @@ import time
 from functools import partial
 from pathlib import Path
 
-from tulip_gym.getup_tuning import case_envs, roll_values, score_randomized, score_routine, search_space, values_of
+from tulip_gym.getup_tuning import (case_envs, roll_values, score_randomized, score_roll, score_routine, search_space,
+                                    values_of)
 from tulip_gym.rl.config import load_config
 from tulip_gym.robot import params as P
 from tulip_gym.tuning import DiagonalES
@@ -92,6 +95,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--randomized", action="store_true",
                     help="score under configs/ppo.yaml's TulipGetUp-v1 randomization (each episode seed its own "
                          "model) instead of the model cases")
+    ap.add_argument("--roll-horizon", type=float, default=None,
+                    help="with --part roll --randomized: score only the roll, the seeds face down within this "
+                         "many seconds (getup_tuning.score_roll), instead of whole episodes")
     ap.add_argument("--processes", type=int, default=1)
     ap.add_argument("--out", type=Path, default=Path("out/tune_getup.json"))
     args = ap.parse_args(argv)
@@ -103,12 +109,20 @@ def main(argv: list[str] | None = None) -> dict:
     es = DiagonalES(search_space(start), start, sigma=args.sigma, popsize=args.popsize, seed=args.seed)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     starts = tuple(args.starts or PART_STARTS[args.part])
+    if args.roll_horizon is not None and not args.randomized:
+        ap.error("--roll-horizon scores the roll under the randomization: it needs --randomized")
     if args.randomized:
         if args.no_guards:
             ap.error("--randomized scores the sensing routine (TulipGetUp-v1): no --no-guards")
         kwargs = dict(load_config(CONFIG, "TulipGetUp-v1").get("env_kwargs", {}))
         kwargs.pop("start", None)
-        score = partial(score_randomized, seeds=tuple(args.episode_seeds), starts=starts, env_kwargs=kwargs)
+        if args.roll_horizon is not None:
+            if args.part != "roll" or not args.roll_horizon > 0:
+                ap.error("--roll-horizon scores the roll: it needs --part roll and a positive horizon [s]")
+            score = partial(score_roll, seeds=tuple(args.episode_seeds), starts=starts, env_kwargs=kwargs,
+                            horizon=args.roll_horizon)
+        else:
+            score = partial(score_randomized, seeds=tuple(args.episode_seeds), starts=starts, env_kwargs=kwargs)
     else:
         score = partial(_score, seeds=tuple(args.episode_seeds), guarded=not args.no_guards, starts=starts)
     best: dict = {"score": -1.0}

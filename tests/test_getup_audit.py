@@ -4,6 +4,7 @@ routine's search space (tulip_gym/getup_tuning.py)."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import gymnasium as gym
@@ -14,7 +15,8 @@ import tulip_gym  # noqa: F401
 from scripts import load_script
 from tulip_gym.control.getup import sensing_routine
 from tulip_gym.getup_audit import best_pace, run_getup
-from tulip_gym.getup_tuning import roll_values, routine_from, score_randomized, search_space, values_of
+from tulip_gym.control.getup import posture_vector
+from tulip_gym.getup_tuning import roll_values, routine_from, score_randomized, score_roll, search_space, values_of
 from tulip_gym.robot import params as P
 
 getup_v1_targets = load_script("eval/getup_v1_targets.py")
@@ -91,3 +93,21 @@ def test_randomized_score_counts_the_seeds_that_stand() -> None:
     squat.postures[-1] = squat.postures[-2]  # "stand" in the squat: the torso never comes up
     o = run_getup(SEEDS, "prone", env_kwargs={**kw, "routine": squat}, nthread=1)
     assert o.n_success == 0
+
+
+def test_roll_score_counts_the_seeds_face_down_in_time() -> None:
+    """score_roll: a prone start is face down at once (the settle state goes on to the
+    thesis' postures within its 0.5 s move), so each seed scores nearly 2; the table's roll
+    turns the robot over from supine within 7 s; a "roll" whose swings hold the prone pose
+    never does; the horizon must be positive."""
+    kw = {"randomization": {"body_mass": (0.95, 1.05)}}
+    score, out = score_roll({}, SEEDS, ("prone",), kw, horizon=7.0)
+    assert out["prone"][0] == 2 and out["prone"][1] < 0.6 and 3.8 < score < 4.0
+    _, out = score_roll({}, SEEDS, ("supine",), kw, horizon=7.0)
+    assert out["supine"][0] == 2 and 3.0 < out["supine"][1] < 7.0  # three swings (3.2 s), then the settle
+    prone = posture_vector(P.GETUP_PRONE_POSE.value)
+    still = {n: math.degrees(prone[P.DRIVEN_JOINTS.index(n.split("_", 1)[1])]) for n in roll_values() if n[1] != "d"}
+    score, out = score_roll(still, SEEDS, ("supine",), kw, horizon=7.0)
+    assert out["supine"][0] == 0 and score == 0.0
+    with pytest.raises(ValueError, match="horizon"):
+        score_roll({}, SEEDS, ("prone",), kw, horizon=0.0)

@@ -20,6 +20,11 @@ moves' durations were searched so that the routine stands on models it was not t
   start, one vector env of the seeds (each its own draw of the model), scored 10 per seed
   that stands (:func:`tulip_gym.getup_audit.run_getup`, judged from MuJoCo state) plus the
   same time bonus.
+* :func:`score_roll`: the roll alone under the randomization: per start, the seeds whose
+  routine found itself face down and went on to the thesis' postures within ``horizon``
+  seconds (one roll and its settle), 1 each plus a bonus below 1 for the sooner: a short,
+  cheap objective over many seeds (the rest of the routine starts from the settled prone
+  pose whatever the roll did).
 """
 
 from __future__ import annotations
@@ -32,14 +37,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from tulip_gym.control.getup import GetUpRoutine, posture_vector, sensing_routine
+from tulip_gym.control.getup import SENSING_MAIN, GetUpRoutine, posture_vector, sensing_routine
 from tulip_gym.envs.getup_v1 import GetUpV1Config
 from tulip_gym.getup_audit import MODEL_CASES, run_getup
 from tulip_gym.robot import params as P
 from tulip_gym.robot.perturb import ModelPerturbation
 
 __all__ = ["SEARCH_CASES", "SEARCHED_STATES", "SEARCHED_JOINTS", "CaseResult", "search_space", "routine_from",
-           "values_of", "score_routine"]
+           "values_of", "score_routine", "score_randomized", "score_roll"]
 
 #: the model changes a candidate is scored on (name -> ModelPerturbation fields)
 SEARCH_CASES: dict[str, dict] = MODEL_CASES
@@ -191,6 +196,36 @@ def score_randomized(values: Mapping[str, float], seeds: Sequence[int], starts: 
         o = run_getup(seeds, start, env_kwargs={**env_kwargs, "routine": routine}, nthread=1)
         total += 10.0 * o.n_success + float(np.sum((limit - o.time_to_stand[o.success]) / limit))
         out[start] = (o.n_success, round(o.mean_time(), 2))
+    return total, out
+
+
+def score_roll(values: Mapping[str, float], seeds: Sequence[int], starts: Sequence[str],
+               env_kwargs: Mapping[str, Any], horizon: float) -> tuple[float, dict[str, tuple[int, float]]]:
+    """The candidate's roll score under the randomization of ``env_kwargs`` (module doc) and,
+    per start, (seeds that reached the thesis' postures within ``horizon`` [s], their mean
+    time to it [s])."""
+    if not horizon > 0:
+        raise ValueError(f"horizon must be positive [s], got {horizon}")
+    routine = routine_from(values)
+    kwargs = {k: v for k, v in env_kwargs.items() if k != "tempo_range"}  # the routine alone
+    total, out = 0.0, {}
+    for start in starts:
+        envs = gym.make_vec("TulipGetUp-v1", num_envs=len(seeds), vectorization_mode="vector_entry_point", nthread=1,
+                            **{**kwargs, "start": start, "routine": routine})
+        try:
+            envs.reset(seed=list(seeds))
+            zero = np.zeros((len(seeds), *envs.single_action_space.shape), dtype=envs.single_action_space.dtype)
+            reached = np.full(len(seeds), np.nan)
+            dt = float(envs.unwrapped.dt)
+            for k in range(int(round(horizon / dt))):
+                _, _, term, trunc, info = envs.step(zero)
+                state = info["final_info"]["routine_state"] if (term | trunc).all() else info["routine_state"]
+                reached = np.where(np.isnan(reached) & (state >= SENSING_MAIN), (k + 1) * dt, reached)
+        finally:
+            envs.close()
+        ok = np.isfinite(reached)
+        total += float(ok.sum() + np.sum((horizon - reached[ok]) / horizon))
+        out[start] = (int(ok.sum()), round(float(np.mean(reached[ok])), 2) if ok.any() else math.nan)
     return total, out
 
 

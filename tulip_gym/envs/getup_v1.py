@@ -92,11 +92,13 @@ class GetUpV1Config(GetUpConfig):
     #: [s] 25: the slowest starts (face up, then the roll) stand after ~15 s, plus the 3 s phase
     episode_time: float = 25.0
     #: success 100: each second sooner pays 4 (100 / 25 s); standing 0.2 per step (30 over the
-    #: 3 s phase) against the fall's 50; energy 0.0005 per W (the routine's ~100 J cost 2.5)
-    #: so that it does not outweigh getting up (at 0.002, as v0, a first 1.4M-step run lost
+    #: 3 s phase) against the fall's 50; energy 0.002 per W, 0.1 per J at 50 Hz (the routine's
+    #: ~90 J from prone cost 9, its ~200 J from face up 20): a second sooner is worth 40 J, so
+    #: standing sooner comes first and wasted work still costs (at 0.0005 the residual runs
+    #: spent 2-17 % more than the routine; a first run at 0.002 with v0's other scales lost
     #: get-ups); progress 20 over the routine's states
     reward_scales: dict[str, float] = field(default_factory=lambda: dict(
-        progress=20.0, success=100.0, standing=0.2, fall=50.0, energy=0.0005))
+        progress=20.0, success=100.0, standing=0.2, fall=50.0, energy=0.002))
     start: str = "random"  #: one of :data:`START_POSES`
     routine_pace: float = 1.0  #: the routine clock's constant rate (without ``tempo_range``)
     #: [s] of balanced standing after the robot stood (issue 15: at least 3 s)
