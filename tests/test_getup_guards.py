@@ -114,6 +114,11 @@ def test_sensing_routine_layout():
     thesis = np.array([[p[n.split("_", 1)[1]] for n in P.DRIVEN_JOINTS] for p in P.GETUP_POSTURES.value])
     np.testing.assert_allclose(r.postures[SENSING_MAIN:][[0, 1, -1]], thesis[[0, 1, -1]])  # i, ii, vii
     assert math.degrees(r.postures[-1][P.DRIVEN_JOINTS.index("left_shoulder")]) == pytest.approx(360.0)
+    # the roll's servos are stiffer: kp = I w^2 with the roll's bandwidth, the rest the get-up's
+    inertia = np.array([P.GETUP_JOINT_INERTIA.value[n.split("_", 1)[1]] for n in P.DRIVEN_JOINTS])
+    for k, w in [(0, 15.0), (SENSING_ROLL, P.GETUP_ROLL_BANDWIDTH.value), (SENSING_MAIN - 1, P.GETUP_ROLL_BANDWIDTH.value),
+                 (SENSING_MAIN, 15.0), (r.n_states - 1, 15.0)]:
+        np.testing.assert_allclose(r.gains[k].kp, inertia * w ** 2)
 
 
 def test_bad_guards():

@@ -109,7 +109,8 @@ def sensing_guards() -> tuple[StateGuard, ...]:
 def sensing_routine(**overrides: object) -> GetUpRoutine:
     """TulipGetUp-v1's routine: settle (hold the start pose until the torso rests), roll face
     down if it lies face up (``params.GETUP_ROLL_*``), then the postures, durations and
-    impulse of ``params.GETUP_SENSING_*``; every state ends on its guard
+    impulse of ``params.GETUP_SENSING_*``; the roll's servos at ``params.GETUP_ROLL_BANDWIDTH``,
+    the others at ``params.GETUP_BANDWIDTH``'s first state's; every state ends on its guard
     (:func:`sensing_guards`), at most ``params.GETUP_MAX_RETRIES`` retries. The postures are
     ``(start pose, 3 roll postures, 7 thesis postures)``; keywords override
     :class:`GetUpRoutine`'s (``main_postures``: the 7 thesis-routine postures, (7, 12) [rad];
@@ -127,8 +128,11 @@ def sensing_routine(**overrides: object) -> GetUpRoutine:
     settle = posture_vector(P.GETUP_PRONE_POSE.value)
     postures = np.array([settle, *roll, *main])
     durations = (P.GETUP_SETTLE.value["duration"], *roll_durations, *main_durations)
+    bandwidth = getup_gains(P.GETUP_BANDWIDTH.value[0])
+    roll_gains = getup_gains({kind: P.GETUP_ROLL_BANDWIDTH.value for kind in P.GETUP_BANDWIDTH.value[0]})
+    gains = [bandwidth] + [roll_gains] * len(roll) + [bandwidth] * len(main)
     kw: dict[str, object] = dict(
-        postures=postures, gains=[getup_gains(P.GETUP_BANDWIDTH.value[0])] * len(postures), duration=durations,
+        postures=postures, gains=gains, duration=durations,
         first_duration=P.GETUP_SETTLE.value["duration"], impulse_state=SENSING_MAIN + P.GETUP_IMPULSE_STATE.value,
         impulse_duration=P.GETUP_SENSING_IMPULSE_DURATION.value, guards=sensing_guards(),
         max_retries=P.GETUP_MAX_RETRIES.value)

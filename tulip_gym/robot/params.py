@@ -497,9 +497,18 @@ GETUP_ROLL_POSTURES = _q(
     "face up to face down over the right side: the left arm pushes into the floor behind, the "
     "right leg swings up and across, the left leg follows (asymmetric: per joint name)",
 )
-GETUP_ROLL_DURATION = _q("getup_roll_duration", (0.40, 1.35, 1.45), "s", _ROLL_TUNED,
+_ROLL_MARGIN = ("adaptation: the roll alone under TulipGetUp-v1's training randomization, the seeds "
+                "face down within 8 s from supine and both sides (tulip_gym.getup_tuning.score_roll): "
+                "the ES values (last swing 1.45 s, the get-up's 15 rad/s) 101/120 on seeds 2000-2039 "
+                "and 99/120 on 3000-3039; a last swing of 1.8 s with 20 rad/s 119/120 and 117/120 "
+                "(1.6-2.0 s and 20-30 rad/s tried: the longer last swing holds the leg across until "
+                "the body has tipped over, where the settle's return to the prone pose rolled it back)")
+GETUP_ROLL_DURATION = _q("getup_roll_duration", (0.40, 1.35, 1.80), "s",
+                         _ROLL_TUNED + "; the last swing lengthened: " + _ROLL_MARGIN,
                          "all three are swings (each ends with its profile); then the routine "
                          "settles again (getup_settle) and looks whether it lies face down")
+GETUP_ROLL_BANDWIDTH = _q("getup_roll_bandwidth", 20.0, "rad/s", _ROLL_MARGIN,
+                          "every joint of the three roll swings (the other states: getup_bandwidth)")
 GETUP_MAX_RETRIES = _q("getup_max_retries", 3, "-", "assumption: a stalled roll is tried again "
                        "at most 3 times (each try ~3 s of the 20 s episode)")
 GETUP_STAND_HEIGHT = _q("getup_stand_height", 0.62, "m", "derived: torso COM height standing "
