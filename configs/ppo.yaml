@@ -82,15 +82,18 @@ TulipGetUp-v1:
   # for it, the task pays for standing sooner), its entry with a larger std (0.37). gamma
   # 0.998 (a 10 s horizon: the stand comes 10-20 s after the start; a first run at 0.995
   # with the first reward scales lost get-ups over 1.4M steps).
+  # 64 steps per env (16384 samples an update) at 5e-5 with target_kl 0.02: with 16 steps at
+  # 1e-4 every update stopped on the KL limit (clip fraction 0.26-0.30) and the success rate
+  # of the rollouts swung between 0.5 and 0.8 over 5M steps (runs/m16/res_s0).
   <<: *ppo_defaults
   n_timesteps: !!float 1e7
   n_envs: 256
-  n_steps: 16
-  batch_size: 1024
+  n_steps: 64
+  batch_size: 4096
   n_epochs: 5
   gamma: 0.998
-  learning_rate: !!float 1e-4
-  target_kl: 0.03
+  learning_rate: !!float 5e-5
+  target_kl: 0.02
   policy_kwargs: "dict(log_std_init=-2.5, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
   callback:
     - tulip_gym.rl.callbacks.ActionLogStd:
