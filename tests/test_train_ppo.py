@@ -436,3 +436,19 @@ def test_trained_agent_refusals(tmp_path_factory, tmp_path, capsys: pytest.Captu
     with pytest.raises(SystemExit):
         train_main(["--resume", str(stand.root), "-i", str(stand.model)])
     assert "give one of them" in capsys.readouterr().err
+
+
+def test_every_evaluation_runs_the_same_episodes(tmp_path) -> None:
+    """The periodic evaluation re-seeds its env: a policy that hardly changes (learning rate
+    1e-12, no observation normalization whose statistics would move) scores the same at every
+    evaluation, episode for episode; with SB3's default the
+    env's generators would go on and each evaluation draw other episodes (reset noise, pushes)."""
+    run_dir = tmp_path / "run"
+    argv = ["--env", "TulipStand-v0", "--total-timesteps", "384", "--run-dir", str(run_dir), *TINY,
+            "-p", "n_eval_episodes=2", "-p", "learning_rate=1e-12", "-p", "normalize=false", "--seed", "3"]
+    assert train_main(argv) == 0
+    data = np.load(run_dir / "eval" / "evaluations.npz")
+    results = data["results"]
+    assert len(results) == 3
+    np.testing.assert_allclose(results, np.broadcast_to(results[0], results.shape), rtol=1e-6)
+    assert abs(results[0, 0] - results[0, 1]) > 1e-3 * abs(results[0, 0])  # two different episodes

@@ -127,7 +127,7 @@ def training_callbacks(run: RunArtifacts, cfg: dict[str, Any], env_id: str, n_en
     if eval_freq > 0:
         episodes = int(cfg.get("n_eval_episodes", 5))
         cb = _TimedEval(evaluation_env(env_id, cfg, seed + EVAL_SEED_OFFSET, episodes),
-                        callback_on_new_best=_SaveBest(run), n_eval_episodes=episodes,
+                        eval_seed=seed + EVAL_SEED_OFFSET, callback_on_new_best=_SaveBest(run), n_eval_episodes=episodes,
                         eval_freq=max(eval_freq // n_envs, 1), log_path=str(run.eval),
                         best_model_save_path=None, deterministic=True, verbose=0)
         _restore_eval_history(cb, run, done_steps)
@@ -139,10 +139,16 @@ class _TimedEval(EvalCallback):
     """SB3's EvalCallback that also records, per evaluation, the run's wall-clock time
     (``walltime`` in ``evaluations.npz``, seconds of training including the evaluations, since
     the run started; a resumed run continues from the last evaluation it kept), so that
-    learning curves can be drawn against wall time (``eval/learning_curves.py --x walltime``)."""
+    learning curves can be drawn against wall time (``eval/learning_curves.py --x walltime``).
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
+    ``eval_seed``: every evaluation re-seeds its env with it first, so that each runs the same
+    episodes (starts, model draws, pushes) and the returns compare across evaluations and the
+    best model is the best policy, not the luckiest draw; None: SB3's (the env's generators
+    go on from one evaluation to the next)."""
+
+    def __init__(self, *args: Any, eval_seed: int | None = None, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        self.eval_seed = eval_seed
         self.walltimes: list[float] = []
         self._t0 = 0.0
         self._offset = 0.0
@@ -154,6 +160,8 @@ class _TimedEval(EvalCallback):
 
     def _on_step(self) -> bool:
         before = len(self.evaluations_timesteps)
+        if self.eval_seed is not None and self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            self.eval_env.seed(self.eval_seed)  # applied at the evaluation's reset
         go_on = super()._on_step()
         if len(self.evaluations_timesteps) > before:
             self.walltimes.append(self._offset + time.perf_counter() - self._t0)
