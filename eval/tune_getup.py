@@ -109,16 +109,15 @@ def main(argv: list[str] | None = None) -> dict:
     es = DiagonalES(search_space(start), start, sigma=args.sigma, popsize=args.popsize, seed=args.seed)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     starts = tuple(args.starts or PART_STARTS[args.part])
-    if args.roll_horizon is not None and not args.randomized:
-        ap.error("--roll-horizon scores the roll under the randomization: it needs --randomized")
+    if args.roll_horizon is not None and not (args.randomized and args.part == "roll" and args.roll_horizon > 0):
+        ap.error("--roll-horizon scores the roll under the randomization: it needs --randomized, --part roll "
+                 "and a positive horizon [s]")
     if args.randomized:
         if args.no_guards:
             ap.error("--randomized scores the sensing routine (TulipGetUp-v1): no --no-guards")
         kwargs = dict(load_config(CONFIG, "TulipGetUp-v1").get("env_kwargs", {}))
         kwargs.pop("start", None)
         if args.roll_horizon is not None:
-            if args.part != "roll" or not args.roll_horizon > 0:
-                ap.error("--roll-horizon scores the roll: it needs --part roll and a positive horizon [s]")
             score = partial(score_roll, seeds=tuple(args.episode_seeds), starts=starts, env_kwargs=kwargs,
                             horizon=args.roll_horizon)
         else:

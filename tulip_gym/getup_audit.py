@@ -29,7 +29,7 @@ import numpy as np
 
 from tulip_gym.robot.perturb import ModelPerturbation
 
-__all__ = ["ENV_ID", "STARTS", "MODEL_CASES", "PACE_GRID", "NOMINAL", "RANDOMIZED", "GetUpOutcome", "GetUpRow", "run_getup",
+__all__ = ["ENV_ID", "STARTS", "MODEL_CASES", "PACE_GRID", "NOMINAL", "RANDOMIZED", "GetUpOutcome", "GetUpRow", "run_getup", "final_value",
            "best_pace", "compare", "table"]
 
 ENV_ID = "TulipGetUp-v1"
@@ -80,7 +80,7 @@ class GetUpOutcome:
                              "time_to_stand": self.time_to_stand.tolist(), "energy": self.energy.tolist()}}
 
 
-def _final(info: Mapping[str, Any], key: str, done: np.ndarray) -> np.ndarray:
+def final_value(info: Mapping[str, Any], key: str, done: np.ndarray) -> np.ndarray:
     """A step's info value per row, from ``final_info`` for the rows whose episode ended in it
     (the vector env's info holds only ``final_info`` when every row ended in the step)."""
     live = np.asarray(info[key], dtype=float) if key in info else np.full(done.shape, np.nan)
@@ -136,7 +136,7 @@ def _run(envs: Any, seeds: tuple[int, ...], policy: Callable[[np.ndarray], Any] 
         action = zero if policy is None else np.asarray(policy(obs))
         obs, _, term, trunc, info = envs.step(action)
         done = term | trunc
-        up = t.criterion.upright(_final(info, "torso_tilt", done), _final(info, "torso_height", done))
+        up = t.criterion.upright(final_value(info, "torso_tilt", done), final_value(info, "torso_height", done))
         upright_run = np.where(up, upright_run + 1, 0)
         ended = live & done
         if ended.any():

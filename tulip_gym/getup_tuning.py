@@ -39,7 +39,7 @@ import numpy as np
 
 from tulip_gym.control.getup import SENSING_MAIN, GetUpRoutine, posture_vector, sensing_routine
 from tulip_gym.envs.getup_v1 import GetUpV1Config
-from tulip_gym.getup_audit import MODEL_CASES, run_getup
+from tulip_gym.getup_audit import MODEL_CASES, final_value, run_getup
 from tulip_gym.robot import params as P
 from tulip_gym.robot.perturb import ModelPerturbation
 
@@ -219,7 +219,7 @@ def score_roll(values: Mapping[str, float], seeds: Sequence[int], starts: Sequen
             dt = float(envs.unwrapped.dt)
             for k in range(int(round(horizon / dt))):
                 _, _, term, trunc, info = envs.step(zero)
-                state = info["final_info"]["routine_state"] if (term | trunc).all() else info["routine_state"]
+                state = final_value(info, "routine_state", term | trunc)
                 reached = np.where(np.isnan(reached) & (state >= SENSING_MAIN), (k + 1) * dt, reached)
         finally:
             envs.close()

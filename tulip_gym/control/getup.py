@@ -128,9 +128,9 @@ def sensing_routine(**overrides: object) -> GetUpRoutine:
     settle = posture_vector(P.GETUP_PRONE_POSE.value)
     postures = np.array([settle, *roll, *main])
     durations = (P.GETUP_SETTLE.value["duration"], *roll_durations, *main_durations)
-    bandwidth = getup_gains(P.GETUP_BANDWIDTH.value[0])
+    base_gains = getup_gains(P.GETUP_BANDWIDTH.value[0])
     roll_gains = getup_gains({kind: P.GETUP_ROLL_BANDWIDTH.value for kind in P.GETUP_BANDWIDTH.value[0]})
-    gains = [bandwidth] + [roll_gains] * len(roll) + [bandwidth] * len(main)
+    gains = [base_gains] + [roll_gains] * len(roll) + [base_gains] * len(main)
     kw: dict[str, object] = dict(
         postures=postures, gains=gains, duration=durations,
         first_duration=P.GETUP_SETTLE.value["duration"], impulse_state=SENSING_MAIN + P.GETUP_IMPULSE_STATE.value,

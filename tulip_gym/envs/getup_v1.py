@@ -197,8 +197,8 @@ class TulipGetUpV1Env(TulipGetUpEnv):
     """TulipGetUp-v1 (module doc). ``config``: a :class:`GetUpV1Config`; keywords ``w_<term>``
     and its field names (``start``, ``routine_pace``, ...) override it, the rest go to the
     base env; ``routine`` defaults to :func:`~tulip_gym.control.getup.sensing_routine`,
-    ``criterion`` to the thesis' standing test with ``params.GETUP_CONTACT_HOLD`` (a sole's
-    press counts for 0.1 s: a debounce of the touch sensor)."""
+    ``criterion`` to the thesis' standing test with ``params.GETUP_CONTACT_HOLD`` (how long a
+    sole's press counts: a debounce of the touch sensor)."""
 
     CONFIG = GetUpV1Config
     TASK = GetUpV1Task

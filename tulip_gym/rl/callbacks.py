@@ -126,8 +126,9 @@ def training_callbacks(run: RunArtifacts, cfg: dict[str, Any], env_id: str, n_en
     eval_freq = int(cfg.get("eval_freq", 0) or 0)
     if eval_freq > 0:
         episodes = int(cfg.get("n_eval_episodes", 5))
-        cb = _TimedEval(evaluation_env(env_id, cfg, seed + EVAL_SEED_OFFSET, episodes),
-                        eval_seed=seed + EVAL_SEED_OFFSET, callback_on_new_best=_SaveBest(run), n_eval_episodes=episodes,
+        eval_seed = seed + EVAL_SEED_OFFSET
+        cb = _TimedEval(evaluation_env(env_id, cfg, eval_seed, episodes),
+                        eval_seed=eval_seed, callback_on_new_best=_SaveBest(run), n_eval_episodes=episodes,
                         eval_freq=max(eval_freq // n_envs, 1), log_path=str(run.eval),
                         best_model_save_path=None, deterministic=True, verbose=0)
         _restore_eval_history(cb, run, done_steps)
