@@ -354,6 +354,40 @@ def test_action_log_std_sets_named_entries_and_rejects_unknown_names() -> None:
         callbacks.set_action_log_std(policy, [-0.5], names, from_scratch=False)
 
 
+def test_action_log_std_sets_a_gsde_policys_column() -> None:
+    """With gSDE the log std is a (features, actions) matrix: the named action's noise (the
+    distribution's std, exp(log std) times the latent features' norm) changes, the others not."""
+    import gymnasium as gym
+    import numpy as np
+    import torch
+    from stable_baselines3 import PPO
+
+    env = gym.make("Pendulum-v1")
+
+    class TwoActions(gym.ActionWrapper):
+        def __init__(self, inner: gym.Env) -> None:
+            super().__init__(inner)
+            self.action_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+        def action(self, a: np.ndarray) -> np.ndarray:
+            return a[:1]
+
+    model = PPO("MlpPolicy", TwoActions(env), use_sde=True, n_steps=64, batch_size=64, seed=0,
+                policy_kwargs=dict(log_std_init=-3.0, net_arch=[16]))
+    obs = torch.as_tensor(np.array([[1.0, 0.0, 0.5], [0.0, 1.0, -2.0]]), dtype=torch.float32)
+
+    def std() -> np.ndarray:
+        with torch.no_grad():
+            return model.policy.get_distribution(obs).distribution.stddev.numpy()
+
+    before = std()
+    callbacks.set_action_log_std(model.policy, {"pace": -1.0}, ["joint", "pace"], from_scratch=False)
+    after = std()
+    assert model.policy.log_std.shape == (16, 2)
+    np.testing.assert_allclose(after[:, 0], before[:, 0])
+    np.testing.assert_allclose(after[:, 1], before[:, 1] * np.exp(2.0), rtol=1e-3)  # SB3 adds 1e-6 to the variance
+
+
 def test_action_log_std_callback_sets_an_untrained_model_only() -> None:
     """The Zoo's hook: at the start of training, the named entries of a model never updated."""
     import torch

@@ -49,12 +49,14 @@ def check_action_log_std(per_action: Any, action_names: list[str], from_scratch:
 def set_action_log_std(policy: Any, per_action: Any, action_names: list[str], from_scratch: bool = False) -> None:
     """Set the initial log std of named action entries of a Gaussian ``policy`` (e.g. a task
     entry that needs more exploration than the joint residuals), checked as
-    :func:`check_action_log_std` does."""
+    :func:`check_action_log_std` does. With gSDE (``use_sde``) the log std is a
+    (features, actions) matrix and the entry's column is set: that action's noise std is
+    then exp(value) times the norm of the policy's latent features."""
     import torch
 
     with torch.no_grad():
         for name, value in check_action_log_std(per_action, action_names, from_scratch).items():
-            policy.log_std[action_names.index(name)] = value
+            policy.log_std[..., action_names.index(name)] = value
 
 
 class ActionLogStd(BaseCallback):
