@@ -8,11 +8,18 @@ training, which drew seeds from 0..:
     python eval/reproduce.py --episodes 5    # quicker, fewer seeds
     python eval/reproduce.py --force         # replace tables written before
     python eval/reproduce.py --only walk_v1 --cases forward_0.3 push_front_40N   # part of issue 14's
+    python eval/reproduce.py --only getup_v1 --starts prone supine               # part of issue 15's
 
 ``walk_v1`` is issue 14's comparison (:mod:`tulip_gym.joystick_audit`): the shipped TulipWalk-v1
 policy and the gait controller at its best command in every case, on the same held-out seeds,
 judged from MuJoCo state (``table.md`` and ``results.json``; the same run as
 ``eval/walk_v1_targets.py --policy policies/TulipWalk-v1``).
+
+``getup_v1`` is issue 15's comparison (:mod:`tulip_gym.getup_audit`): the shipped
+TulipGetUp-v1 policy, the sensing routine at its own pace and at its best constant pace (the
+pace grid searched under the training randomization) from every start, under the training
+randomization and the model changes (the same run as ``eval/getup_v1_targets.py --policy
+policies/TulipGetUp-v1 --pace-cases randomized``).
 
 The policies run from their ONNX export (``policies/<env>/policy.onnx``), which loads no
 pickled code, so no ``--trust`` is needed.
@@ -25,6 +32,7 @@ import json
 import sys
 from pathlib import Path
 
+from tulip_gym import getup_audit as GA
 from tulip_gym import joystick_audit as JA
 from tulip_gym.audit import write_json
 from tulip_gym.policy import OnnxPolicy
@@ -42,7 +50,9 @@ TABLES: dict[str, tuple[str, dict]] = {
     "getup": ("TulipGetUp-v0", {}),
 }
 #: name -> shipped policy folder of issue 14's comparisons (every case of ``JA.ISSUE14_CASES``)
-COMPARISONS: dict[str, str] = {"walk_v1": "TulipWalk-v1"}
+COMPARISONS: dict[str, str] = {"walk_v1": "TulipWalk-v1", "getup_v1": "TulipGetUp-v1"}
+#: issue 15's cases: the model changes and the training randomization
+GETUP_CASES: tuple[str, ...] = (*GA.MODEL_CASES, GA.RANDOMIZED)
 
 
 def compare(folder: str, out: Path, episodes: int, cases: list[str] | None) -> None:
@@ -59,6 +69,21 @@ def compare(folder: str, out: Path, episodes: int, cases: list[str] | None) -> N
     write_json(out / "results.json", {"policy": folder, "seeds": seeds, "cases": [r.to_dict() for r in results]})
 
 
+def compare_getup(folder: str, out: Path, episodes: int, starts: list[str] | None) -> None:
+    """Issue 15's comparison of the shipped policy in ``folder`` with the routine at its own
+    and its best constant pace, on seeds HELD_OUT_SEED..+episodes; writes ``out/table.md`` and
+    ``out/results.json``."""
+    policy = OnnxPolicy.load(POLICIES / folder)
+    seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
+    rows = GA.compare(starts or list(GA.STARTS), GETUP_CASES, seeds, env_kwargs=policy.spec.env_kwargs,
+                      policy=policy, pace_cases=(GA.RANDOMIZED,), progress=lambda line: print(line, flush=True))
+    text = GA.table(rows)
+    print(text)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table.md").write_text(text)
+    write_json(out / "results.json", {"policy": folder, "seeds": seeds, "rows": [r.to_dict() for r in rows]})
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=20)
@@ -66,6 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", choices=sorted({**TABLES, **COMPARISONS}), nargs="*", help="a subset of the tables")
     parser.add_argument("--cases", nargs="+", default=None, metavar="NAME",
                         help="with walk_v1: only these of issue 14's cases (default: all)")
+    parser.add_argument("--starts", nargs="+", choices=GA.STARTS, default=None,
+                        help="with getup_v1: only these starts (default: all)")
     parser.add_argument("--force", action="store_true", help="replace tables already in --out")
     args = parser.parse_args(argv)
     names = args.only or [*TABLES, *COMPARISONS]
@@ -81,6 +108,10 @@ def main(argv: list[str] | None = None) -> int:
         if not args.force and out.is_dir() and any(out.iterdir()):
             parser.error(f"{out} already holds a table; pass --force to replace it or --out elsewhere")
     for name in names:
+        if name == "getup_v1":
+            print(f"== {name}: {COMPARISONS[name]}, issue 15's starts and cases")
+            compare_getup(COMPARISONS[name], args.out / name, args.episodes, args.starts)
+            continue
         if name in COMPARISONS:
             print(f"== {name}: {COMPARISONS[name]}, issue 14's cases")
             compare(COMPARISONS[name], args.out / name, args.episodes, args.cases)

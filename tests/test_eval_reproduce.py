@@ -55,3 +55,19 @@ def test_unknown_comparison_case_is_named(capsys):
     with pytest.raises(SystemExit):
         reproduce.main(["--only", "walk_v1", "--cases", "forward_9"])
     assert "forward_9" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not (reproduce.POLICIES / "TulipGetUp-v1").is_dir(), reason="no shipped TulipGetUp-v1 policy")
+def test_reproduce_getup_v1_comparison(tmp_path):
+    """Issue 15's comparison from one start: the shipped policy, the routine at its own pace
+    and at its best constant pace, every case, written as a table and JSON."""
+    import json
+
+    assert reproduce.main(["--episodes", "1", "--only", "getup_v1", "--starts", "prone", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "getup_v1" / "results.json").read_text())
+    assert data["seeds"] == [reproduce.HELD_OUT_SEED]
+    rows = {r["case"]: r for r in data["rows"]}
+    assert set(rows) == set(reproduce.GETUP_CASES) and {r["start"] for r in data["rows"]} == {"prone"}
+    assert rows["randomized"]["best"] is not None and rows["nominal"]["best"] is None  # the pace grid's case
+    assert rows["nominal"]["policy"]["success"] == rows["nominal"]["routine"]["success"] == 1
+    assert "| prone | randomized |" in (tmp_path / "getup_v1" / "table.md").read_text()

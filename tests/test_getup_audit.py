@@ -111,3 +111,20 @@ def test_roll_score_counts_the_seeds_face_down_in_time() -> None:
     assert out["supine"][0] == 0 and score == 0.0
     with pytest.raises(ValueError, match="horizon"):
         score_roll({}, SEEDS, ("prone",), kw, horizon=0.0)
+
+
+def test_table_names_the_reference_of_each_time_ratio() -> None:
+    """A row with a pace grid divides the policy's time by the best pace's; one without by the
+    routine's at 1.0x, and says so."""
+    from tulip_gym.getup_audit import GetUpOutcome, GetUpRow, table
+
+    def outcome(times: list[float], energy: float) -> GetUpOutcome:
+        n = len(times)
+        return GetUpOutcome((0,) * n, np.ones(n, bool), np.array(times), np.full(n, energy), np.ones(n, bool))
+
+    routine, best, policy = outcome([10.0, 10.0], 100.0), outcome([8.0, 8.0], 110.0), outcome([6.0, 6.0], 90.0)
+    with_grid = GetUpRow("prone", "randomized", routine, 1.2, best, policy)
+    without = GetUpRow("prone", "nominal", routine, None, None, policy)
+    lines = table([with_grid, without]).splitlines()
+    assert lines[2].endswith("| 0.75 | 0.90 |") and "1.2x: 2/2, 8.00 s" in lines[2]
+    assert lines[3].endswith("| 0.60 (vs 1.0x) | 0.90 |")

@@ -233,7 +233,8 @@ def _cells(r: GetUpRow) -> str:
 def table(rows: Sequence[GetUpRow]) -> str:
     """A markdown table: per (start, case) the routine at its pace, at its best constant pace
     and the policy: successes / seeds, mean time to stand and energy over the successes; the
-    policy's time against the best pace's and its energy against the routine's."""
+    policy's time against the best pace's (against the routine at 1.0x, marked "vs 1.0x",
+    where no pace grid ran) and its energy against the routine's."""
     lines = ["| start | case | routine (1.0x) | routine at its best pace | policy | policy time / best pace | "
              "policy energy / routine |", "|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -241,7 +242,7 @@ def table(rows: Sequence[GetUpRow]) -> str:
         t_ratio = e_ratio = "-"
         if r.policy is not None:
             ref = r.best if r.best is not None else r.routine
-            t_ratio = f"{r.policy.mean_time() / ref.mean_time():.2f}"
+            t_ratio = f"{r.policy.mean_time() / ref.mean_time():.2f}" + (" (vs 1.0x)" if r.best is None else "")
             e_ratio = f"{r.policy.mean_energy() / r.routine.mean_energy():.2f}"
         lines.append(f"| {r.start} | {r.case} | {_cell(r.routine)} | {best} | {_cell(r.policy)} | {t_ratio} | "
                      f"{e_ratio} |")
