@@ -1,5 +1,5 @@
 TulipGetUp-v1:
-  n_timesteps: 20000000
+  n_timesteps: 5000000
   policy: MlpPolicy
   n_envs: 256
   normalize: true
@@ -59,6 +59,7 @@ TulipGetUp-v1:
     action_latency:
     - 0.0
     - 0.02
+    w_standing: 1.0
   eval_freq: 200000
   n_eval_episodes: 20
   save_freq: 500000
