@@ -96,6 +96,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--force", action="store_true", help="replace tables already in --out")
     args = parser.parse_args(argv)
     names = args.only or [*TABLES, *COMPARISONS]
+    for flag, value, table in (("--cases", args.cases, "walk_v1"), ("--starts", args.starts, "getup_v1")):
+        if value and table not in names:
+            parser.error(f"{flag} selects {table}'s rows, which --only {' '.join(names)} does not run")
     try:
         JA.select(args.cases)
     except ValueError as exc:

@@ -71,3 +71,13 @@ def test_reproduce_getup_v1_comparison(tmp_path):
     assert rows["randomized"]["best"] is not None and rows["nominal"]["best"] is None  # the pace grid's case
     assert rows["nominal"]["policy"]["success"] == rows["nominal"]["routine"]["success"] == 1
     assert "| prone | randomized |" in (tmp_path / "getup_v1" / "table.md").read_text()
+
+
+def test_a_selection_for_a_table_not_run_is_refused(capsys):
+    """--starts picks getup_v1's rows and --cases walk_v1's: without that table they would do nothing."""
+    with pytest.raises(SystemExit):
+        reproduce.main(["--only", "walk_v1", "--starts", "prone"])
+    assert "--starts" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        reproduce.main(["--only", "getup_v1", "--cases", "forward_0.3"])
+    assert "--cases" in capsys.readouterr().err
