@@ -49,7 +49,8 @@ TABLES: dict[str, tuple[str, dict]] = {
     "walk_0694_push10": ("TulipWalk-v0", {"command": (0.694, 0.0, 0.0), "push_force": 10.0}),
     "getup": ("TulipGetUp-v0", {}),
 }
-#: name -> shipped policy folder of issue 14's comparisons (every case of ``JA.ISSUE14_CASES``)
+#: name -> shipped policy folder of the issues' comparisons: walk_v1 is issue 14's (every case of
+#: ``JA.ISSUE14_CASES``), getup_v1 issue 15's (every start of ``GA.STARTS``, every ``GETUP_CASES``)
 COMPARISONS: dict[str, str] = {"walk_v1": "TulipWalk-v1", "getup_v1": "TulipGetUp-v1"}
 #: issue 15's cases: the model changes and the training randomization
 GETUP_CASES: tuple[str, ...] = (*GA.MODEL_CASES, GA.RANDOMIZED)
@@ -62,11 +63,8 @@ def compare(folder: str, out: Path, episodes: int, cases: list[str] | None) -> N
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
     results = JA.compare_all(JA.select(cases), seeds, policy, policy.spec.env_kwargs,
                              progress=lambda line: print(line, flush=True))
-    text = JA.report(results, f"{folder} (shipped)", seeds)
-    print(text)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "table.md").write_text(text)
-    write_json(out / "results.json", {"policy": folder, "seeds": seeds, "cases": [r.to_dict() for r in results]})
+    _write_comparison(out, JA.report(results, f"{folder} (shipped)", seeds),
+                      {"policy": folder, "seeds": seeds, "cases": [r.to_dict() for r in results]})
 
 
 def compare_getup(folder: str, out: Path, episodes: int, starts: list[str] | None) -> None:
@@ -77,11 +75,15 @@ def compare_getup(folder: str, out: Path, episodes: int, starts: list[str] | Non
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
     rows = GA.compare(starts or list(GA.STARTS), GETUP_CASES, seeds, env_kwargs=policy.spec.env_kwargs,
                       policy=policy, pace_cases=(GA.RANDOMIZED,), progress=lambda line: print(line, flush=True))
-    text = GA.table(rows)
-    print(text)
+    _write_comparison(out, GA.table(rows), {"policy": folder, "seeds": seeds, "rows": [r.to_dict() for r in rows]})
+
+
+def _write_comparison(out: Path, table: str, results: dict) -> None:
+    """Print a comparison's table and write it as ``out/table.md``, its results as ``out/results.json``."""
+    print(table)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "table.md").write_text(text)
-    write_json(out / "results.json", {"policy": folder, "seeds": seeds, "rows": [r.to_dict() for r in rows]})
+    (out / "table.md").write_text(table)
+    write_json(out / "results.json", results)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -96,7 +98,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--force", action="store_true", help="replace tables already in --out")
     args = parser.parse_args(argv)
     names = args.only or [*TABLES, *COMPARISONS]
-    for flag, value, table in (("--cases", args.cases, "walk_v1"), ("--starts", args.starts, "getup_v1")):
+    #: comparison -> (its selection flag and value, what it runs, how)
+    comparisons = {
+        "walk_v1": ("--cases", args.cases, "issue 14's cases",
+                    lambda folder, out: compare(folder, out, args.episodes, args.cases)),
+        "getup_v1": ("--starts", args.starts, "issue 15's starts and cases",
+                     lambda folder, out: compare_getup(folder, out, args.episodes, args.starts)),
+    }
+    for table, (flag, value, _, _) in comparisons.items():
         if value and table not in names:
             parser.error(f"{flag} selects {table}'s rows, which --only {' '.join(names)} does not run")
     try:
@@ -111,13 +120,10 @@ def main(argv: list[str] | None = None) -> int:
         if not args.force and out.is_dir() and any(out.iterdir()):
             parser.error(f"{out} already holds a table; pass --force to replace it or --out elsewhere")
     for name in names:
-        if name == "getup_v1":
-            print(f"== {name}: {COMPARISONS[name]}, issue 15's starts and cases")
-            compare_getup(COMPARISONS[name], args.out / name, args.episodes, args.starts)
-            continue
         if name in COMPARISONS:
-            print(f"== {name}: {COMPARISONS[name]}, issue 14's cases")
-            compare(COMPARISONS[name], args.out / name, args.episodes, args.cases)
+            _, _, what, run = comparisons[name]
+            print(f"== {name}: {COMPARISONS[name]}, {what}")
+            run(COMPARISONS[name], args.out / name)
             continue
         folder, kwargs = TABLES[name]
         print(f"== {name}: {folder} with {kwargs}")
