@@ -152,6 +152,11 @@ TulipWalk-v1:
   # (tulip_gym/envs/randomization.py; ranges chosen to cover issue 14's robustness cases:
   # friction 0.5x, torso mass +-15 %), sensor noise, 0-20 ms action latency. The shipped
   # policy's matrix ran 3M of the 20M steps (policies/README.md).
+  # The policy also offsets the gait controller's command (command_offset: up to 0.15 m/s,
+  # 0.06 m/s, 0.2 rad/s; the controller walks 0.22 m/s at a 0.25 command and 0.30 at 0.35,
+  # the shipped v1 policy of the joint residual alone 0.13 at 0.2), explored wider than the
+  # joints (log std -1.0: 0.055 m/s); the footstep plan as a shaping term (2.0 per footstep
+  # at the plan, ~3.4 footsteps/s).
   <<: *ppo_defaults
   n_timesteps: !!float 2e7
   n_envs: 256
@@ -162,8 +167,15 @@ TulipWalk-v1:
   learning_rate: !!float 1e-4
   target_kl: 0.03
   policy_kwargs: "dict(log_std_init=-2.0, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[256, 256], vf=[256, 256]))"
+  callback:
+    - tulip_gym.rl.callbacks.ActionLogStd:
+        command_vx: -1.0
+        command_vy: -1.0
+        command_yaw_rate: -1.0
   env_kwargs:
     action_scale: 0.15
+    command_offset: [0.15, 0.06, 0.2]
+    w_footstep: 2.0
     push_force: [0.0, 40.0]
     push_interval: [3.0, 6.0]
     randomization:

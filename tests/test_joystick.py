@@ -157,3 +157,117 @@ def test_observation_holds_only_sensed_quantities() -> None:
     np.testing.assert_array_equal(part["torso_gyro"], v1.robot.sensor(v1.data, "torso_gyro"))
     np.testing.assert_array_equal(part["joint_pos"], v1.robot.qpos(v1.data))
     assert obs.shape == v1.observation_space.shape
+
+
+# ---------------------------------------------------------------------- command_offset
+OFFSET = (0.1, 0.05, 0.1)
+
+
+def _com_speed(env: TulipJoystickEnv, seconds: float, action: np.ndarray) -> float:
+    """Mean forward speed [m/s] of MuJoCo's subtree COM over ``seconds`` under ``action``."""
+    x0 = env.data.subtree_com[0, 0]
+    steps = int(round(seconds / env.dt))
+    for _ in range(steps):
+        _, _, term, _, _ = env.step(action)
+        assert not term
+    return float((env.data.subtree_com[0, 0] - x0) / (steps * env.dt))
+
+
+def test_command_offset_entries_move_the_controllers_command() -> None:
+    """Three named entries follow the joints; zero entries walk exactly as the env without
+    them; +1 on command_vx gives the controller the command plus the offset (the task's
+    command, the rewards' reference, unchanged) and the robot walks faster (MuJoCo's COM)."""
+    env = TulipJoystickEnv(command=(0.2, 0.0, 0.0), command_offset=OFFSET, randomization=None, sensor_noise=None)
+    plain = TulipJoystickEnv(command=(0.2, 0.0, 0.0), randomization=None, sensor_noise=None)
+    assert env.action_names[12:] == ["command_vx", "command_vy", "command_yaw_rate"]
+    assert env.action_space.shape == (15,) and plain.action_space.shape == (12,)
+    env.reset(seed=3), plain.reset(seed=3)
+    rng = np.random.default_rng(1)
+    for _ in range(60):
+        a = rng.uniform(-0.2, 0.2, 12).astype(np.float32)
+        _, r1, _, _, i1 = env.step(np.concatenate([a, np.zeros(3, np.float32)]))
+        _, r2, _, _, i2 = plain.step(a)
+        assert r1 == r2
+        np.testing.assert_array_equal(env.data.qpos, plain.data.qpos)
+    np.testing.assert_array_equal(i1["controller_command"], [0.2, 0.0, 0.0])
+
+    speeds = {}
+    for push in (0.0, 1.0):
+        env.reset(seed=4)
+        a = np.zeros(15, np.float32)
+        a[12] = push
+        _com_speed(env, 2.0, a)  # start-up
+        speeds[push] = _com_speed(env, 4.0, a)
+        _, _, _, _, info = env.step(a)
+        np.testing.assert_allclose(info["controller_command"], [0.2 + OFFSET[0] * push, 0.0, 0.0])
+        np.testing.assert_array_equal(info["command"], [0.2, 0.0, 0.0])
+    assert speeds[1.0] > speeds[0.0] + 0.03, speeds
+
+
+def test_command_offset_is_limited_to_the_controllers_range_and_validated() -> None:
+    """At the top of the controller's vx range the sum is held at its end (reported in info);
+    bad offsets and from-scratch mode are refused by name."""
+    env = TulipJoystickEnv(command=(0.75, 0.0, 0.0), command_offset=OFFSET, randomization=None, sensor_noise=None)
+    env.reset(seed=0)
+    a = np.zeros(15, np.float32)
+    a[12] = 1.0
+    _, _, _, _, info = env.step(a)
+    assert info["controller_command"][0] == pytest.approx(0.8)  # COMMAND_RANGE's vx end
+    for bad in ((0.1, 0.05), (0.1, -0.05, 0.1), (0.1, float("nan"), 0.1), "abc"):
+        with pytest.raises(ValueError, match="command_offset"):
+            JoystickConfig(command_offset=bad)
+    with pytest.raises(ValueError, match="command_offset .* needs residual=True"):
+        TulipJoystickEnv(command_offset=OFFSET, residual=False)
+
+
+def test_vector_env_equals_single_envs_with_command_offsets() -> None:
+    """The command entries act per env: the vector env equals the single envs bit for bit."""
+    n = 3
+    vec, ref = make_pair(n, env_id="TulipWalk-v1", episode_time=2.0, command_offset=OFFSET, w_footstep=1.0)
+    assert_same(vec.reset(seed=5), ref.reset(seed=5), "reset")
+    rng = np.random.default_rng(2)
+    for k in range(150):
+        a = rng.uniform(-1.0, 1.0, (n, 15)).astype(np.float32)
+        a[:, :12] *= 0.2
+        assert_step_same(vec.step(a), ref.step(a), k)
+    vec.close(), ref.close()
+
+
+# ---------------------------------------------------------------------- footstep
+def test_footstep_term_against_mujoco_state() -> None:
+    """At each stance switch the term is the kernel of the distance between the new stance
+    ankle (MuJoCo's site, relative to the torso body's origin, in the torso's heading frame
+    from its body rotation) and the plan the controller gave the step before; one event per
+    step the controller counts; 0 between them."""
+    c = JoystickConfig()
+    env = TulipJoystickEnv(command=(0.3, 0.0, 0.2), randomization=None, sensor_noise=None, w_footstep=2.0)
+    env.reset(seed=6)
+    d, r = env.data, env.robot
+
+    def state() -> tuple[np.ndarray, float, np.ndarray, dict[str, np.ndarray]]:
+        """The plan now, and the torso's yaw, origin and the ankles from MuJoCo's bodies and sites."""
+        R = d.xmat[r.torso_id].reshape(3, 3)
+        return (env.task.out.footstep[0].copy(), float(np.arctan2(R[1, 0], R[0, 0])), d.xpos[r.torso_id, :2].copy(),
+                {s: d.site_xpos[r.ankle_site[s], :2].copy() for s in ("left", "right")})
+
+    plan, prev_yaw, prev_torso, prev_ankle = state()
+    events = 0
+    for _ in range(300):
+        stance_before = int(env.task.out.stance[0])
+        _, _, term, _, info = env.step(ZERO)
+        assert not term
+        stance = int(info["stance"])
+        if stance != stance_before and stance_before != 0 and stance != 0:
+            events += 1
+            # the state the controller switched on: the one before this step's physics, i.e.
+            # the step before's end; recompute it from the recorded MuJoCo quantities
+            side = "left" if stance == 1 else "right"
+            rel = prev_ankle[side] - prev_torso
+            ch, sh = np.cos(prev_yaw), np.sin(prev_yaw)
+            e = np.array([ch * rel[0] + sh * rel[1], -sh * rel[0] + ch * rel[1]]) - plan
+            assert info["footstep_error"] == pytest.approx(np.hypot(*e), abs=1e-9)
+            assert info["reward_footstep"] == pytest.approx(2.0 * np.exp(-(e @ e) / c.sigma_footstep ** 2), rel=1e-9)
+        else:
+            assert np.isnan(info["footstep_error"]) and info["reward_footstep"] == 0.0
+        plan, prev_yaw, prev_torso, prev_ankle = state()
+    assert events == int(env.controller.steps[0]) and events >= 15

@@ -146,6 +146,10 @@ class WalkOutput:
     zmp_ref: np.ndarray  #: (B,) ZMP reference (the step plan's), stance foot x [m]
     zmp_meas: np.ndarray  #: (B,) measured ZMP x of the stance foot (left in double support) [m]; NaN unloaded
     ik_clamped: np.ndarray  #: (B,) bool: an ankle target had to be moved into the leg's workspace
+    #: (B, 2) the footstep plan: where the swing ankle is to touch down, (x, y) [m] in the
+    #: heading frame from the torso frame's origin (the Raibert / capture-point placement of
+    #: step 5); NaN while standing
+    footstep: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -478,7 +482,8 @@ class WalkController:
                      lift=lift, stance_td=stance_td, v_int=v_int, length=length, heading=heading, foot_yaw=foot_yaw,
                      lift_yaw=lift_yaw, zmp_int=zmp_int, ik_clamped=clamped)
         return WalkOutput(q_set, np.zeros(q_set.shape), np.where(standing, STANCE_DOUBLE, 1 - 2 * stance),
-                          np.where(standing, 0.0, ph), np.where(standing, 0.0, zmp_ref), zm, clamped)
+                          np.where(standing, 0.0, ph), np.where(standing, 0.0, zmp_ref), zm, clamped,
+                          np.where(stand, np.nan, np.stack([x_t, y_t], axis=-1)))
 
     def _commit(self, mask: np.ndarray | None, **state: np.ndarray) -> None:
         """The new state, in the rows of ``mask`` (all if None)."""

@@ -12,7 +12,7 @@ ENV_IDS: list[str] = []
 #: Constructor arguments that act on the baseline under a residual policy and so have no
 #: meaning from scratch (``residual=False``); ``train/ppo.py --from-scratch`` drops them
 #: from a config's env_kwargs (saying so) instead of failing.
-RESIDUAL_ONLY_KWARGS: frozenset[str] = frozenset({"tempo_range"})
+RESIDUAL_ONLY_KWARGS: frozenset[str] = frozenset({"tempo_range", "command_offset"})
 
 
 #: The registered ids that also have a vector env (``gym.make_vec(id, num_envs=N,

@@ -24,10 +24,20 @@ error that gives almost no gradient a few tenths of a m/s away (issue 14). Tulip
   exp(-e^2 / sigma_e^2), e the cross-track offset [m] from the commanded path: the integral
   since the segment's start of the COM velocity across psi_ref minus the lateral command
   (the velocity kernel hardly notices the 0.006 m/s of sideways speed that drift 0.2 m per
-  10 m at 0.3 m/s, issue 14's path target); ``alive`` 1; costs (<= 0): ``orientation``
+  10 m at 0.3 m/s, issue 14's path target); ``footstep`` the controller's footstep plan as a
+  shaping term: at each switch of its stance foot exp(-|p - p_plan|^2 / sigma_f^2), p the new
+  stance foot's ankle from the torso frame's origin in the heading frame (MuJoCo's sites) and
+  p_plan the placement the controller planned for that step (``WalkOutput.footstep``), 0
+  between footsteps (scale 0 by default: v1's reward as its shipped policy trained on it);
+  ``alive`` 1; costs (<= 0): ``orientation``
   -|g_xy|^2 of gravity in the torso frame, ``action_rate`` -mean (a_t - a_{t-1})^2,
   ``power`` -sum |tau qd| [W] (physics rate), ``foot_slip`` -sum over loaded feet of the
   sole's horizontal speed^2 [m^2/s^2].
+
+``command_offset=(dvx, dvy, dyaw)`` (residual mode) adds three action entries
+(:data:`COMMAND_ACTIONS`) that offset the command the gait controller walks at by up to those
+amounts: the policy may ask the controller for more or less than the task's command (it walks
+0.22 m/s at a 0.25 m/s command), while the rewards and the observation keep the task's.
 
 The observation holds only what Tulip senses: the IMU's gravity direction and gyro, the
 joint encoders (angles, speeds), the gait controller's reference, the foot contact forces,
@@ -43,21 +53,26 @@ time and the last sole positions.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
-from tulip_gym.control.walk import WalkParams, wrap_angle
+from tulip_gym.control.walk import COMMAND_RANGE, STANCE_DOUBLE, STANCE_LEFT, WalkOutput, WalkParams, wrap_angle
 from tulip_gym.envs.base import N_DRIVEN
 from tulip_gym.envs.kernels import EnvCore, Frame, TulipKernel, draw_uniform
 from tulip_gym.envs.walk import MeasuredZmp, TulipWalkEnv, WalkConfig, WalkTask, command_ranges
 from tulip_gym.robot import params as P
 
-__all__ = ["JoystickConfig", "JoystickTask", "TulipJoystickEnv", "MAX_SEGMENTS"]
+__all__ = ["JoystickConfig", "JoystickTask", "TulipJoystickEnv", "MAX_SEGMENTS", "COMMAND_ACTIONS"]
 
 #: the most command segments a schedule holds (an episode of 20 s resampled every >= 2 s: 10)
 MAX_SEGMENTS = 32
+#: the names of the command entries of the action (``command_offset``), after the 12 joints'
+COMMAND_ACTIONS = ("command_vx", "command_vy", "command_yaw_rate")
+_COMMAND_LO, _COMMAND_HI = np.array(COMMAND_RANGE, dtype=float).T
 
 
 @dataclass(frozen=True)
@@ -68,7 +83,7 @@ class JoystickConfig(WalkConfig):
 
     reward_scales: dict[str, float] = field(default_factory=lambda: dict(
         tracking_lin_vel=1.5, tracking_ang_vel=0.75, zmp=0.2, feet_air_time=0.5, heading=0.5, straight=0.5,
-        alive=0.5, orientation=2.0, action_rate=0.05, power=0.002, foot_slip=0.5))
+        alive=0.5, orientation=2.0, action_rate=0.05, power=0.002, foot_slip=0.5, footstep=0.0))
     command: tuple[float | tuple[float, float], ...] = ((0.0, 0.694), (-0.1, 0.1), (-0.5, 0.5))
     resample_interval: tuple[float, float] = (4.0, 8.0)  #: [s] between two drawn commands
     zero_command_prob: float = 0.1  #: probability that a drawn command is (0, 0, 0)
@@ -83,6 +98,13 @@ class JoystickConfig(WalkConfig):
     sigma_heading: float = 0.1
     #: [m] of the cross-track kernel: 0.1, half issue 14's 0.2 m drift per 10 m
     sigma_cross_track: float = 0.1
+    #: [m] of the footstep kernel: 0.03, about the placement shift of a 10 N push (the 40 N
+    #: push needs ~5 cm, issue 13's note), a sixth of a 0.18 m step
+    sigma_footstep: float = 0.03
+    #: (dvx [m/s], dvy [m/s], dyaw [rad/s]): the largest offset the policy's three command
+    #: entries add to the command the gait controller walks at (residual mode only); None: no
+    #: such entries (the controller walks at the task's command)
+    command_offset: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -95,9 +117,18 @@ class JoystickConfig(WalkConfig):
         if not 0 <= self.zero_command_prob <= 1:
             raise ValueError(f"zero_command_prob must be in [0, 1], got {self.zero_command_prob}")
         for name in ("sigma_velocity", "sigma_yaw_rate", "sigma_zmp", "air_time_target", "sigma_heading",
-                     "sigma_cross_track"):
+                     "sigma_cross_track", "sigma_footstep"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.command_offset is not None:
+            try:
+                offset = tuple(float(v) for v in self.command_offset)
+            except (TypeError, ValueError):
+                offset = ()
+            if len(offset) != 3 or not all(math.isfinite(v) and v > 0 for v in offset):
+                raise ValueError(f"command_offset must be three positive numbers (dvx [m/s], dvy [m/s], "
+                                 f"dyaw [rad/s]), got {self.command_offset!r}")
+            object.__setattr__(self, "command_offset", offset)
 
     @property
     def fixed(self) -> bool:
@@ -134,6 +165,11 @@ class JoystickTask(WalkTask):
         self._air_at_touchdown = z((batch, 2))
         self._slip = z(batch)
         self._action_change = z((batch, kernel.n_action))
+        #: (B, 3) the policy's offset on the controller's command (``command_offset``; zeros without)
+        self.command_delta = z((batch, 3))
+        self._imu_local = r.model.site_pos[kernel.imu].copy()  # the IMU site in the torso frame [m]
+        #: (B,) squared distance [m^2] of this step's footstep from the plan (NaN: none; :meth:`_footstep_error2`)
+        self.footstep_error2 = np.full(batch, np.nan)
 
     # ------------------------------------------------------------------ the command schedule
     def reset(self, frame: Frame, core: EnvCore, mask: np.ndarray,
@@ -142,13 +178,14 @@ class JoystickTask(WalkTask):
         entry from ``command``'s range), then, after it, the segments' lengths and for each later
         segment whether it is the zero command and its three entries (per env, in that order);
         the feet on the ground."""
+        self.command_delta = np.where(mask[:, None], 0.0, self.command_delta)
         out = super().reset(frame, core, mask, rngs)
         ids = np.flatnonzero(mask)
         c = self.config
         times = np.full((len(ids), MAX_SEGMENTS), np.inf)
         cmds = np.zeros((len(ids), MAX_SEGMENTS, 3))
         times[:, 0] = 0.0
-        cmds[:, 0] = self.controller.command[ids]
+        cmds[:, 0] = self.command[ids]
         if not c.fixed:
             lo, hi = self.command_range
             gaps = draw_uniform(rngs, ids, *c.resample_interval, size=MAX_SEGMENTS - 1)
@@ -164,6 +201,7 @@ class JoystickTask(WalkTask):
         self.was_loaded = np.where(mask[:, None], True, self.was_loaded)
         self.sole_xy = np.where(mask[:, None, None], frame.geom_xpos[:, self._sole_geom_ids, :2], self.sole_xy)
         self.prev_action = np.where(mask[:, None], 0.0, self.prev_action)
+        self.footstep_error2 = np.where(mask, np.nan, self.footstep_error2)
         return out
 
     def started(self, frame: Frame, mask: np.ndarray) -> None:
@@ -175,6 +213,19 @@ class JoystickTask(WalkTask):
         self.heading_ref = np.where(mask, self.torso_yaw(frame), self.heading_ref)
         self.cross_track = np.where(mask, 0.0, self.cross_track)
 
+    def apply_task_action(self, task_action: np.ndarray) -> None:
+        """The three command entries a (B, 3) in [-1, 1]: the controller's command offset
+        ``a * command_offset`` (only with ``command_offset``)."""
+        self.command_delta = task_action * np.asarray(self.config.command_offset)
+
+    def controller_command(self) -> np.ndarray:
+        """The task's command plus the policy's offset, limited to the controller's
+        ``COMMAND_RANGE`` (the offset can reach past it at the ends of the command ranges;
+        ``info["controller_command"]`` reports what the controller got)."""
+        if self.config.command_offset is None:
+            return self.command
+        return np.clip(self.command + self.command_delta, _COMMAND_LO, _COMMAND_HI)
+
     def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
         """The schedule's command for the coming step (a row entering a new segment gets its
         command, and its commanded path starts anew where it is), then the gait controller's
@@ -182,10 +233,13 @@ class JoystickTask(WalkTask):
         seg = (self.schedule_t <= frame.time[:, None] + 1e-9).sum(-1) - 1
         enter = seg != self.segment
         if enter.any():
-            self.controller.set_command(self.schedule_cmd[self._rows, seg], enter)
+            self.set_command(self.schedule_cmd[self._rows, seg], enter)
             self.segment = seg
             self._start_path(frame, enter)
-        return super().reference(frame, core)
+        before = self.out
+        setpoints = super().reference(frame, core)
+        self.footstep_error2 = self._footstep_error2(frame, before)
+        return setpoints
 
     def update(self, frame: Frame, core: EnvCore, live: np.ndarray) -> None:
         """v0's ZMP margin sums; the feet's air time, touchdowns and slip of this step, and the
@@ -205,16 +259,36 @@ class JoystickTask(WalkTask):
         self.prev_action = core.last_action.copy()
         # the commanded path over the step: heading_ref turns at the yaw-rate command, the COM's
         # velocity across it (normal (-sin, cos)) less the lateral command adds to the offset
-        cmd = self.controller.command
+        cmd = self.command
         v = frame.sensordata[:, self._com_vel_xy]
         h = self.heading_ref
         across = -np.sin(h) * v[:, 0] + np.cos(h) * v[:, 1]
         self.cross_track = np.where(live, self.cross_track + (across - cmd[:, 1]) * dt, self.cross_track)
         self.heading_ref = np.where(live, h + cmd[:, 2] * dt, h)
 
+    def _footstep_error2(self, frame: Frame, before: WalkOutput) -> np.ndarray:
+        """(B,) where the controller has just switched its stance foot (the swing foot's
+        touchdown, or the step's time-out): the squared distance [m^2] of the new stance
+        foot's ankle in ``frame`` from the plan of the step before (``before.footstep``, the
+        heading frame from the torso frame's origin); NaN in the other rows (and at the
+        first step from double support)."""
+        out = self.out
+        landed = (out.stance != before.stance) & (before.stance != STANCE_DOUBLE) & (out.stance != STANCE_DOUBLE)
+        side = np.where(out.stance == STANCE_LEFT, 0, 1)  # P.SIDES order: left, right
+        rot = frame.site_xmat[:, self.kernel.imu].reshape(-1, 3, 3)  # the torso's orientation
+        origin = frame.site_xpos[:, self.kernel.imu] - rot @ self._imu_local
+        d = frame.site_xpos[self._rows, self._ankle_site[side]] - origin
+        yaw = self.torso_yaw(frame)
+        c, s = np.cos(yaw), np.sin(yaw)
+        ex = c * d[:, 0] + s * d[:, 1] - before.footstep[:, 0]
+        ey = -s * d[:, 0] + c * d[:, 1] - before.footstep[:, 1]
+        return np.where(landed, ex * ex + ey * ey, np.nan)
+
     def evaluate(self, frame: Frame, core: EnvCore) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, np.ndarray]]:
         terms, fallen, info = super().evaluate(frame, core)
         info["command_segment"] = self.segment.copy()
+        info["controller_command"] = self.controller.command.copy()
+        info["footstep_error"] = np.sqrt(self.footstep_error2)
         return terms, fallen, info
 
     # ------------------------------------------------------------------ reward terms (unscaled)
@@ -228,7 +302,7 @@ class JoystickTask(WalkTask):
         # the yaw rate: the gyro (torso frame) projected on the world vertical, R's last row
         up = frame.site_xmat[:, self.kernel.imu, 6:9]
         rate = (up * frame.sensordata[:, self._gyro]).sum(-1)
-        return np.exp(-(rate - self.controller.command[:, 2]) ** 2 / self.config.sigma_yaw_rate ** 2)
+        return np.exp(-(rate - self.command[:, 2]) ** 2 / self.config.sigma_yaw_rate ** 2)
 
     def _term_zmp(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                   zmp: MeasuredZmp) -> np.ndarray:
@@ -238,7 +312,7 @@ class JoystickTask(WalkTask):
 
     def _term_feet_air_time(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                             zmp: MeasuredZmp) -> np.ndarray:
-        moving = np.abs(self.controller.command).sum(-1) > 0
+        moving = np.abs(self.command).sum(-1) > 0
         gain = np.where(self._touchdown, self._air_at_touchdown - self.config.air_time_target, 0.0).sum(-1)
         return np.where(moving, gain, 0.0)
 
@@ -250,6 +324,12 @@ class JoystickTask(WalkTask):
     def _term_straight(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                        zmp: MeasuredZmp) -> np.ndarray:
         return np.exp(-self.cross_track ** 2 / self.config.sigma_cross_track ** 2)
+
+    def _term_footstep(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                       zmp: MeasuredZmp) -> np.ndarray:
+        err2 = self.footstep_error2
+        return np.where(np.isfinite(err2), np.exp(-np.where(np.isfinite(err2), err2, 0.0)
+                                                  / self.config.sigma_footstep ** 2), 0.0)
 
     def _term_orientation(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                           zmp: MeasuredZmp) -> np.ndarray:
@@ -275,6 +355,16 @@ class TulipJoystickEnv(TulipWalkEnv):
     ``w_<term>`` and its field names override it, the rest go to the base env."""
 
     CONFIG = JoystickConfig
+
+    def __init__(self, **kwargs: Any) -> None:
+        offset = kwargs.get("command_offset", getattr(kwargs.get("config"), "command_offset", None))
+        if offset is not None and not kwargs.get("residual", True):
+            raise ValueError("command_offset (the policy's offset on the gait controller's command) needs "
+                             "residual=True: from scratch the controller does not drive the joints")
+        super().__init__(**kwargs)
+
+    def _task_action_names(self) -> tuple[str, ...]:
+        return () if self.config.command_offset is None else COMMAND_ACTIONS
 
     def make_task(self, batch: int = 1) -> JoystickTask:
         return JoystickTask(self.config, self.kernel, self.walk_params, batch)

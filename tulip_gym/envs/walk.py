@@ -48,6 +48,7 @@ controller included), shared by this single env (a batch of one) and the vector 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -171,6 +172,10 @@ class WalkTask(BatchedTask):
         #: the gait controller of every env (a batch of ``batch``)
         self.controller = WalkController(walk_params, control_dt=kernel.dt, batch=batch,
                                          command=tuple(self.command_range[0]))
+        #: (B, 3) the task's command (vx, vy, yaw_rate) [m/s, m/s, rad/s], heading frame: what
+        #: the rewards, the observation and the info judge against; the controller's input is
+        #: :meth:`controller_command` of it, set at every step
+        self.command = self.controller.command.copy()
         self.sensors = WalkSensors(r)
         sl = r.sensor_slice
         self._force = np.array([np.arange(sl(f"{s}_ankle_force").start, sl(f"{s}_ankle_force").stop) for s in P.SIDES])
@@ -202,7 +207,7 @@ class WalkTask(BatchedTask):
         #: the controller's last output (before the first reset: standing, nothing measured)
         self.out = WalkOutput(np.zeros((batch, N_DRIVEN)), np.zeros((batch, N_DRIVEN)),
                               np.full(batch, STANCE_DOUBLE), zeros, zeros, np.full(batch, np.nan),
-                              np.zeros(batch, dtype=bool))
+                              np.zeros(batch, dtype=bool), np.full((batch, 2), np.nan))
         self._zmp: MeasuredZmp | None = None  # of the current physics state, once computed
 
     # ------------------------------------------------------------------ BatchedTask
@@ -218,7 +223,8 @@ class WalkTask(BatchedTask):
             command[ids, k] = draw_uniform(rngs, ids, lo[k], hi[k])
         ctl = self.controller
         ctl.reset(mask)
-        ctl.set_command(command, mask)
+        self.set_command(command, mask)
+        ctl.set_command(self.command, mask)
         self.margin_sum = np.where(mask, 0.0, self.margin_sum)
         self.margin_n = np.where(mask, 0, self.margin_n)
         out = ctl(self.sensors(frame), mask)
@@ -233,9 +239,23 @@ class WalkTask(BatchedTask):
         the COM depends on the masses drawn)."""
         self.x0 = np.where(mask, frame.sensordata[:, self._com_x], self.x0)
 
+    def set_command(self, command: np.ndarray | tuple[float, float, float], mask: np.ndarray | None = None) -> None:
+        """Change the task's command of the rows of ``mask`` (all if None): (3,) for all of
+        them or (B, 3) per row, validated (``check_command``); the controller gets it at the
+        next step."""
+        new = np.broadcast_to(check_command(command), self.command.shape)
+        self.command = new.copy() if mask is None else np.where(np.asarray(mask)[:, None], new, self.command)
+
+    def controller_command(self) -> np.ndarray:
+        """(B, 3) the command the gait controller walks at: the task's (a subclass may add
+        the policy's offset to it)."""
+        return self.command
+
     def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
-        """The gait controller's setpoints from the sensors of every env."""
+        """The gait controller's setpoints from the sensors of every env, at
+        :meth:`controller_command`."""
         self._zmp = None  # the physics state changes after this call
+        self.controller.set_command(self.controller_command())
         self.out = self.controller(self.sensors(frame))
         return self.out.q_set, self.out.qd_set
 
@@ -257,7 +277,7 @@ class WalkTask(BatchedTask):
         info = {f"reward_{n}": v for n, v in terms.items()}
         info.update(k.step_info(frame, core, fallen, tilt))
         out = self.out
-        info.update(command=self.controller.command.copy(), stance=out.stance, phase=out.phase, zmp_ref=out.zmp_ref,
+        info.update(command=self.command.copy(), stance=out.stance, phase=out.phase, zmp_ref=out.zmp_ref,
                     zmp_meas=self._zmp_x(frame), zmp_margin=zmp.margin, pushes=core.push.count,
                     ik_clamped=out.ik_clamped)
         return terms, fallen, info
@@ -270,7 +290,7 @@ class WalkTask(BatchedTask):
         angle = 2 * np.pi * out.phase
         zx, zy, ok = self.stance_zmp(frame)
         margin = zmp.margin
-        cmd = self.controller.command
+        cmd = self.command
         return np.stack([np.sin(angle), np.cos(angle), 1.0 * out.stance, cmd[:, 0], cmd[:, 1], cmd[:, 2],
                          out.zmp_ref, np.where(ok, zx, 0.0), np.where(ok, zy, 0.0),
                          np.where(np.isfinite(margin), margin, 0.0)], axis=-1)
@@ -347,7 +367,7 @@ class WalkTask(BatchedTask):
         yaw = self.torso_yaw(frame)
         c, s = np.cos(yaw), np.sin(yaw)
         v = frame.sensordata[:, self._com_vel_xy]
-        cmd = self.controller.command
+        cmd = self.command
         return np.stack([c * v[:, 0] + s * v[:, 1] - cmd[:, 0], -s * v[:, 0] + c * v[:, 1] - cmd[:, 1]], axis=-1)
 
     # ------------------------------------------------------------------ reward terms (unscaled)
@@ -385,7 +405,7 @@ class WalkTask(BatchedTask):
 
 
 def _fields(out: WalkOutput) -> tuple[np.ndarray, ...]:
-    return (out.q_set, out.qd_set, out.stance, out.phase, out.zmp_ref, out.zmp_meas, out.ik_clamped)
+    return tuple(getattr(out, f.name) for f in dataclasses.fields(out))
 
 
 class TulipWalkEnv(TulipEnv):
@@ -428,12 +448,12 @@ class TulipWalkEnv(TulipEnv):
     @property
     def command(self) -> np.ndarray:
         """This episode's command (vx, vy, yaw_rate) now, (3,) [m/s, m/s, rad/s]."""
-        return self.task.controller.command[0].copy()
+        return self.task.command[0].copy()
 
     def set_command(self, vx: float, vy: float = 0.0, yaw_rate: float = 0.0) -> None:
         """Change the command from the next step on, until the next reset (validated:
         ``COMMAND_RANGE`` of :mod:`tulip_gym.control.walk`)."""
-        self.task.controller.set_command((vx, vy, yaw_rate))
+        self.task.set_command((vx, vy, yaw_rate))
 
     def zmp_world(self) -> tuple[np.ndarray, float, float]:
         """Measured ZMP in the world (x, y), total normal force, and its signed margin inside

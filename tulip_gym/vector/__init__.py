@@ -54,7 +54,7 @@ class TulipWalkVectorEnv(TulipVectorEnv):
     @property
     def command(self) -> np.ndarray:
         """Every env's command (vx, vy, yaw_rate) now, (N, 3) [m/s, m/s, rad/s]."""
-        return self.task.controller.command.copy()
+        return self.task.command.copy()
 
     def set_command(self, vx: float | np.ndarray, vy: float | np.ndarray = 0.0, yaw_rate: float | np.ndarray = 0.0,
                     mask: np.ndarray | None = None) -> None:
@@ -67,7 +67,7 @@ class TulipWalkVectorEnv(TulipVectorEnv):
             mask = np.asarray(mask, dtype=bool)
             if mask.shape != (n,):
                 raise ValueError(f"mask must be ({n},) bools, got shape {mask.shape}")
-        self.task.controller.set_command(cmd, mask)
+        self.task.set_command(cmd, mask)
 
 
 class TulipJoystickVectorEnv(TulipWalkVectorEnv):
