@@ -154,7 +154,8 @@ def test_a_passive_robot_goes_downhill(angle: float) -> None:
     ("rough", {"amplitude": 0.0}, "amplitude"), ("steps", {"step_height": 0.03}, "step_height"),
     ("rough", {"cell": -1.0}, "cell"), ("steps", {"step_count": 0}, "step_count"),
     ("slope", {"amplitude": 0.01}, "amplitude"), ("slope", {"tilt": 1.0}, "tilt"), ("hills", {}, "hills"),
-    ("steps", {"step_count": 100}, "step_count"),
+    ("steps", {"step_count": 100}, "step_count"), ("rough", {"lanes": 0}, "lanes"),
+    ("rough", {"lanes": 2.5}, "lanes"), ("rough", {"lanes": 200}, "lanes"), ("slope", {"lanes": 2}, "lanes"),
 ])
 def test_bad_terrain_values_raise_naming_the_field(terrain: str, params: dict, field: str) -> None:
     with pytest.raises(ValueError, match=field):
@@ -170,3 +171,63 @@ def test_terrain_audit_cases() -> None:
     env = audit.make_case_env(audit.select_cases(["slope_-3"])[0], 1)
     assert env.unwrapped.terrain == Terrain("slope", angle_deg=-3.0)
     env.close()
+
+
+LANES = dict(terrain="rough", terrain_params={"amplitude": 0.015, "seed": 3, "lanes": 4, "half_width": 6.0})
+
+
+def test_rough_lanes_rise_from_flat_to_the_amplitude() -> None:
+    """Four lanes 3 m wide: the compiled height field's vertices (read back from MuJoCo) are 0
+    in the first lane and span +-amplitude k / 3 in lane k; one lane is the plain field."""
+    t = Terrain("rough", amplitude=0.015, seed=3, lanes=4, half_width=6.0)
+    m = t.load(str(SCENE_XML))
+    g, hf = m.geom("floor"), m.hfield("terrain")
+    z = g.pos[2] + np.asarray(m.hfield_data).reshape(hf.nrow[0], hf.ncol[0]) * hf.size[2]
+    y = g.pos[1] + np.linspace(-hf.size[1], hf.size[1], hf.nrow[0])
+    np.testing.assert_allclose(t.lane_centers, [-4.5, -1.5, 1.5, 4.5])
+    for k, lo in enumerate((-6.0, -3.0, 0.0, 3.0)):
+        inner = (y > lo + 0.1) & (y < lo + 2.9)
+        peak = np.abs(z[inner]).max()
+        assert peak == pytest.approx(0.015 * k / 3, abs=1e-6), (k, peak)
+    one = Terrain("rough", amplitude=0.015, seed=3, half_width=6.0)
+    assert np.array_equal(one._height_grid[2], Terrain("rough", amplitude=0.015, seed=3, lanes=1,
+                                                       half_width=6.0)._height_grid[2])
+    assert one.start_xy(np.array([0.3])) is None
+
+
+def test_episodes_start_in_drawn_lanes_on_the_ground() -> None:
+    """Each reset puts the robot at x = 0 on a lane's centre line (MuJoCo's root position), the
+    lanes drawn per episode (all four over 24 resets), standing on that lane's ground (its
+    torso as high above the ground under it as on flat ground, within the rough test's 3 cm)."""
+    flat_height, _, _ = _stand_briefly("flat", {})
+    env = gym.make("TulipWalk-v1", command=(0.0, 0.0, 0.0), **LANES).unwrapped
+    centers = env.terrain.lane_centers
+    seen = set()
+    for seed in range(24):
+        env.reset(seed=seed)
+        x, y = env.data.qpos[env.robot.root_qpos_adr:env.robot.root_qpos_adr + 2]
+        assert x == 0.0 and np.min(np.abs(centers - y)) == 0.0
+        seen.add(int(np.argmin(np.abs(centers - y))))
+        for _ in range(10):
+            env.step(env.baseline_action())
+        assert not env.fallen() and any(env.robot.sensor(env.data, f"{s}_foot_touch")[0] > 0 for s in P.SIDES)
+        imu = env.data.site_xpos[env.robot.imu_site]
+        assert abs(imu[2] - env.terrain.height(imu[None, :2])[0] - flat_height) < 0.03
+    assert seen == {0, 1, 2, 3}
+
+
+def test_vector_env_draws_the_same_lanes_bitwise() -> None:
+    vec = gym.make_vec("TulipWalk-v1", num_envs=3, vectorization_mode="vector_entry_point", nthread=2,
+                       command=(0.3, 0.0, 0.0), **LANES)
+    singles = [gym.make("TulipWalk-v1", command=(0.3, 0.0, 0.0), **LANES) for _ in range(3)]
+    obs_v, _ = vec.reset(seed=11)
+    assert np.array_equal(obs_v, np.stack([e.reset(seed=11 + i)[0] for i, e in enumerate(singles)]))
+    root = singles[0].unwrapped.robot.root_qpos_adr
+    np.testing.assert_array_equal(vec.unwrapped.frame.qpos[:, root:root + 2],
+                                  np.stack([e.unwrapped.data.qpos[root:root + 2] for e in singles]))
+    for _ in range(30):
+        obs_v, rew_v, *_ = vec.step(np.zeros((3, 12), np.float32))
+        out = [e.step(np.zeros(12, np.float32)) for e in singles]
+        assert np.array_equal(obs_v, np.stack([o[0] for o in out]))
+        assert np.array_equal(rew_v, np.array([o[1] for o in out]))
+    vec.close()

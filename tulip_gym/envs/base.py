@@ -70,8 +70,8 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from tulip_gym.control.pid import PidGains
 from tulip_gym.envs.config import TaskConfig
-from tulip_gym.envs.kernels import (BatchedTask, EnvCore, MjDataFrame, TulipKernel, latency_substeps, push_force_range,
-                                    row_to_python)
+from tulip_gym.envs.kernels import (BatchedTask, EnvCore, MjDataFrame, TulipKernel, draw_start_xy, latency_substeps,
+                                    push_force_range, row_to_python)
 from tulip_gym.envs.randomization import DomainRandomization, DomainRandomizer
 from tulip_gym.envs.noise import SensorNoise, draw_keys
 from tulip_gym.envs.servos import ServoBank
@@ -471,6 +471,9 @@ class TulipEnv(MujocoEnv):
         drawn = self.start_poses([self.np_random], np.zeros(1, dtype=int))
         quat, q = (self._initial_root_quat(), self._initial_qpos()) if drawn is None else (drawn[0][0], drawn[1][0])
         self.data.qpos[adr + 3 : adr + 7] = quat
+        start = draw_start_xy(self.terrain, [self.np_random], np.zeros(1, dtype=int))
+        if start is not None:
+            self.data.qpos[adr : adr + 2] = start[0]
         self.robot.set_qpos(self.data, q + noise_q)
         qvel[self.robot.dof_adr] = noise_qd
         self.data.qvel[:] = qvel

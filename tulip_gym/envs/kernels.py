@@ -47,7 +47,7 @@ from tulip_gym.robot.physics import StepResult
 from tulip_gym.robot.terrain import Terrain
 
 __all__ = ["Frame", "MjDataFrame", "EnvCore", "PushState", "TulipKernel", "BatchedTask", "ServoGains",
-           "draw_uniform", "latency_substeps", "row_to_python", "FRAME_FIELDS", "MOTOR_MODELS"]
+           "draw_uniform", "draw_start_xy", "latency_substeps", "row_to_python", "FRAME_FIELDS", "MOTOR_MODELS"]
 
 N_DRIVEN = len(P.DRIVEN_JOINTS)
 N_JOINTS = len(P.JOINT_NAMES)
@@ -170,6 +170,15 @@ def draw_uniform(rngs: Sequence[np.random.Generator], ids: np.ndarray, low: floa
     for k, i in enumerate(ids):
         out[k] = rngs[i].uniform(low, high, size)
     return out
+
+
+def draw_start_xy(terrain: Terrain, rngs: Sequence[np.random.Generator], ids: np.ndarray) -> np.ndarray | None:
+    """The start positions (len(ids), 2) [m] of the envs ``ids``' episodes on ``terrain``
+    (:meth:`Terrain.start_xy`, one uniform draw per env), or None where the terrain has one
+    start (the origin; nothing drawn)."""
+    if terrain.lanes == 1:
+        return None
+    return terrain.start_xy(draw_uniform(rngs, ids, 0.0, 1.0))
 
 
 def latency_substeps(rngs: Sequence[np.random.Generator], ids: np.ndarray, latency: tuple[float, float],

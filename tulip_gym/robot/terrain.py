@@ -6,7 +6,11 @@ so it has no row in the parameter table): a frozen, validated description of the
 * edits the scene as it is loaded (:meth:`Terrain.build`, on the scene's ``mujoco.MjSpec``):
   ``slope`` tilts the floor plane about y (it passes through the origin, where the robot
   starts); ``rough`` replaces the floor plane by an ``<hfield>`` geom named ``floor`` (i.i.d.
-  uniform vertex heights in [-amplitude, amplitude] on a ``cell`` grid, drawn from ``seed``);
+  uniform vertex heights in [-amplitude, amplitude] on a ``cell`` grid, drawn from ``seed``;
+  with ``lanes`` = L > 1 the field's width is split into L lanes along x, lane k's heights
+  scaled by k / (L - 1): lane 0 flat, the last at the full amplitude, and each episode starts
+  in a lane drawn per env (:meth:`Terrain.start_xy`; legged_gym's terrain rows, one field for
+  every env of a batch);
   ``steps`` lowers the floor plane to the lowest level and adds one box per level above it
   (a staircase of ``step_count`` steps of ``step_height``, each ``step_length`` long, the
   first edge at x = ``step_start``). Every terrain geom copies the floor's contact
@@ -45,7 +49,7 @@ MAX_STEP_HEIGHT = 0.02
 _KIND_FIELDS: dict[str, tuple[str, ...]] = {
     "flat": (),
     "slope": ("angle_deg",),
-    "rough": ("amplitude", "cell", "seed", "x_range", "half_width"),
+    "rough": ("amplitude", "cell", "seed", "lanes", "x_range", "half_width"),
     "steps": ("step_height", "step_length", "step_count", "step_start", "x_range", "half_width"),
 }
 #: the floor geom of the scene (``robot/mjcf.py``'s scene)
@@ -64,6 +68,7 @@ class Terrain:
     amplitude: float = MAX_ROUGH_AMPLITUDE  #: rough: vertex heights in [-amplitude, amplitude] [m], <= 0.015
     cell: float = 0.05  #: rough: grid spacing of the height field [m] (about half a foot length)
     seed: int = 0  #: rough: seed of the vertex heights
+    lanes: int = 1  #: rough: lanes across y, amplitude rising from 0 to ``amplitude`` (1: one field)
     step_height: float = MAX_STEP_HEIGHT  #: steps: rise of each step [m], 0 < |h| <= 0.02 (< 0: down)
     step_length: float = 0.4  #: steps: run of each step along x [m]
     step_count: int = 5  #: steps: number of steps (the last level runs to the end)
@@ -79,7 +84,7 @@ class Terrain:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ValueError(f"Terrain.{name} must be a finite number, got {value!r}")
             object.__setattr__(self, name, float(value))
-        for name in ("seed", "step_count"):
+        for name in ("seed", "step_count", "lanes"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (0 if name == "seed" else 1):
                 raise ValueError(f"Terrain.{name} must be a whole number >= {0 if name == 'seed' else 1}, got {value!r}")
@@ -101,6 +106,9 @@ class Terrain:
                 raise ValueError(f"Terrain.{name} must be > 0, got {getattr(self, name)}")
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < 0 < hi):
             raise ValueError(f"Terrain.x_range must hold the start x = 0 (x_min < 0 < x_max), got {self.x_range}")
+        if self.lanes > 1 and 2 * self.half_width / self.lanes < 2 * self.cell:
+            raise ValueError(f"Terrain.lanes: {self.lanes} lanes across {2 * self.half_width} m leave less than "
+                             f"two cells ({self.cell} m) per lane")
         if self.kind == "steps" and not self.step_start + self.step_count * self.step_length < hi:
             raise ValueError(f"Terrain.step_count: {self.step_count} steps of {self.step_length} m from "
                              f"x = {self.step_start} m run past x_range's end {hi} m")
@@ -139,14 +147,42 @@ class Terrain:
 
     def _grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """rough: the vertices' x (ncol,), y (nrow,) and heights (nrow, ncol) [m], from ``seed``;
-        the heights rescaled so that their min and max are exactly -amplitude and +amplitude."""
+        the heights rescaled so that their min and max are exactly -amplitude and +amplitude
+        (lane k's, k / (lanes - 1) of them)."""
         lo, hi = self.x_range
         ncol = int(round((hi - lo) / self.cell)) + 1
         nrow = int(round(2 * self.half_width / self.cell)) + 1
         raw = np.random.default_rng(self.seed).uniform(-1.0, 1.0, (nrow, ncol))
-        raw = (raw - raw.min()) / (raw.max() - raw.min())  # [0, 1], both ends reached
-        return np.linspace(lo, hi, ncol), np.linspace(-self.half_width, self.half_width, nrow), \
-            self.amplitude * (2 * raw - 1)
+        gy = np.linspace(-self.half_width, self.half_width, nrow)
+        scale = self._lane_scale(gy)
+        for k in np.unique(scale):  # each lane to [0, 1], both ends reached (MuJoCo rescales a
+            rows = scale == k  # field whose data do not span [0, 1]: the last lane must)
+            part = raw[rows]
+            raw[rows] = (part - part.min()) / (part.max() - part.min())
+        return np.linspace(lo, hi, ncol), gy, self.amplitude * (2 * raw - 1) * scale[:, None]
+
+    def _lane_scale(self, y: np.ndarray) -> np.ndarray:
+        """rough: the amplitude's fraction at ``y``: k / (lanes - 1) in lane k (1 with one lane)."""
+        if self.lanes == 1:
+            return np.ones(np.shape(y))
+        width = 2 * self.half_width / self.lanes
+        lane = np.clip(np.floor((y + self.half_width) / width), 0, self.lanes - 1)
+        return lane / (self.lanes - 1)
+
+    @property
+    def lane_centers(self) -> np.ndarray:
+        """(lanes,) the y [m] of each lane's centre line (0 with one lane)."""
+        width = 2 * self.half_width / self.lanes
+        return -self.half_width + width * (np.arange(self.lanes) + 0.5) if self.lanes > 1 else np.zeros(1)
+
+    def start_xy(self, u: np.ndarray) -> np.ndarray | None:
+        """The episodes' start positions (n, 2) [m] from uniform draws ``u`` (n,) in [0, 1):
+        x = 0 on the centre line of lane floor(u lanes); None with one lane (everything
+        starts at the origin, nothing is drawn)."""
+        if self.lanes == 1:
+            return None
+        lane = np.minimum((np.asarray(u) * self.lanes).astype(int), self.lanes - 1)
+        return np.stack([np.zeros(lane.shape), self.lane_centers[lane]], axis=-1)
 
     def height(self, xy: np.ndarray) -> np.ndarray:
         """The ground's height [m] under the points ``xy`` (..., 2): 0 (flat), x tan(angle)

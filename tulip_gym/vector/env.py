@@ -39,7 +39,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from tulip_gym.envs.base import N_DRIVEN, N_JOINTS, TulipEnv
-from tulip_gym.envs.kernels import EnvCore, draw_uniform, latency_substeps
+from tulip_gym.envs.kernels import EnvCore, draw_start_xy, draw_uniform, latency_substeps
 from tulip_gym.envs.noise import draw_keys
 from tulip_gym.vector.physics import BatchPhysics, default_threads
 
@@ -265,6 +265,9 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         drawn = t.start_poses(self._rngs, ids)
         quat, start_q = (self._start_quat, self._start_q) if drawn is None else drawn
         qpos[:, root + 3:root + 7] = quat
+        start = draw_start_xy(t.terrain, self._rngs, ids)
+        if start is not None:
+            qpos[:, root:root + 2] = start
         qpos[:, r.qpos_adr] = start_q + noise_q
         qvel = np.zeros((len(ids), t.model.nv))
         qvel[:, r.dof_adr] = noise_qd
