@@ -98,8 +98,9 @@ class JoystickConfig(WalkConfig):
     sigma_heading: float = 0.1
     #: [m] of the cross-track kernel: 0.1, half issue 14's 0.2 m drift per 10 m
     sigma_cross_track: float = 0.1
-    #: [m] of the footstep kernel: 0.03, about the placement shift of a 10 N push (the 40 N
-    #: push needs ~5 cm, issue 13's note), a sixth of a 0.18 m step
+    #: [m] of the footstep kernel: 0.03, about the gait controller's own miss (median 2.4-3.4
+    #: cm at 0-0.5 m/s with a zero residual, mostly sideways: its soft servos land the swing
+    #: foot inside the plan), so that the term still grades the controller's footsteps
     sigma_footstep: float = 0.03
     #: (dvx [m/s], dvy [m/s], dyaw [rad/s]): the largest offset the policy's three command
     #: entries add to the command the gait controller walks at (residual mode only); None: no
