@@ -144,19 +144,20 @@ TulipWalk-v0:
 
 TulipWalk-v1:
   # Command tracking (tulip_gym/envs/joystick.py): the batched PPO settings of TulipWalk-v0;
-  # commands from the task's own ranges, resampled every 4-8 s, pushes from random
-  # directions every 3-6 s of 0-40 N each (issue 14 judges 40 N; constant 20 N pushes from the
-  # start of training fell within 6 s on average after 2M steps, so the range keeps the
-  # 10 N pushes the first policies learned with and reaches the judged force; fine-tunes
-  # start from a 10 N policy with -i), the model randomized per episode
+  # commands from the task's own ranges, resampled every 4-8 s, 10 N pushes from random
+  # directions every 2-4 s (issue 14 judges 40 N; constant 20 N pushes from the start of
+  # training fell within 6 s on average after 2M steps, and a fine-tune with 0-40 N every
+  # 3-6 s, runs/m14b/path_push40_s0, survived the randomized model less), the model randomized per episode
   # (tulip_gym/envs/randomization.py; ranges chosen to cover issue 14's robustness cases:
   # friction 0.5x, torso mass +-15 %), sensor noise, 0-20 ms action latency. The shipped
   # policy's matrix ran 3M of the 20M steps (policies/README.md).
   # The policy also offsets the gait controller's command (command_offset: up to 0.15 m/s,
-  # 0.06 m/s, 0.2 rad/s; the controller walks 0.22 m/s at a 0.25 command and 0.30 at 0.35,
-  # the shipped v1 policy of the joint residual alone 0.13 at 0.2), explored wider than the
-  # joints (log std -1.0: 0.055 m/s); the footstep plan as a shaping term (2.0 per footstep
-  # at the plan, ~3.4 footsteps/s).
+  # 0.06 m/s, 0.05 rad/s; the controller walks 0.22 m/s at a 0.25 command and 0.30 at 0.35,
+  # the shipped v1 policy of the joint residual alone 0.13 at 0.2; a first run with 0.2 rad/s
+  # turned 25-106 deg off its heading in 20 s, runs/m19/cmd_s0), explored wider than the
+  # joints (log std -1.0: 0.055 m/s); the footstep plan as a shaping term (0.5 per footstep
+  # at the plan, ~3.4 footsteps/s). Pushes of 10 N, as the shipped policy's training: with
+  # 0-40 N that first run walked 0.14 m/s at a 0.3 command after 8M steps.
   <<: *ppo_defaults
   n_timesteps: !!float 2e7
   n_envs: 256
@@ -174,10 +175,9 @@ TulipWalk-v1:
         command_yaw_rate: -1.0
   env_kwargs:
     action_scale: 0.15
-    command_offset: [0.15, 0.06, 0.2]
-    w_footstep: 2.0
-    push_force: [0.0, 40.0]
-    push_interval: [3.0, 6.0]
+    command_offset: [0.15, 0.06, 0.05]
+    w_footstep: 0.5
+    push_force: 10.0
     randomization:
       floor_friction: [0.5, 1.25]
       body_mass: [0.85, 1.15]

@@ -367,5 +367,10 @@ class TulipJoystickEnv(TulipWalkEnv):
     def _task_action_names(self) -> tuple[str, ...]:
         return () if self.config.command_offset is None else COMMAND_ACTIONS
 
+    @property
+    def command_offset(self) -> tuple[float, float, float] | None:
+        """The largest command offsets of the policy's command entries (None: no entries)."""
+        return self.config.command_offset
+
     def make_task(self, batch: int = 1) -> JoystickTask:
         return JoystickTask(self.config, self.kernel, self.walk_params, batch)

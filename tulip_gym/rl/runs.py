@@ -156,6 +156,12 @@ def find_model(run_or_model: str | Path, which: str = "final") -> Path:
     return choices[which]
 
 
+def run_folder_of(model_path: str | Path) -> RunArtifacts | None:
+    """The run folder a model file lies in (its own folder or the one above, as ``best/``
+    and ``checkpoints/``: the first with a ``config.yml``), or None."""
+    return _run_root_of(Path(model_path))
+
+
 def _run_root_of(model_path: Path) -> RunArtifacts | None:
     for parent in (model_path.parent, model_path.parent.parent):
         if (parent / "config.yml").is_file():

@@ -173,13 +173,13 @@ def _prepare_new(args: argparse.Namespace, argv: list[str]) -> Start:
     if root.exists() and (not root.is_dir() or any(root.iterdir())):
         raise ConfigError(f"run folder {root} exists and is not empty; use --resume {root}")
     run_folder = RunArtifacts(root)
-    source = _read_trained_agent(args.trained_agent, cfg, args.trust) if args.trained_agent else None
-    venv = training_env(env_id, cfg, args.seed, args.vec_env, None if source is None else source[1])
+    source = _read_trained_agent(args.trained_agent, env_id, cfg, args.trust) if args.trained_agent else None
+    venv = training_env(env_id, cfg, args.seed, args.vec_env, None if source is None else source.stats)
     try:
         model = new_model(cfg, venv, args.seed, args.device, str(run_folder.tb), args.verbose)
         set_action_log_std(model.policy, log_std, action_names)
         if source is not None:
-            _load_policy_weights(model, source[0], args.trained_agent)
+            _load_policy_weights(model, source, args.trained_agent)
         root.mkdir(parents=True, exist_ok=True)
         lock = RunLock(root)
         lock.acquire()
@@ -197,9 +197,51 @@ def _prepare_new(args: argparse.Namespace, argv: list[str]) -> Start:
     return Start(run_folder, lock, env_id, cfg, model, cfg["n_timesteps"], True, record)
 
 
-def _read_trained_agent(path: str, cfg: dict[str, Any], trust: bool) -> tuple[bytes, Any]:
-    """(model zip bytes, normalization statistics or None) of ``--trained-agent``: signed by a
-    run on this machine unless ``trust``; statistics are needed when this run normalizes."""
+@dataclasses.dataclass
+class TrainedAgent:
+    """``--trained-agent``'s model zip bytes, its normalization statistics (None when this run
+    does not normalize; for this run's observation when the interfaces differ) and, when its
+    env's entries differ from this run's, both interfaces (:mod:`tulip_gym.rl.transfer`)."""
+
+    model_bytes: bytes
+    stats: Any
+    interfaces: tuple[dict[str, Any], dict[str, Any]] | None = None
+
+
+def _interfaces(path: Path, env_id: str, cfg: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]] | None:
+    """(the model's env interface, this run's) when the model's run folder names this run's
+    env id with other observation or action entries (other options of the same task), else None."""
+    import gymnasium as gym
+
+    from tulip_gym.policy import env_interface
+    from tulip_gym.rl.runs import run_folder_of
+    from tulip_gym.rl.transfer import check_compatible, needs_transfer
+
+    run = run_folder_of(path)
+    if run is None:  # a bare model: its spaces must be this run's (checked on loading)
+        return None
+    source = run.read_config()
+    if source[0] != env_id:  # another task: only the same spaces carry over (checked on loading)
+        return None
+    ifaces = []
+    for env_name, kwargs in (source, (env_id, cfg)):
+        env = gym.make(env_name, **dict(kwargs.get("env_kwargs") or {}))
+        try:
+            ifaces.append(env_interface(env))
+        finally:
+            env.close()
+    if not needs_transfer(*ifaces):
+        return None
+    check_compatible(ifaces[0], ifaces[1], f"--trained-agent {path}")
+    return ifaces[0], ifaces[1]
+
+
+def _read_trained_agent(path: str, env_id: str, cfg: dict[str, Any], trust: bool) -> TrainedAgent:
+    """``--trained-agent``'s model, statistics and interfaces: signed by a run on this machine
+    unless ``trust``; statistics are needed when this run normalizes. A model whose env has
+    other entries than this run's (its run folder's config says) is carried over by name."""
+    from tulip_gym.rl.transfer import transfer_stats
+
     model_path = Path(path)
     if not model_path.is_file():
         raise ConfigError(f"--trained-agent {path}: no such model file")
@@ -209,21 +251,34 @@ def _read_trained_agent(path: str, cfg: dict[str, Any], trust: bool) -> tuple[by
         raise ConfigError(f"--trained-agent {path}: this run normalizes observations and the model has no "
                           f"statistics file next to it")
     pair = read_model_pair(model_path, stats_path, trust)
-    return pair.model_bytes, pair.stats
+    ifaces = _interfaces(model_path, env_id, cfg)
+    stats = pair.stats
+    if ifaces is not None:
+        print(f"--trained-agent {path}: its env's entries differ from this run's; carried over by name")
+        if stats is not None:
+            stats = transfer_stats(stats, *ifaces)
+    return TrainedAgent(pair.model_bytes, stats, ifaces)
 
 
-def _load_policy_weights(model: Any, model_bytes: bytes, path: str) -> None:
-    """Copy the policy (networks and action log std) of the zip into ``model``; its
-    observation and action spaces must be the model's."""
+def _load_policy_weights(model: Any, source: TrainedAgent, path: str) -> None:
+    """Copy the policy (networks and action log std) of the zip into ``model``: as it is when
+    the envs' entries agree (then its observation and action spaces must be the model's), by
+    name when they differ (:func:`tulip_gym.rl.transfer.transfer_state_dict`)."""
     from stable_baselines3 import PPO
 
-    src = PPO.load(io.BytesIO(model_bytes), device=model.device)
-    for what in ("observation_space", "action_space"):
-        mine, theirs = getattr(model, what), getattr(src, what)
-        if mine.shape != theirs.shape:
-            raise ConfigError(f"--trained-agent {path}: its {what} {theirs.shape} is not this run's {mine.shape}")
+    from tulip_gym.rl.transfer import transfer_state_dict
+
+    src = PPO.load(io.BytesIO(source.model_bytes), device=model.device)
+    state = src.policy.state_dict()
+    if source.interfaces is not None:
+        state = transfer_state_dict(state, model.policy.state_dict(), *source.interfaces)
+    else:
+        for what in ("observation_space", "action_space"):
+            mine, theirs = getattr(model, what), getattr(src, what)
+            if mine.shape != theirs.shape:
+                raise ConfigError(f"--trained-agent {path}: its {what} {theirs.shape} is not this run's {mine.shape}")
     try:
-        model.policy.load_state_dict(src.policy.state_dict())
+        model.policy.load_state_dict(state)
     except RuntimeError as exc:
         raise ConfigError(f"--trained-agent {path}: its policy does not fit this run's policy_kwargs ({exc})") from None
 
