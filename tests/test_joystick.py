@@ -265,9 +265,9 @@ def test_footstep_term_against_mujoco_state() -> None:
             rel = prev_ankle[side] - prev_torso
             ch, sh = np.cos(prev_yaw), np.sin(prev_yaw)
             e = np.array([ch * rel[0] + sh * rel[1], -sh * rel[0] + ch * rel[1]]) - plan
-            assert info["footstep_error"] == pytest.approx(np.hypot(*e), abs=1e-9)
+            assert info["footstep"] and info["footstep_error"] == pytest.approx(np.hypot(*e), abs=1e-9)
             assert info["reward_footstep"] == pytest.approx(2.0 * np.exp(-(e @ e) / c.sigma_footstep ** 2), rel=1e-9)
         else:
-            assert np.isnan(info["footstep_error"]) and info["reward_footstep"] == 0.0
+            assert not info["footstep"] and info["footstep_error"] == 0.0 and info["reward_footstep"] == 0.0
         plan, prev_yaw, prev_torso, prev_ankle = state()
     assert events == int(env.controller.steps[0]) and events >= 15

@@ -289,7 +289,9 @@ class JoystickTask(WalkTask):
         terms, fallen, info = super().evaluate(frame, core)
         info["command_segment"] = self.segment.copy()
         info["controller_command"] = self.controller.command.copy()
-        info["footstep_error"] = np.sqrt(self.footstep_error2)
+        stepped = np.isfinite(self.footstep_error2)  # finite values only: Gymnasium compares infos with ==
+        info["footstep"] = stepped
+        info["footstep_error"] = np.sqrt(np.where(stepped, self.footstep_error2, 0.0))
         return terms, fallen, info
 
     # ------------------------------------------------------------------ reward terms (unscaled)
