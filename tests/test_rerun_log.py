@@ -18,8 +18,14 @@ from tulip_gym.viz.rerun_log import record_episode
 STEPS = 25
 
 
+def _rows(line: str) -> int:
+    """The rows of an entity over all its chunks: the store's summary has a line per chunk,
+    and how rerun's batcher splits a stream into chunks depends on timing (CPU load)."""
+    return sum(int(part[5:]) for part in line.split() if part.startswith("rows="))
+
+
 def _entities(path) -> dict[str, str]:
-    """entity path -> its summary line, read back from the .rrd file."""
+    """entity path -> its summary lines (one per chunk, joined), read back from the .rrd file."""
     store = rr.chunk.RrdReader(path).store()
     out: dict[str, str] = {}
     for line in store.summary().splitlines():
@@ -53,11 +59,11 @@ def test_recording_has_all_entities(env_id: str, tmp_path) -> None:
     for b in range(1, model.nbody):
         if np.any(model.geom_bodyid == b):
             line = ents[f"/world/bodies/{model.body(b).name}"]
-            assert "Transform3D" in line and f"rows={result.length}" in line
+            assert "Transform3D" in line and _rows(line) == result.length
     for name in ("com", "com_ground", "cop", "support_polygon", "contacts"):
         assert f"/world/{name}" in ents, name
     for joint in P.JOINT_NAMES:
-        assert f"rows={result.length}" in ents[f"/plots/joints/{joint}/angle"]
+        assert _rows(ents[f"/plots/joints/{joint}/angle"]) == result.length
     for joint in P.DRIVEN_JOINTS:
         assert f"/plots/joints/{joint}/setpoint" in ents and f"/plots/torques/{joint}" in ents
     assert {f"/plots/rewards/{t}" for t in info_terms | {"total"}} <= set(ents)
