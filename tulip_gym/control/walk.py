@@ -76,7 +76,7 @@ from tulip_gym.control.pid import PidGains
 from tulip_gym.robot import params as P
 
 __all__ = ["WalkState", "WalkOutput", "WalkParams", "WalkController", "standing_pose", "check_command", "wrap_angle",
-           "COMMAND_RANGE", "COMMAND_NAMES", "STANCE_LEFT", "STANCE_RIGHT", "STANCE_DOUBLE", "STANCE_NAMES"]
+           "COMMAND_RANGE", "COMMAND_NAMES", "with_command", "STANCE_LEFT", "STANCE_RIGHT", "STANCE_DOUBLE", "STANCE_NAMES"]
 
 #: the stance codes of :attr:`WalkOutput.stance` (and the envs' observation and info)
 STANCE_LEFT, STANCE_RIGHT, STANCE_DOUBLE = 1, -1, 0
@@ -216,6 +216,14 @@ class WalkParams:
             raise ValueError("need 0 < vel_filter <= 1 and 0 <= swing_delay < swing_blend <= 1")
 
 
+def with_command(current: np.ndarray, command: np.ndarray | tuple[float, float, float],
+                 mask: np.ndarray | None = None) -> np.ndarray:
+    """(B, 3) ``current`` with the rows of ``mask`` (all if None) set to ``command``, (3,) for
+    all of them or (B, 3) per row, validated (:func:`check_command`); a new array."""
+    new = np.broadcast_to(check_command(command), current.shape)
+    return new.copy() if mask is None else np.where(np.asarray(mask)[:, None], new, current)
+
+
 def check_command(command: np.ndarray) -> np.ndarray:
     """``command`` as a float array ``(..., 3)`` (vx, vy, yaw_rate), refused (ValueError naming
     the entry) when not finite or outside :data:`COMMAND_RANGE`."""
@@ -332,8 +340,7 @@ class WalkController:
         """Change the command of the rows of ``mask`` (all if None) to ``command``: (3,) for
         all of them or (B, 3) per row, validated (:func:`check_command`). It takes effect at
         once: the heading integrates the new yaw rate, the next footstep uses the new speeds."""
-        new = np.broadcast_to(check_command(command), (self.batch, 3))
-        self.command = new.copy() if mask is None else np.where(np.asarray(mask)[:, None], new, self.command)
+        self.command = with_command(self.command, command, mask)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Start the rows of ``mask`` (all if None) standing, left foot first (the command

@@ -216,8 +216,9 @@ class JoystickTask(WalkTask):
 
     def apply_task_action(self, task_action: np.ndarray) -> None:
         """The three command entries a (B, 3) in [-1, 1]: the controller's command offset
-        ``a * command_offset`` (only with ``command_offset``)."""
+        ``a * command_offset`` (only with ``command_offset``), handed to the controller."""
         self.command_delta = task_action * np.asarray(self.config.command_offset)
+        self.controller.set_command(self.controller_command())
 
     def controller_command(self) -> np.ndarray:
         """The task's command plus the policy's offset, limited to the controller's
@@ -330,9 +331,8 @@ class JoystickTask(WalkTask):
 
     def _term_footstep(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                        zmp: MeasuredZmp) -> np.ndarray:
-        err2 = self.footstep_error2
-        return np.where(np.isfinite(err2), np.exp(-np.where(np.isfinite(err2), err2, 0.0)
-                                                  / self.config.sigma_footstep ** 2), 0.0)
+        err2 = self.footstep_error2  # NaN between footsteps: exp(-inf) = 0
+        return np.exp(-np.where(np.isfinite(err2), err2, np.inf) / self.config.sigma_footstep ** 2)
 
     def _term_orientation(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                           zmp: MeasuredZmp) -> np.ndarray:
@@ -360,11 +360,10 @@ class TulipJoystickEnv(TulipWalkEnv):
     CONFIG = JoystickConfig
 
     def __init__(self, **kwargs: Any) -> None:
-        offset = kwargs.get("command_offset", getattr(kwargs.get("config"), "command_offset", None))
-        if offset is not None and not kwargs.get("residual", True):
+        super().__init__(**kwargs)
+        if self.config.command_offset is not None and not self.residual:
             raise ValueError("command_offset (the policy's offset on the gait controller's command) needs "
                              "residual=True: from scratch the controller does not drive the joints")
-        super().__init__(**kwargs)
 
     def _task_action_names(self) -> tuple[str, ...]:
         return () if self.config.command_offset is None else COMMAND_ACTIONS

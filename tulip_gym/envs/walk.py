@@ -60,7 +60,8 @@ import numpy as np
 from tulip_gym.control import zmp as Z
 from tulip_gym.control.pid import PidGains
 from tulip_gym.control.walk import (COMMAND_NAMES, STANCE_DOUBLE, STANCE_NAMES, STANCE_RIGHT,
-                                    WalkController, WalkOutput, WalkParams, WalkState, check_command, standing_pose)
+                                    WalkController, WalkOutput, WalkParams, WalkState, check_command, standing_pose,
+                                    with_command)
 from tulip_gym.envs.base import N_DRIVEN, TulipEnv
 from tulip_gym.envs.config import TaskConfig, split_config
 from tulip_gym.envs.kernels import BatchedTask, EnvCore, Frame, MjDataFrame, TulipKernel, draw_uniform
@@ -224,7 +225,6 @@ class WalkTask(BatchedTask):
         ctl = self.controller
         ctl.reset(mask)
         self.set_command(command, mask)
-        ctl.set_command(self.command, mask)
         self.margin_sum = np.where(mask, 0.0, self.margin_sum)
         self.margin_n = np.where(mask, 0, self.margin_n)
         out = ctl(self.sensors(frame), mask)
@@ -241,21 +241,19 @@ class WalkTask(BatchedTask):
 
     def set_command(self, command: np.ndarray | tuple[float, float, float], mask: np.ndarray | None = None) -> None:
         """Change the task's command of the rows of ``mask`` (all if None): (3,) for all of
-        them or (B, 3) per row, validated (``check_command``); the controller gets it at the
-        next step."""
-        new = np.broadcast_to(check_command(command), self.command.shape)
-        self.command = new.copy() if mask is None else np.where(np.asarray(mask)[:, None], new, self.command)
+        them or (B, 3) per row, validated (``check_command``); those rows of the controller get
+        :meth:`controller_command` of it."""
+        self.command = with_command(self.command, command, mask)
+        self.controller.set_command(self.controller_command(), mask)
 
     def controller_command(self) -> np.ndarray:
         """(B, 3) the command the gait controller walks at: the task's (a subclass may add
-        the policy's offset to it)."""
+        the policy's offset to it, and then hands the controller the sum when it changes)."""
         return self.command
 
     def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
-        """The gait controller's setpoints from the sensors of every env, at
-        :meth:`controller_command`."""
+        """The gait controller's setpoints from the sensors of every env."""
         self._zmp = None  # the physics state changes after this call
-        self.controller.set_command(self.controller_command())
         self.out = self.controller(self.sensors(frame))
         return self.out.q_set, self.out.qd_set
 

@@ -76,8 +76,7 @@ def check_compatible(src: Mapping[str, Any], dst: Mapping[str, Any], what: str) 
     for key in ("residual", "control_rate_hz"):
         if src[key] != dst[key]:
             raise ConfigError(f"{what}: its env has {key}={src[key]!r}, this run's {dst[key]!r}")
-    d, s = shared_pairs(src["action_names"], dst["action_names"])
-    if len(d) == 0:
+    if len(shared_pairs(src["action_names"], dst["action_names"])[0]) == 0:
         raise ConfigError(f"{what}: no action entry in common with this run's env")
     scale_src, scale_dst = np.asarray(src["action_scale"]), np.asarray(dst["action_scale"])
     n = min(len(scale_src), len(scale_dst))  # the scales of the joint entries (they come first)
@@ -106,21 +105,18 @@ def transfer_state_dict(src: Mapping[str, Any], dst: Mapping[str, Any], src_ifac
     out: dict[str, Any] = {}
     for key, mine in dst.items():
         theirs = src[key]
-        kept = 1 if _is_input_layer(key) else 0 if key in _ACTION_KEYS else None  # the axis by name
-        if kept is not None and (theirs.ndim != mine.ndim or any(
-                a != b for k, (a, b) in enumerate(zip(theirs.shape, mine.shape)) if k != kept)):
+        by_name = 1 if _is_input_layer(key) else 0 if key in _ACTION_KEYS else None  # the axis mapped by name
+        if theirs.ndim != mine.ndim or any(a != b for k, (a, b) in enumerate(zip(theirs.shape, mine.shape))
+                                           if k != by_name):
             raise ConfigError(f"the model's {key} has shape {tuple(theirs.shape)}, this run's "
                               f"{tuple(mine.shape)}: its policy_kwargs differ")
-        if _is_input_layer(key):
+        if by_name == 1:
             new = torch.zeros_like(mine)
             new[:, obs_d] = theirs[:, obs_s].to(mine.dtype)
-        elif key in _ACTION_KEYS:
+        elif by_name == 0:
             new = mine.clone() if key == "log_std" else torch.zeros_like(mine)
             new[act_d] = theirs[act_s].to(mine.dtype)
         else:
-            if theirs.shape != mine.shape:
-                raise ConfigError(f"the model's {key} has shape {tuple(theirs.shape)}, this run's "
-                                  f"{tuple(mine.shape)}: its policy_kwargs differ")
             new = theirs.clone().to(mine.dtype)
         out[key] = new
     return out
