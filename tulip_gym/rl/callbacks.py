@@ -83,6 +83,48 @@ class ActionLogStd(BaseCallback):
         return True
 
 
+class FreezeActor(BaseCallback):
+    """Hold the actor still (its own layers ``mlp_extractor.policy_net``, ``action_net`` and the
+    action ``log_std``) until the model has ``until`` timesteps, so that PPO's updates train
+    only the critic: a warm start whose critic is untrained (an exported policy,
+    :mod:`tulip_gym.rl.export_start`) would otherwise move the actor along meaningless
+    advantages. The rollouts still come from the (unchanged) actor; its KL to itself is 0."""
+
+    def __init__(self, until: int) -> None:
+        super().__init__()
+        if not (isinstance(until, int) and until >= 0):
+            raise ConfigError(f"FreezeActor needs a step count >= 0, got {until!r}")
+        self.until = until
+        self.frozen = False
+
+    def actor_parameters(self) -> list[Any]:
+        """The parameters that only the actor uses."""
+        policy = self.model.policy
+        return [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters(), policy.log_std]
+
+    def _set(self, frozen: bool) -> None:
+        for p in self.actor_parameters():
+            p.requires_grad_(not frozen)
+        self.frozen = frozen
+
+    def _on_training_start(self) -> None:
+        if self.model.num_timesteps < self.until:
+            self._set(True)
+            print(f"critic warm-up: the actor is held until {self.until} steps")
+
+    def _on_rollout_end(self) -> None:  # before the update of the rollout just collected
+        if self.frozen and self.model.num_timesteps >= self.until:
+            self._set(False)
+            print(f"critic warm-up done at {self.model.num_timesteps} steps: the actor trains")
+
+    def _on_training_end(self) -> None:
+        if self.frozen:
+            self._set(False)
+
+    def _on_step(self) -> bool:
+        return True
+
+
 # ---------------------------------------------------------------------------------- run folders
 def save_checkpoint(model: Any, run: RunArtifacts) -> Path:
     """Save model + statistics as the pair ``checkpoints/rl_model_<steps>_steps``; return the zip."""

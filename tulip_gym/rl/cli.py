@@ -50,10 +50,15 @@ checkpoint (exit code 130); --resume continues from the newest checkpoint or fin
     p.add_argument("--runs-root", default="runs", help="where default run folders go")
     p.add_argument("--resume", metavar="RUN_DIR",
                    help="continue a run from the newest of its checkpoints and final model")
-    p.add_argument("-i", "--trained-agent", metavar="MODEL_ZIP",
+    p.add_argument("-i", "--trained-agent", metavar="MODEL",
                    help="a new run that starts from this model's policy weights and normalization "
-                        "statistics (fine-tuning, as RL Zoo's -i), under this run's own config; "
-                        "the spaces must match")
+                        "statistics (fine-tuning, as RL Zoo's -i), under this run's own config: a "
+                        "model zip, or an exported policy (a folder with policy.json + policy.onnx, "
+                        "e.g. policies/TulipWalk-v1: its actor, with an untrained critic); the same "
+                        "env id, entries that differ carried over by name")
+    p.add_argument("--critic-warmup", type=int, metavar="STEPS",
+                   help="with --trained-agent: hold the actor still for the first STEPS steps while "
+                        "the critic learns (default: 200000 for an exported policy, 0 for a zip)")
     p.add_argument("--trust", action="store_true", help=f"with --resume or --trained-agent: {_TRUST_HELP}")
     p.add_argument("-p", "--param", action="append", default=[], metavar="KEY=VALUE",
                    help="hyperparameter override (YAML value), repeatable")

@@ -32,7 +32,13 @@ import yaml
 import tulip_gym
 from tulip_gym.envs import RESIDUAL_ONLY_KWARGS
 from tulip_gym.rl.artifacts import ensure_trust_key, read_model_pair, write_model_pair
-from tulip_gym.rl.callbacks import check_action_log_std, save_checkpoint, set_action_log_std, training_callbacks
+from tulip_gym.rl.callbacks import (
+    FreezeActor,
+    check_action_log_std,
+    save_checkpoint,
+    set_action_log_std,
+    training_callbacks,
+)
 from tulip_gym.rl.config import (
     apply_overrides,
     check_rollout,
@@ -49,6 +55,9 @@ from tulip_gym.rl.runs import RunArtifacts, RunLock, stats_or_legacy, vecnormali
 __all__ = ["Start", "prepare", "run", "resolve_config", "INTERRUPTED_EXIT_CODE", "COMMAND", "extra_callbacks"]
 
 INTERRUPTED_EXIT_CODE = 130
+#: [steps] ``--critic-warmup``'s default for a warm start from an exported policy (whose critic
+#: is untrained): 200k, 49 updates of TulipWalk-v1's 4096-step rollouts (12 of TulipGetUp-v1's)
+EXPORT_CRITIC_WARMUP = 200_000
 #: How a run's command lines are recorded (and the resume hint spelled).
 COMMAND = ("python", "train/ppo.py")
 #: The arguments a resume cannot change (it continues the run as it was configured).
@@ -120,6 +129,11 @@ def _check_args(args: argparse.Namespace) -> None:
         raise ConfigError("--trust only applies to --resume and --trained-agent (a new run loads no files)")
     if args.resume and args.trained_agent:
         raise ConfigError("--trained-agent starts a new run; --resume continues one: give one of them")
+    warmup = getattr(args, "critic_warmup", None)
+    if warmup is not None and not args.trained_agent:
+        raise ConfigError("--critic-warmup only applies to --trained-agent (a resume keeps the run's own)")
+    if warmup is not None and warmup < 0:
+        raise ConfigError(f"--critic-warmup must be >= 0 steps, got {warmup}")
 
 
 def resolve_config(args: argparse.Namespace) -> tuple[str, dict[str, Any]]:
@@ -174,6 +188,8 @@ def _prepare_new(args: argparse.Namespace, argv: list[str]) -> Start:
         raise ConfigError(f"run folder {root} exists and is not empty; use --resume {root}")
     run_folder = RunArtifacts(root)
     source = _read_trained_agent(args.trained_agent, env_id, cfg, args.trust) if args.trained_agent else None
+    if getattr(args, "critic_warmup", None) is None:  # recorded in args.json, so a resume keeps it
+        args.critic_warmup = EXPORT_CRITIC_WARMUP if source is not None and source.export is not None else 0
     venv = training_env(env_id, cfg, args.seed, args.vec_env, None if source is None else source.stats)
     try:
         model = new_model(cfg, venv, args.seed, args.device, str(run_folder.tb), args.verbose)
@@ -199,13 +215,15 @@ def _prepare_new(args: argparse.Namespace, argv: list[str]) -> Start:
 
 @dataclasses.dataclass
 class TrainedAgent:
-    """``--trained-agent``'s model zip bytes, its normalization statistics (None when this run
-    does not normalize; for this run's observation when the interfaces differ) and, when its
-    env's entries differ from this run's, both interfaces (:mod:`tulip_gym.rl.transfer`)."""
+    """``--trained-agent``'s model zip bytes (or, for an exported policy, its actor:
+    :mod:`tulip_gym.rl.export_start`), its normalization statistics (None when this run does
+    not normalize; for this run's observation when the interfaces differ) and, when its env's
+    entries differ from this run's, both interfaces (:mod:`tulip_gym.rl.transfer`)."""
 
-    model_bytes: bytes
+    model_bytes: bytes | None
     stats: Any
     interfaces: tuple[dict[str, Any], dict[str, Any]] | None = None
+    export: Any = None  #: an :class:`~tulip_gym.rl.export_start.ExportedActor` (then no model bytes)
 
 
 def _interfaces(path: Path, env_id: str, cfg: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]] | None:
@@ -240,8 +258,11 @@ def _read_trained_agent(path: str, env_id: str, cfg: dict[str, Any], trust: bool
     """``--trained-agent``'s model, statistics and interfaces: signed by a run on this machine
     unless ``trust``; statistics are needed when this run normalizes. A model whose env has
     other entries than this run's (its run folder's config says) is carried over by name."""
+    from tulip_gym.rl.export_start import is_export
     from tulip_gym.rl.transfer import transfer_stats
 
+    if is_export(path):
+        return _read_export(path, env_id, cfg)
     model_path = Path(path)
     if not model_path.is_file():
         raise ConfigError(f"--trained-agent {path}: no such model file")
@@ -260,6 +281,47 @@ def _read_trained_agent(path: str, env_id: str, cfg: dict[str, Any], trust: bool
     return TrainedAgent(pair.model_bytes, stats, ifaces)
 
 
+def _read_export(path: str, env_id: str, cfg: dict[str, Any]) -> TrainedAgent:
+    """An exported policy as a trained agent (:mod:`tulip_gym.rl.export_start`): the same env
+    id; its statistics (when this run normalizes) and, where the entries differ, both interfaces."""
+    import gymnasium as gym
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+    from tulip_gym.policy import env_interface
+    from tulip_gym.rl.export_start import read_export
+    from tulip_gym.rl.stats import NormStats
+    from tulip_gym.rl.transfer import check_compatible, needs_transfer, transfer_stats
+
+    export = read_export(path)
+    if export.spec.env_id != env_id:
+        raise ConfigError(f"--trained-agent {path}: an export of {export.spec.env_id}, this run trains {env_id}")
+    env = gym.make(env_id, **dict(cfg.get("env_kwargs") or {}))
+    try:
+        mine = env_interface(env)
+    finally:
+        env.close()
+    theirs = export.spec.interface()
+    ifaces = None
+    if needs_transfer(theirs, mine):
+        check_compatible(theirs, mine, f"--trained-agent {path}")
+        ifaces = (theirs, mine)
+        print(f"--trained-agent {path}: its env's entries differ from this run's; carried over by name")
+    else:
+        check_compatible(theirs, mine, f"--trained-agent {path}")
+    norm = normalize_config(cfg)
+    stats = None
+    if norm is not None:
+        eps = float(norm.get("epsilon", 1e-8))
+        obs = RunningMeanStd(shape=export.obs_mean.shape)
+        obs.mean, obs.var, obs.count = export.obs_mean.copy(), export.obs_var(eps), float(max(export.num_timesteps, 1))
+        stats = NormStats(bool(norm.get("norm_obs", True)), bool(norm.get("norm_reward", True)),
+                          float(norm.get("clip_obs", 10.0)), float(norm.get("clip_reward", 10.0)),
+                          float(cfg.get("gamma", 0.99)), eps, obs, RunningMeanStd(shape=()))
+        if ifaces is not None:
+            stats = transfer_stats(stats, *ifaces)
+    return TrainedAgent(None, stats, ifaces, export)
+
+
 def _load_policy_weights(model: Any, source: TrainedAgent, path: str) -> None:
     """Copy the policy (networks and action log std) of the zip into ``model``: as it is when
     the envs' entries agree (then its observation and action spaces must be the model's), by
@@ -268,6 +330,9 @@ def _load_policy_weights(model: Any, source: TrainedAgent, path: str) -> None:
 
     from tulip_gym.rl.transfer import transfer_state_dict
 
+    if source.export is not None:
+        _load_export_weights(model, source, path)
+        return
     src = PPO.load(io.BytesIO(source.model_bytes), device=model.device)
     state = src.policy.state_dict()
     if source.interfaces is not None:
@@ -283,12 +348,40 @@ def _load_policy_weights(model: Any, source: TrainedAgent, path: str) -> None:
         raise ConfigError(f"--trained-agent {path}: its policy does not fit this run's policy_kwargs ({exc})") from None
 
 
+def _load_export_weights(model: Any, source: TrainedAgent, path: str) -> None:
+    """The export's actor into ``model`` (by name where the entries differ); the critic and the
+    log std stay the new model's own (an export has neither)."""
+    import torch
+
+    from tulip_gym.rl.transfer import transfer_state_dict
+
+    mine = model.policy.state_dict()
+    unknown = sorted(set(source.export.actor) - set(mine))
+    if unknown:
+        raise ConfigError(f"--trained-agent {path}: its actor has parameters {unknown} that this run's policy "
+                          f"lacks: its policy_kwargs differ")
+    src = {k: v.clone() for k, v in mine.items()}
+    for key, value in source.export.actor.items():
+        src[key] = torch.as_tensor(value, dtype=mine[key].dtype)
+    if source.interfaces is not None:
+        src = transfer_state_dict(src, mine, *source.interfaces)
+    bad = [f"{k}: {tuple(src[k].shape)} vs {tuple(mine[k].shape)}" for k in mine if src[k].shape != mine[k].shape]
+    if bad:
+        raise ConfigError(f"--trained-agent {path}: its actor does not fit this run's policy_kwargs ({'; '.join(bad)})")
+    model.policy.load_state_dict(src)
+    print(f"--trained-agent {path}: the exported actor is loaded; the critic starts untrained "
+          f"(held-actor warm-up: --critic-warmup)")
+
+
 def _learn(start: Start, args: argparse.Namespace) -> int:
     """Learn ``start.steps`` more timesteps; save a checkpoint on Ctrl-C/SIGTERM, the final
     model at the end."""
     model, run_folder = start.model, start.run
     callbacks = (training_callbacks(run_folder, start.cfg, start.env_id, model.n_envs, args.seed,
                                     int(model.num_timesteps)) + list(extra_callbacks()))
+    warmup = int(getattr(args, "critic_warmup", None) or 0)
+    if warmup > model.num_timesteps:
+        callbacks.append(FreezeActor(warmup))
     try:
         with _sigterm_as_keyboard_interrupt():
             model.learn(start.steps, callback=callbacks, progress_bar=not args.no_progress,
@@ -362,6 +455,7 @@ def _prepare_resume(args: argparse.Namespace, argv: list[str], defaults: dict[st
     print(f"resuming {run_folder.root} from {path.relative_to(run_folder.root)} ({steps} steps, "
           f"{max(remaining, 0)} to go)")
     args.seed = seed
+    args.critic_warmup = int(saved.get("critic_warmup") or 0)  # the run's own (a resume in the warm-up holds the actor on)
 
     def record() -> None:
         if args.total_timesteps is not None:
