@@ -156,6 +156,8 @@ def test_a_passive_robot_goes_downhill(angle: float) -> None:
     ("slope", {"amplitude": 0.01}, "amplitude"), ("slope", {"tilt": 1.0}, "tilt"), ("hills", {}, "hills"),
     ("steps", {"step_count": 100}, "step_count"), ("rough", {"lanes": 0}, "lanes"),
     ("rough", {"lanes": 2.5}, "lanes"), ("rough", {"lanes": 200}, "lanes"), ("slope", {"lanes": 2}, "lanes"),
+    ("rough", {"start_spread": -0.1}, "start_spread"), ("rough", {"start_spread": 3.8}, "start_spread"),
+    ("rough", {"lanes": 4, "start_spread": 0.8}, "start_spread"), ("slope", {"start_spread": 1.0}, "start_spread"),
 ])
 def test_bad_terrain_values_raise_naming_the_field(terrain: str, params: dict, field: str) -> None:
     with pytest.raises(ValueError, match=field):
@@ -216,10 +218,44 @@ def test_episodes_start_in_drawn_lanes_on_the_ground() -> None:
     assert seen == {0, 1, 2, 3}
 
 
-def test_vector_env_draws_the_same_lanes_bitwise() -> None:
+SPREAD = dict(terrain="rough", terrain_params={"amplitude": 0.015, "seed": 3, "start_spread": 3.0})
+
+
+@pytest.mark.parametrize("lanes", [1, 4])
+def test_start_spread_puts_each_episode_on_other_ground(lanes: int) -> None:
+    """A start spread: every reset starts at x = 0, y drawn within +-spread of the lane's centre
+    line (MuJoCo's root position), 12 resets at 12 different y spread over most of the range,
+    each standing on the ground under it; without a spread (one lane) every start is the origin."""
+    spread = 3.0 if lanes == 1 else 0.6
+    kw = dict(terrain="rough", terrain_params={"amplitude": 0.015, "seed": 3, "lanes": lanes, "half_width": 4.0,
+                                                "start_spread": spread})
+    env = gym.make("TulipWalk-v1", command=(0.0, 0.0, 0.0), **kw).unwrapped
+    flat_height, _, _ = _stand_briefly("flat", {})
+    centers = env.terrain.lane_centers
+    offsets = []
+    for seed in range(12):
+        env.reset(seed=seed)
+        x, y = env.data.qpos[env.robot.root_qpos_adr:env.robot.root_qpos_adr + 2]
+        off = y - centers[np.argmin(np.abs(centers - y))]
+        assert x == 0.0 and abs(off) <= spread
+        offsets.append(off)
+        for _ in range(10):
+            env.step(env.baseline_action())
+        imu = env.data.site_xpos[env.robot.imu_site]
+        assert abs(imu[2] - env.terrain.height(imu[None, :2])[0] - flat_height) < 0.03
+    assert len(set(np.round(offsets, 9))) == 12 and np.ptp(offsets) > spread
+    plain = gym.make("TulipWalk-v1", command=(0.0, 0.0, 0.0), terrain="rough",
+                     terrain_params={"amplitude": 0.015, "seed": 3}).unwrapped
+    for seed in (0, 1):
+        plain.reset(seed=seed)
+        assert np.all(plain.data.qpos[plain.robot.root_qpos_adr:plain.robot.root_qpos_adr + 2] == 0.0)
+
+
+@pytest.mark.parametrize("terrain", [LANES, SPREAD], ids=["lanes", "spread"])
+def test_vector_env_draws_the_same_lanes_bitwise(terrain: dict) -> None:
     vec = gym.make_vec("TulipWalk-v1", num_envs=3, vectorization_mode="vector_entry_point", nthread=2,
-                       command=(0.3, 0.0, 0.0), **LANES)
-    singles = [gym.make("TulipWalk-v1", command=(0.3, 0.0, 0.0), **LANES) for _ in range(3)]
+                       command=(0.3, 0.0, 0.0), **terrain)
+    singles = [gym.make("TulipWalk-v1", command=(0.3, 0.0, 0.0), **terrain) for _ in range(3)]
     obs_v, _ = vec.reset(seed=11)
     assert np.array_equal(obs_v, np.stack([e.reset(seed=11 + i)[0] for i, e in enumerate(singles)]))
     root = singles[0].unwrapped.robot.root_qpos_adr

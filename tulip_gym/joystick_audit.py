@@ -260,7 +260,9 @@ def _issue14_cases() -> tuple[ComparedCase, ...]:
                                            reported=("survivors", "speed")), fwd, "speed_error"))
     for name, terrain, params, need in (("slope_+3", "slope", {"angle_deg": 3.0}, 1.0),
                                         ("slope_-3", "slope", {"angle_deg": -3.0}, 1.0),
-                                        ("rough_1.5cm", "rough", {"amplitude": 0.015}, 0.9)):
+                                        # each seed's start drawn within +-3 m across the one field
+                                        # (the terrain's seed is fixed): 20 seeds walk 20 paths
+                                        ("rough_1.5cm", "rough", {"amplitude": 0.015, "start_spread": 3.0}, 0.9)):
         kw = {**NOMINAL, "terrain": terrain, "terrain_params": params}
         cases.append(ComparedCase(WalkCase(name, (0.3, 0.0, 0.0), env_kwargs=kw,
                                            targets=(Target("survival", ">=", need),),

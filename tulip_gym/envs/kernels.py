@@ -174,11 +174,11 @@ def draw_uniform(rngs: Sequence[np.random.Generator], ids: np.ndarray, low: floa
 
 def draw_start_xy(terrain: Terrain, rngs: Sequence[np.random.Generator], ids: np.ndarray) -> np.ndarray | None:
     """The start positions (len(ids), 2) [m] of the envs ``ids``' episodes on ``terrain``
-    (:meth:`Terrain.start_xy`, one uniform draw per env), or None where the terrain has one
-    start (the origin; nothing drawn)."""
-    if terrain.lanes == 1:
+    (:meth:`Terrain.start_xy`, its ``start_draws`` uniform draws per env), or None where the
+    terrain has one start (the origin; nothing drawn)."""
+    if not terrain.draws_start:
         return None
-    return terrain.start_xy(draw_uniform(rngs, ids, 0.0, 1.0))
+    return terrain.start_xy(draw_uniform(rngs, ids, 0.0, 1.0, size=terrain.start_draws))
 
 
 def latency_substeps(rngs: Sequence[np.random.Generator], ids: np.ndarray, latency: tuple[float, float],

@@ -10,7 +10,9 @@ so it has no row in the parameter table): a frozen, validated description of the
   with ``lanes`` = L > 1 the field's width is split into L lanes along x, lane k's heights
   scaled by k / (L - 1): lane 0 flat, the last at the full amplitude, and each episode starts
   in a lane drawn per env (:meth:`Terrain.start_xy`; legged_gym's terrain rows, one field for
-  every env of a batch);
+  every env of a batch); ``start_spread`` = s > 0 moves each episode's start sideways by a
+  uniform draw in [-s, s] about its lane's centre line, so that the episodes of one field
+  walk different ground (the field is the same for every seed);
   ``steps`` lowers the floor plane to the lowest level and adds one box per level above it
   (a staircase of ``step_count`` steps of ``step_height``, each ``step_length`` long, the
   first edge at x = ``step_start``). Every terrain geom copies the floor's contact
@@ -49,9 +51,12 @@ MAX_STEP_HEIGHT = 0.02
 _KIND_FIELDS: dict[str, tuple[str, ...]] = {
     "flat": (),
     "slope": ("angle_deg",),
-    "rough": ("amplitude", "cell", "seed", "lanes", "x_range", "half_width"),
+    "rough": ("amplitude", "cell", "seed", "lanes", "start_spread", "x_range", "half_width"),
     "steps": ("step_height", "step_length", "step_count", "step_start", "x_range", "half_width"),
 }
+#: [m] the least distance of a start from its lane's edge (``start_spread``): the feet
+#: (0.12 m from the centre line) and a sideways stagger stay on the lane's ground
+START_MARGIN = 0.3
 #: the floor geom of the scene (``robot/mjcf.py``'s scene)
 FLOOR = "floor"
 #: sample points per side of each collision geom's xy footprint for :meth:`Terrain.clearance`
@@ -69,6 +74,9 @@ class Terrain:
     cell: float = 0.05  #: rough: grid spacing of the height field [m] (about half a foot length)
     seed: int = 0  #: rough: seed of the vertex heights
     lanes: int = 1  #: rough: lanes across y, amplitude rising from 0 to ``amplitude`` (1: one field)
+    #: rough: each episode starts up to this far [m] left or right of its lane's centre line
+    #: (drawn per episode; 0: on it), at most the lane's half width less START_MARGIN
+    start_spread: float = 0.0
     step_height: float = MAX_STEP_HEIGHT  #: steps: rise of each step [m], 0 < |h| <= 0.02 (< 0: down)
     step_length: float = 0.4  #: steps: run of each step along x [m]
     step_count: int = 5  #: steps: number of steps (the last level runs to the end)
@@ -79,7 +87,8 @@ class Terrain:
     def __post_init__(self) -> None:
         if self.kind not in TERRAIN_KINDS:
             raise ValueError(f"Terrain.kind must be one of {TERRAIN_KINDS}, got {self.kind!r}")
-        for name in ("angle_deg", "amplitude", "cell", "step_height", "step_length", "step_start", "half_width"):
+        for name in ("angle_deg", "amplitude", "cell", "step_height", "step_length", "step_start", "half_width",
+                     "start_spread"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ValueError(f"Terrain.{name} must be a finite number, got {value!r}")
@@ -109,6 +118,10 @@ class Terrain:
         if self.lanes > 1 and 2 * self.half_width / self.lanes < 2 * self.cell:
             raise ValueError(f"Terrain.lanes: {self.lanes} lanes across {2 * self.half_width} m leave less than "
                              f"two cells ({self.cell} m) per lane")
+        room = self.half_width / self.lanes - START_MARGIN
+        if not 0 <= self.start_spread <= max(room, 0.0):
+            raise ValueError(f"Terrain.start_spread must be in [0, {max(room, 0.0):g}] m (a lane's half width "
+                             f"{self.half_width / self.lanes:g} m less {START_MARGIN} m), got {self.start_spread}")
         if self.kind == "steps" and not self.step_start + self.step_count * self.step_length < hi:
             raise ValueError(f"Terrain.step_count: {self.step_count} steps of {self.step_length} m from "
                              f"x = {self.step_start} m run past x_range's end {hi} m")
@@ -175,14 +188,32 @@ class Terrain:
         width = 2 * self.half_width / self.lanes
         return -self.half_width + width * (np.arange(self.lanes) + 0.5) if self.lanes > 1 else np.zeros(1)
 
+    @property
+    def draws_start(self) -> bool:
+        """Whether episodes start at drawn positions (several lanes or a start spread)."""
+        return self.lanes > 1 or self.start_spread > 0
+
+    @property
+    def start_draws(self) -> int:
+        """How many uniform draws :meth:`start_xy` takes per episode: one for the lane (with
+        several), one for the sideways spread (with one)."""
+        return int(self.lanes > 1) + int(self.start_spread > 0)
+
     def start_xy(self, u: np.ndarray) -> np.ndarray | None:
-        """The episodes' start positions (n, 2) [m] from uniform draws ``u`` (n,) in [0, 1):
-        x = 0 on the centre line of lane floor(u lanes); None with one lane (everything
-        starts at the origin, nothing is drawn)."""
-        if self.lanes == 1:
+        """The episodes' start positions (n, 2) [m] from uniform draws ``u`` (n, start_draws)
+        in [0, 1): x = 0, y on the centre line of lane floor(u[:, 0] lanes) (with several),
+        plus (2 u[:, -1] - 1) start_spread (with a spread); None when nothing is drawn
+        (everything starts at the origin)."""
+        if not self.draws_start:
             return None
-        lane = np.minimum((np.asarray(u) * self.lanes).astype(int), self.lanes - 1)
-        return np.stack([np.zeros(lane.shape), self.lane_centers[lane]], axis=-1)
+        u = np.asarray(u, dtype=float).reshape(-1, self.start_draws)
+        y = np.zeros(u.shape[0])
+        if self.lanes > 1:
+            lane = np.minimum((u[:, 0] * self.lanes).astype(int), self.lanes - 1)
+            y = self.lane_centers[lane]
+        if self.start_spread > 0:
+            y = y + (2 * u[:, -1] - 1) * self.start_spread
+        return np.stack([np.zeros(y.shape), y], axis=-1)
 
     def height(self, xy: np.ndarray) -> np.ndarray:
         """The ground's height [m] under the points ``xy`` (..., 2): 0 (flat), x tan(angle)
