@@ -4,13 +4,17 @@ and a TulipGetUp-v1 policy, from every start and model change, judged from MuJoC
     python eval/getup_v1_targets.py                                 # the routine alone
     python eval/getup_v1_targets.py --policy policies/TulipGetUp-v1 --json out/getup_v1.json
     python eval/getup_v1_targets.py --starts prone supine --cases nominal torso_mass_1.15 --seeds 1000-1009
+    python eval/getup_v1_targets.py --pace-schedule '{"default": 2.0, "10": 1.0}' --cases randomized
 
 Held-out seeds 1000-1019 by default. The model cases (nominal, torso and whole-body mass
 +-15 %, friction 0.5x / 1.25x) run the robot without the training's randomization, sensor
 noise and latency; ``randomized`` runs the training kwargs (configs/ppo.yaml's TulipGetUp-v1,
 or the policy's). The routine's best constant pace (the fastest of ``--paces`` at which the
 most seeds stand) is searched for the ``--pace-cases``. Success, time to stand and energy
-(integrated at the physics rate) come from ``tulip_gym.getup_audit``. Exit status 0 either way.
+(integrated at the physics rate) come from ``tulip_gym.getup_audit``. ``--pace-schedule`` runs,
+in the policy's place, the routine with a pace per routine state and zero joint residuals
+(``getup_audit.PaceSchedule``; JSON state index -> pace, ``default`` for the rest; the config's
+``tempo_range`` bounds it). Exit status 0 either way.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from typing import Any
 
 import tulip_gym  # noqa: F401  (registers the environments)
 from tulip_gym.audit import parse_seeds, write_json
-from tulip_gym.getup_audit import ENV_ID, MODEL_CASES, PACE_GRID, RANDOMIZED, STARTS, compare, table
+from tulip_gym.getup_audit import ENV_ID, MODEL_CASES, PACE_GRID, RANDOMIZED, STARTS, PaceSchedule, compare, table
 from tulip_gym.rl.evaluation import policy_or_config
 
 __all__ = ["main"]
@@ -36,6 +40,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--policy", default=None, help="run folder, model .zip or exported policy (default: the "
                                                    "routine alone, with configs/ppo.yaml's TulipGetUp-v1 kwargs)")
+    ap.add_argument("--pace-schedule", metavar="JSON", default=None,
+                    help='in the policy\'s place: the routine at a pace per routine state, e.g. '
+                         '\'{"default": 2.0, "10": 1.0}\' (zero joint residuals; configs/ppo.yaml\'s kwargs)')
     ap.add_argument("--starts", nargs="+", choices=STARTS, default=list(STARTS))
     ap.add_argument("--cases", nargs="+", choices=CASES, default=list(CASES))
     ap.add_argument("--seeds", default=HELD_OUT_SEEDS, help="seeds, e.g. 1000-1019 (default, held out)")
@@ -52,8 +59,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ap.error(str(exc))
     if any(not p > 0 for p in args.paces):
         ap.error(f"--paces must be positive, got {args.paces}")
+    if args.pace_schedule is not None and args.policy is not None:
+        ap.error("--pace-schedule runs in the policy's place: give one of --policy and --pace-schedule")
     try:
         policy, kwargs = policy_or_config(ENV_ID, args.policy, CONFIG)
+        if args.pace_schedule is not None:
+            policy = PaceSchedule.parse(args.pace_schedule)
     except ValueError as exc:
         ap.error(str(exc))
     begin = time.perf_counter()
@@ -63,7 +74,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     text = table(rows)
     print("\n" + text)
     print(f"wall time {wall:.1f} s")
-    out = {"policy": args.policy, "seeds": seeds, "paces": args.paces, "wall_time_s": wall,
+    out = {"policy": args.policy, "pace_schedule": args.pace_schedule, "seeds": seeds, "paces": args.paces, "wall_time_s": wall,
            "rows": [r.to_dict() for r in rows]}
     if args.json is not None:
         write_json(args.json, out)

@@ -128,3 +128,64 @@ def test_table_names_the_reference_of_each_time_ratio() -> None:
     lines = table([with_grid, without]).splitlines()
     assert lines[2].endswith("| 0.75 | 0.90 |") and "1.2x: 2/2, 8.00 s" in lines[2]
     assert lines[3].endswith("| 0.60 (vs 1.0x) | 0.90 |")
+
+
+# ---------------------------------------------------------------------------- pace schedules
+_TEMPO = dict(tempo_range=(0.7, 2.0), randomization=None, sensor_noise=None, action_latency=(0.0, 0.0))
+
+
+def test_constant_pace_schedule_is_the_routine_at_that_pace() -> None:
+    """A schedule with one pace everywhere, through the policy's pace entry, stands as the
+    routine run at that constant pace (``routine_pace``): same seeds, same times, the same
+    energy up to the float32 action's rounding of the rate."""
+    from tulip_gym.getup_audit import PaceSchedule
+
+    seeds = [1000, 1001, 1002]
+    scripted = run_getup(seeds, "prone", pace=1.3, env_kwargs=_TEMPO, nthread=1)
+    scheduled = run_getup(seeds, "prone", policy=PaceSchedule({}, default=1.3), env_kwargs=_TEMPO, nthread=1)
+    assert scripted.n_success == 3
+    np.testing.assert_array_equal(scheduled.success, scripted.success)
+    np.testing.assert_allclose(scheduled.time_to_stand, scripted.time_to_stand, atol=1e-9)
+    np.testing.assert_allclose(scheduled.energy, scripted.energy, rtol=1e-5)
+
+
+def test_pace_schedule_sets_the_routine_clock_rate_per_state() -> None:
+    """Along an episode, the routine's clock (``info["routine_clock"]``) advances by the
+    schedule's pace for the state the routine was in times the control step."""
+    from tulip_gym.getup_audit import PaceSchedule
+
+    schedule = {4: 2.0, 5: 0.8, 10: 1.5}
+    policy = PaceSchedule(schedule, default=1.2)
+    env = gym.make("TulipGetUp-v1", start="prone", **_TEMPO)
+    policy.check_env(env.unwrapped)
+    obs, _ = env.reset(seed=1000)
+    dt = env.unwrapped.dt
+    state, clock = int(env.unwrapped.routine_state), float(env.unwrapped.routine_clock)
+    seen = set()
+    for _ in range(400):
+        obs, _, term, trunc, info = env.step(policy(obs))
+        rate = (info["routine_clock"] - clock) / dt
+        assert rate == pytest.approx(schedule.get(int(state), 1.2), rel=1e-6), (state, rate)
+        seen.add(int(state))
+        state, clock = info["routine_state"], info["routine_clock"]
+        if term or trunc:
+            break
+    assert {4, 5, 10} <= seen and len(seen) >= 5
+
+
+def test_pace_schedule_refusals_name_the_problem() -> None:
+    from tulip_gym.getup_audit import PaceSchedule
+
+    env = gym.make("TulipGetUp-v1", **_TEMPO).unwrapped
+    with pytest.raises(ValueError, match="must lie in tempo_range"):
+        PaceSchedule({4: 2.5}).check_env(env)
+    with pytest.raises(ValueError, match="the schedule names \\[40\\]"):
+        PaceSchedule({40: 1.0}).check_env(env)
+    with pytest.raises(ValueError, match="needs TulipGetUp-v1 with tempo_range"):
+        PaceSchedule({}).check_env(gym.make("TulipGetUp-v1").unwrapped)
+    with pytest.raises(ValueError, match="must be positive"):
+        PaceSchedule({}, default=-1.0)
+    with pytest.raises(ValueError, match="maps state indices"):
+        PaceSchedule.parse('{"ten": 1.0}')
+    with pytest.raises(RuntimeError, match="check_env"):
+        PaceSchedule({})(np.zeros(60))

@@ -15,6 +15,9 @@ and a TulipGetUp-v1 policy, from every start and model change, judged from MuJoC
 * :func:`best_pace`: the routine at each pace of a grid on the same seeds; the best is the
   fastest pace at which the most seeds succeed (issue 15: "the fastest pace that still
   succeeds on the held-out seeds").
+* :class:`PaceSchedule`: a scripted controller for the env with ``tempo_range``: zero joint
+  residuals and the routine's pace set per routine state (a probe of what a state-dependent
+  pace, which a policy's pace entry can learn, gains over the best constant one).
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import numpy as np
 from tulip_gym.robot.perturb import ModelPerturbation
 
 __all__ = ["ENV_ID", "STARTS", "MODEL_CASES", "PACE_GRID", "NOMINAL", "RANDOMIZED", "GetUpOutcome", "GetUpRow", "run_getup", "final_value",
-           "best_pace", "compare", "table"]
+           "best_pace", "compare", "table", "PaceSchedule"]
 
 ENV_ID = "TulipGetUp-v1"
 #: the fixed and drawn starts judged (``side`` is covered by both fixed sides)
@@ -163,6 +166,74 @@ def best_pace(seeds: Sequence[int], start: str, case: str = "nominal", *, grid: 
             for p in grid}
     most = max(o.n_success for o in runs.values())
     return max(p for p, o in runs.items() if o.n_success == most), runs
+
+
+class PaceSchedule:
+    """``policy(obs) -> action`` for TulipGetUp-v1 with ``tempo_range``: the joint residuals 0
+    (the routine's postures) and the ``routine_pace`` entry at ``paces[state]`` for the routine
+    state the observation's one-hot ``routine_state`` part names (``default`` for the others).
+
+    The entry maps a rate r to the action (r - 1) / (hi - 1) for r >= 1, (r - 1) / (1 - lo)
+    below (the inverse of the env's ``1 + p (hi - 1)`` / ``1 + p (1 - lo)``), so every rate
+    must lie in ``tempo_range`` = (lo, hi). :meth:`check_env` (which :func:`run_getup` calls
+    with the vector env's template) reads the env's observation layout and range first.
+    """
+
+    def __init__(self, paces: Mapping[int, float], default: float = 1.0) -> None:
+        rates = {int(k): float(v) for k, v in dict(paces).items()}
+        for state, rate in (*rates.items(), ("default", float(default))):
+            if not (math.isfinite(rate) and rate > 0):
+                raise ValueError(f"PaceSchedule: the pace of state {state} must be positive, got {rate}")
+        self.paces, self.default = rates, float(default)
+        self._table: np.ndarray | None = None
+        self._slice: slice | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> PaceSchedule:
+        """From JSON ``{"default": 2.0, "10": 1.0}`` (state index -> pace; ValueError otherwise)."""
+        import json
+
+        try:
+            data = json.loads(text)
+        except ValueError as exc:
+            raise ValueError(f"a pace schedule is JSON like '{{\"default\": 2.0, \"10\": 1.0}}': {exc}") from None
+        if not isinstance(data, dict) or not all(k == "default" or str(k).isdigit() for k in data):
+            raise ValueError(f"a pace schedule maps state indices (and 'default') to paces, got {text!r}")
+        default = data.pop("default", 1.0)
+        return cls({int(k): v for k, v in data.items()}, default)
+
+    def check_env(self, env: Any) -> None:
+        """Bind to ``env`` (a TulipGetUp-v1 env or vector template): ValueError without a
+        ``routine_pace`` entry, for a state the routine lacks or a pace outside its range."""
+        layout = dict(env.observation_layout)
+        tempo = getattr(env, "tempo_range", None)
+        if tempo is None or "routine_state" not in layout:
+            raise ValueError("PaceSchedule needs TulipGetUp-v1 with tempo_range (its routine_pace entry)")
+        n_states = layout["routine_state"]
+        start = 0
+        for name, size in env.observation_layout:
+            if name == "routine_state":
+                break
+            start += size
+        bad = [k for k in self.paces if not 0 <= k < n_states]
+        if bad:
+            raise ValueError(f"PaceSchedule: the routine has states 0..{n_states - 1}, the schedule names {bad}")
+        lo, hi = tempo
+        rates = np.array([self.paces.get(k, self.default) for k in range(n_states)])
+        if np.any(rates < lo) or np.any(rates > hi):
+            raise ValueError(f"PaceSchedule: paces {rates.tolist()} must lie in tempo_range {tempo}")
+        self._table = np.where(rates >= 1, (rates - 1) / (hi - 1), (rates - 1) / (1 - lo))
+        self._slice = slice(start, start + n_states)
+        self._n_action = int(np.prod(env.action_space.shape))
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        if self._table is None:
+            raise RuntimeError("PaceSchedule: call check_env(env) first (run_getup does)")
+        x = np.asarray(obs)
+        batch = x[None] if x.ndim == 1 else x
+        action = np.zeros((batch.shape[0], self._n_action), dtype=np.float32)
+        action[:, -1] = self._table[np.argmax(batch[:, self._slice], axis=-1)]
+        return action[0] if x.ndim == 1 else action
 
 
 #: kwargs that switch a training config's randomization off: the nominal robot, exact
