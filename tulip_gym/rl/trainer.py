@@ -301,13 +301,10 @@ def _read_export(path: str, env_id: str, cfg: dict[str, Any]) -> TrainedAgent:
     finally:
         env.close()
     theirs = export.spec.interface()
-    ifaces = None
-    if needs_transfer(theirs, mine):
-        check_compatible(theirs, mine, f"--trained-agent {path}")
-        ifaces = (theirs, mine)
+    check_compatible(theirs, mine, f"--trained-agent {path}")
+    ifaces = (theirs, mine) if needs_transfer(theirs, mine) else None
+    if ifaces is not None:
         print(f"--trained-agent {path}: its env's entries differ from this run's; carried over by name")
-    else:
-        check_compatible(theirs, mine, f"--trained-agent {path}")
     norm = normalize_config(cfg)
     stats = None
     if norm is not None:
