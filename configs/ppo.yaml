@@ -158,6 +158,10 @@ TulipWalk-v1:
   # joints (log std -1.0: 0.055 m/s); the footstep plan as a shaping term (0.5 per footstep
   # at the plan, ~3.4 footsteps/s). Pushes of 10 N, as the shipped policy's training: with
   # 0-40 N that first run walked 0.14 m/s at a 0.3 command after 8M steps.
+  # Velocity tracking at 3.0 (twice JoystickConfig's scale) and no alive term: the runs with
+  # 1.5 and 0.5 walked 0.15 m/s at a 0.3 command after 8M steps; with 3.0 and 0 the shipped
+  # policy (runs/s11/trk3_noalive_s1, best at 4.8M) met 23 of issue 14's 40 targets on
+  # validation seeds against 18 (3.0 with the alive term kept: 20; docs/walk_v1.md).
   <<: *ppo_defaults
   n_timesteps: !!float 2e7
   n_envs: 256
@@ -177,6 +181,8 @@ TulipWalk-v1:
     action_scale: 0.15
     command_offset: [0.15, 0.06, 0.05]
     w_footstep: 0.5
+    w_tracking_lin_vel: 3.0
+    w_alive: 0.0
     push_force: 10.0
     randomization:
       floor_friction: [0.5, 1.25]

@@ -77,18 +77,37 @@ def test_export_start_acts_as_the_export(tmp_path_factory, tmp_path) -> None:
         start.model.get_env().close()
 
 
+def _config_without_offsets(tmp_path: Path) -> Path:
+    """configs/ppo.yaml with TulipWalk-v1's command offsets (and their log-std callback) removed:
+    a 12-action TulipWalk-v1 (the interface of the first shipped v1 policy)."""
+    import yaml
+
+    cfg = yaml.safe_load((ROOT / "configs" / "ppo.yaml").read_text())
+    entry = cfg["TulipWalk-v1"]
+    entry.pop("callback")
+    entry["env_kwargs"].pop("command_offset")
+    out = tmp_path / "ppo_no_offsets.yaml"
+    out.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return out
+
+
 @pytest.mark.slow
-def test_shipped_walk_policy_carries_over_to_command_offsets(tmp_path) -> None:
-    """The shipped TulipWalk-v1 export (12 actions) into a run with command offsets (15
-    actions): its joint actions are the export's on the shared observation entries, the three
-    command entries 0."""
-    policy = OnnxPolicy.load(SHIPPED_WALK)
-    offset = "[0.15, 0.06, 0.05]"
-    start, _ = _prepare(["--env", "TulipWalk-v1", "--run-dir", str(tmp_path / "r"), "-i", str(SHIPPED_WALK),
-                      "--n-envs", "2", "-p", "n_steps=64", "-p", "batch_size=64", "-p", "eval_freq=0",
-                      "-p", f"env_kwargs.command_offset={offset}", "--no-progress"])
+def test_exported_walk_policy_carries_over_to_command_offsets(tmp_path) -> None:
+    """An export of TulipWalk-v1 without command offsets (12 actions) into a run with them (15
+    actions, configs/ppo.yaml): its joint actions are the export's on the shared observation
+    entries, the three command entries 0."""
+    config = _config_without_offsets(tmp_path)
+    run = tmp_path / "src"
+    assert train_main(["--config", str(config), "--env", "TulipWalk-v1", "--run-dir", str(run),
+                       "--total-timesteps", "128", *TINY]) == 0
+    export(run, tmp_path / "export")
+    policy = OnnxPolicy.load(tmp_path / "export")
+    assert len(policy.spec.interface()["action_names"]) == 12
+    start, _ = _prepare(["--env", "TulipWalk-v1", "--run-dir", str(tmp_path / "r"), "-i", str(tmp_path / "export"),
+                         *TINY])
     try:
-        env = gym.make("TulipWalk-v1", **{**policy.spec.env_kwargs, "command_offset": (0.15, 0.06, 0.05)})
+        offset = start.cfg["env_kwargs"]["command_offset"]
+        env = gym.make("TulipWalk-v1", **{**policy.spec.env_kwargs, "command_offset": tuple(offset)})
         new_names = observation_entry_names(env_interface(env))
         old_names = observation_entry_names(policy.spec.interface())
         d, s = shared_pairs(new_names, old_names)  # export's entries, picked from the new observation

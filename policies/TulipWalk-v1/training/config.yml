@@ -1,5 +1,5 @@
 TulipWalk-v1:
-  n_timesteps: 10000000
+  n_timesteps: 20000000
   policy: MlpPolicy
   n_envs: 256
   normalize: true
@@ -18,6 +18,11 @@ TulipWalk-v1:
     256], vf=[256, 256]))
   env_kwargs:
     action_scale: 0.15
+    command_offset:
+    - 0.15
+    - 0.06
+    - 0.05
+    w_footstep: 0.5
     push_force: 10.0
     randomization:
       floor_friction:
@@ -55,6 +60,12 @@ TulipWalk-v1:
     action_latency:
     - 0.0
     - 0.02
+    w_tracking_lin_vel: 3.0
+    w_alive: 0.0
   eval_freq: 200000
   n_eval_episodes: 20
   save_freq: 500000
+  action_log_std:
+    command_vx: -1.0
+    command_vy: -1.0
+    command_yaw_rate: -1.0
