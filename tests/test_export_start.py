@@ -168,3 +168,22 @@ def test_export_start_refusals(tmp_path_factory, tmp_path, capsys: pytest.Captur
         train_main(["--env", "TulipWalk-v1", "--run-dir", str(tmp_path / "c"), "-i", str(SHIPPED_WALK),
                     "--critic-warmup", "-1", *TINY])
     assert "--critic-warmup must be >= 0" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_resume_inside_the_warm_up_keeps_the_actor_held(tmp_path_factory, tmp_path) -> None:
+    """--critic-warmup is the run's own: a resume before it ends trains the critic only, so the
+    resumed run's final actor is still the export's (args.json records the warm-up)."""
+    import json
+
+    folder = _export_of("TulipStand-v0", tmp_path_factory)
+    run = tmp_path / "r"
+    assert train_main(["--env", "TulipStand-v0", "--run-dir", str(run), "-i", str(folder), "--critic-warmup",
+                       "1000000", "--total-timesteps", "128", *TINY]) == 0
+    assert json.loads((run / "args.json").read_text())["critic_warmup"] == 1000000
+    assert train_main(["--resume", str(run), "--total-timesteps", "256"]) == 0
+    model = PPO.load(run / "model.zip", device="cpu")
+    assert model.num_timesteps == 256
+    state = model.policy.state_dict()
+    for key, value in read_export(folder).actor.items():
+        np.testing.assert_array_equal(state[key].numpy(), value, err_msg=key)
