@@ -176,7 +176,7 @@ def draw_start_xy(terrain: Terrain, rngs: Sequence[np.random.Generator], ids: np
     """The start positions (len(ids), 2) [m] of the envs ``ids``' episodes on ``terrain``
     (:meth:`Terrain.start_xy`, its ``start_draws`` uniform draws per env), or None where the
     terrain has one start (the origin; nothing drawn)."""
-    if not terrain.draws_start:
+    if not terrain.start_draws:
         return None
     return terrain.start_xy(draw_uniform(rngs, ids, 0.0, 1.0, size=terrain.start_draws))
 

@@ -226,12 +226,22 @@ class TrainedAgent:
     export: Any = None  #: an :class:`~tulip_gym.rl.export_start.ExportedActor` (then no model bytes)
 
 
-def _interfaces(path: Path, env_id: str, cfg: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]] | None:
-    """(the model's env interface, this run's) when the model's run folder names this run's
-    env id with other observation or action entries (other options of the same task), else None."""
+def _env_interface(env_id: str, env_kwargs: dict[str, Any] | None) -> dict[str, Any]:
+    """:func:`tulip_gym.policy.env_interface` of ``env_id`` made with ``env_kwargs``."""
     import gymnasium as gym
 
     from tulip_gym.policy import env_interface
+
+    env = gym.make(env_id, **dict(env_kwargs or {}))
+    try:
+        return env_interface(env)
+    finally:
+        env.close()
+
+
+def _interfaces(path: Path, env_id: str, cfg: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]] | None:
+    """(the model's env interface, this run's) when the model's run folder names this run's
+    env id with other observation or action entries (other options of the same task), else None."""
     from tulip_gym.rl.runs import run_folder_of
     from tulip_gym.rl.transfer import check_compatible, needs_transfer
 
@@ -241,13 +251,7 @@ def _interfaces(path: Path, env_id: str, cfg: dict[str, Any]) -> tuple[dict[str,
     source = run.read_config()
     if source[0] != env_id:  # another task: only the same spaces carry over (checked on loading)
         return None
-    ifaces = []
-    for env_name, kwargs in (source, (env_id, cfg)):
-        env = gym.make(env_name, **dict(kwargs.get("env_kwargs") or {}))
-        try:
-            ifaces.append(env_interface(env))
-        finally:
-            env.close()
+    ifaces = [_env_interface(env_name, kwargs.get("env_kwargs")) for env_name, kwargs in (source, (env_id, cfg))]
     if not needs_transfer(*ifaces):
         return None
     check_compatible(ifaces[0], ifaces[1], f"--trained-agent {path}")
@@ -283,40 +287,20 @@ def _read_trained_agent(path: str, env_id: str, cfg: dict[str, Any], trust: bool
 
 def _read_export(path: str, env_id: str, cfg: dict[str, Any]) -> TrainedAgent:
     """An exported policy as a trained agent (:mod:`tulip_gym.rl.export_start`): the same env
-    id; its statistics (when this run normalizes) and, where the entries differ, both interfaces."""
-    import gymnasium as gym
-    from stable_baselines3.common.running_mean_std import RunningMeanStd
-
-    from tulip_gym.policy import env_interface
+    id and, where the entries differ, both interfaces. Its statistics go into the run's own
+    VecNormalize (:func:`_load_export_weights`), which is built as for a fresh run."""
     from tulip_gym.rl.export_start import read_export
-    from tulip_gym.rl.stats import NormStats
-    from tulip_gym.rl.transfer import check_compatible, needs_transfer, transfer_stats
+    from tulip_gym.rl.transfer import check_compatible, needs_transfer
 
     export = read_export(path)
     if export.spec.env_id != env_id:
         raise ConfigError(f"--trained-agent {path}: an export of {export.spec.env_id}, this run trains {env_id}")
-    env = gym.make(env_id, **dict(cfg.get("env_kwargs") or {}))
-    try:
-        mine = env_interface(env)
-    finally:
-        env.close()
-    theirs = export.spec.interface()
+    theirs, mine = export.spec.interface(), _env_interface(env_id, cfg.get("env_kwargs"))
     check_compatible(theirs, mine, f"--trained-agent {path}")
     ifaces = (theirs, mine) if needs_transfer(theirs, mine) else None
     if ifaces is not None:
         print(f"--trained-agent {path}: its env's entries differ from this run's; carried over by name")
-    norm = normalize_config(cfg)
-    stats = None
-    if norm is not None:
-        eps = float(norm.get("epsilon", 1e-8))
-        obs = RunningMeanStd(shape=export.obs_mean.shape)
-        obs.mean, obs.var, obs.count = export.obs_mean.copy(), export.obs_var(eps), float(max(export.num_timesteps, 1))
-        stats = NormStats(bool(norm.get("norm_obs", True)), bool(norm.get("norm_reward", True)),
-                          float(norm.get("clip_obs", 10.0)), float(norm.get("clip_reward", 10.0)),
-                          float(cfg.get("gamma", 0.99)), eps, obs, RunningMeanStd(shape=()))
-        if ifaces is not None:
-            stats = transfer_stats(stats, *ifaces)
-    return TrainedAgent(None, stats, ifaces, export)
+    return TrainedAgent(None, None, ifaces, export)
 
 
 def _load_policy_weights(model: Any, source: TrainedAgent, path: str) -> None:
@@ -346,11 +330,15 @@ def _load_policy_weights(model: Any, source: TrainedAgent, path: str) -> None:
 
 
 def _load_export_weights(model: Any, source: TrainedAgent, path: str) -> None:
-    """The export's actor into ``model`` (by name where the entries differ); the critic and the
-    log std stay the new model's own (an export has neither)."""
+    """The export's actor into ``model`` (by name where the entries differ), and its observation
+    statistics into the model's VecNormalize when the run normalizes (var = 1 / inv_std^2 - eps
+    with the run's eps, count the export's steps, so the first rollouts barely move them; the
+    return statistics stay fresh); the critic and the log std stay the new model's own (an
+    export has neither)."""
     import torch
+    from stable_baselines3.common.vec_env import VecNormalize
 
-    from tulip_gym.rl.transfer import transfer_state_dict
+    from tulip_gym.rl.transfer import transfer_moments, transfer_state_dict
 
     mine = model.policy.state_dict()
     unknown = sorted(set(source.export.actor) - set(mine))
@@ -366,6 +354,14 @@ def _load_export_weights(model: Any, source: TrainedAgent, path: str) -> None:
     if bad:
         raise ConfigError(f"--trained-agent {path}: its actor does not fit this run's policy_kwargs ({'; '.join(bad)})")
     model.policy.load_state_dict(src)
+    venv = model.get_env()
+    if isinstance(venv, VecNormalize) and venv.norm_obs:
+        export = source.export
+        mean, var = export.obs_mean.copy(), export.obs_var(venv.epsilon)
+        if source.interfaces is not None:
+            mean, var = transfer_moments(mean, var, *source.interfaces)
+        venv.obs_rms.mean, venv.obs_rms.var = mean, var
+        venv.obs_rms.count = float(max(export.num_timesteps, 1))
     print(f"--trained-agent {path}: the exported actor is loaded; the critic starts untrained "
           f"(held-actor warm-up: --critic-warmup)")
 

@@ -33,7 +33,7 @@ import numpy as np
 from tulip_gym.rl.errors import ConfigError
 
 __all__ = ["observation_entry_names", "shared_pairs", "check_compatible", "transfer_state_dict",
-           "transfer_stats", "needs_transfer"]
+           "transfer_moments", "transfer_stats", "needs_transfer"]
 
 #: the observation part that repeats the action (its entries are named by the action names)
 LAST_ACTION = "last_action"
@@ -122,15 +122,22 @@ def transfer_state_dict(src: Mapping[str, Any], dst: Mapping[str, Any], src_ifac
     return out
 
 
-def transfer_stats(stats: Any, src_iface: Mapping[str, Any], dst_iface: Mapping[str, Any]) -> Any:
-    """The model's normalization statistics (:class:`~tulip_gym.rl.stats.NormStats`) for the
-    new run's observation: shared entries keep theirs, new ones get mean 0 and variance 1."""
-    import copy
-
+def transfer_moments(mean: np.ndarray, var: np.ndarray, src_iface: Mapping[str, Any],
+                     dst_iface: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """The observation mean and variance of the model for the new run's observation: shared
+    entries keep theirs, new ones get mean 0 and variance 1."""
     d, s = shared_pairs(observation_entry_names(src_iface), observation_entry_names(dst_iface))
     n = len(observation_entry_names(dst_iface))
+    out_mean, out_var = np.zeros(n), np.ones(n)
+    out_mean[d], out_var[d] = np.asarray(mean)[s], np.asarray(var)[s]
+    return out_mean, out_var
+
+
+def transfer_stats(stats: Any, src_iface: Mapping[str, Any], dst_iface: Mapping[str, Any]) -> Any:
+    """The model's normalization statistics (:class:`~tulip_gym.rl.stats.NormStats`) for the
+    new run's observation (:func:`transfer_moments`)."""
+    import copy
+
     out = copy.deepcopy(stats)
-    mean, var = np.zeros(n), np.ones(n)
-    mean[d], var[d] = stats.obs_rms.mean[s], stats.obs_rms.var[s]
-    out.obs_rms.mean, out.obs_rms.var = mean, var
+    out.obs_rms.mean, out.obs_rms.var = transfer_moments(stats.obs_rms.mean, stats.obs_rms.var, src_iface, dst_iface)
     return out

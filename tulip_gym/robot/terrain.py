@@ -189,14 +189,9 @@ class Terrain:
         return -self.half_width + width * (np.arange(self.lanes) + 0.5) if self.lanes > 1 else np.zeros(1)
 
     @property
-    def draws_start(self) -> bool:
-        """Whether episodes start at drawn positions (several lanes or a start spread)."""
-        return self.lanes > 1 or self.start_spread > 0
-
-    @property
     def start_draws(self) -> int:
         """How many uniform draws :meth:`start_xy` takes per episode: one for the lane (with
-        several), one for the sideways spread (with one)."""
+        several), one for the sideways spread (with one); 0: every episode starts at the origin."""
         return int(self.lanes > 1) + int(self.start_spread > 0)
 
     def start_xy(self, u: np.ndarray) -> np.ndarray | None:
@@ -204,7 +199,7 @@ class Terrain:
         in [0, 1): x = 0, y on the centre line of lane floor(u[:, 0] lanes) (with several),
         plus (2 u[:, -1] - 1) start_spread (with a spread); None when nothing is drawn
         (everything starts at the origin)."""
-        if not self.draws_start:
+        if not self.start_draws:
             return None
         u = np.asarray(u, dtype=float).reshape(-1, self.start_draws)
         y = np.zeros(u.shape[0])
