@@ -271,3 +271,71 @@ def test_footstep_term_against_mujoco_state() -> None:
             assert not info["footstep"] and info["footstep_error"] == 0.0 and info["reward_footstep"] == 0.0
         plan, prev_yaw, prev_torso, prev_ankle = state()
     assert events == int(env.controller.steps[0]) and events >= 15
+
+
+# ---------------------------------------------------------------------- observe_heading
+def _heading_part(env: TulipJoystickEnv, obs: np.ndarray) -> float:
+    names = [n for n, _ in env.observation_layout]
+    assert names[-1] == "heading_error"
+    return float(obs[-1])
+
+
+def test_heading_error_observation_against_mujoco_state() -> None:
+    """With ``observe_heading`` the observation ends in wrap(start yaw + yaw_rate * t - yaw)
+    (the yaw from MuJoCo's torso rotation); without it the layout is v1's, one entry shorter;
+    the shared entries are equal."""
+    for cmd in ((0.3, 0.0, 0.0), (0.1, 0.0, 0.4)):
+        env = TulipJoystickEnv(command=cmd, randomization=None, sensor_noise=None, observe_heading=True)
+        plain = TulipJoystickEnv(command=cmd, randomization=None, sensor_noise=None)
+        assert env.observation_space.shape[0] == plain.observation_space.shape[0] + 1
+        assert "heading_error" not in [n for n, _ in plain.observation_layout]
+        obs, _ = env.reset(seed=4)
+        obs_p, _ = plain.reset(seed=4)
+        d = env.data
+        R = d.xmat[env.robot.torso_id].reshape(3, 3)
+        yaw0 = np.arctan2(R[1, 0], R[0, 0])
+        assert _heading_part(env, obs) == pytest.approx(0.0, abs=1e-12)
+        seen = []
+        for _ in range(150):
+            obs, _, term, _, _ = env.step(ZERO)
+            obs_p, *_ = plain.step(ZERO)
+            assert not term
+            R = d.xmat[env.robot.torso_id].reshape(3, 3)
+            want = np.angle(np.exp(1j * (yaw0 + cmd[2] * env.time - np.arctan2(R[1, 0], R[0, 0]))))
+            assert _heading_part(env, obs) == pytest.approx(want, abs=1e-9)
+            np.testing.assert_array_equal(obs[:-1], obs_p)
+            seen.append(want)
+        assert np.ptp(seen) > 1e-3  # the heading moved: the check above compared real values
+
+
+def test_heading_noise_is_on_the_heading_entry_only() -> None:
+    """``sensor_noise.heading`` adds zero-mean noise of that deviation to ``heading_error``
+    alone (the other noise fields 0: every other entry exact); the simulation is unchanged."""
+    kw = dict(command=(0.2, 0.0, 0.0), randomization=None, observe_heading=True)
+    exact = TulipJoystickEnv(sensor_noise=None, **kw)
+    noisy = TulipJoystickEnv(sensor_noise=dict(heading=0.02), **kw)
+    exact.reset(seed=6), noisy.reset(seed=6)
+    diff = []
+    for _ in range(300):
+        o1, *_ = exact.step(ZERO)
+        o2, *_ = noisy.step(ZERO)
+        np.testing.assert_array_equal(o1[:-1], o2[:-1])
+        diff.append(o2[-1] - o1[-1])
+    diff = np.array(diff)
+    assert abs(diff.mean()) < 4 * 0.02 / np.sqrt(len(diff))
+    assert diff.std() == pytest.approx(0.02, rel=0.15)
+    np.testing.assert_array_equal(exact.data.qpos, noisy.data.qpos)
+
+
+def test_vector_env_equals_single_envs_with_the_heading_observation() -> None:
+    """The heading entry (and its noise) per env: the vector env equals the single envs bit
+    for bit across resampled commands."""
+    n = 3
+    vec, ref = make_pair(n, env_id="TulipWalk-v1", episode_time=2.0, resample_interval=(0.5, 1.0),
+                         observe_heading=True, sensor_noise=dict(heading=0.01, gyro=0.05))
+    assert_same(vec.reset(seed=8), ref.reset(seed=8), "reset")
+    rng = np.random.default_rng(3)
+    for k in range(120):
+        a = rng.uniform(-0.2, 0.2, (n, 12)).astype(np.float32)
+        assert_step_same(vec.step(a), ref.step(a), k)
+    vec.close(), ref.close()

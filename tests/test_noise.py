@@ -82,3 +82,14 @@ def test_bad_noise() -> None:
         gym.make("TulipStand-v0", sensor_noise={"accel": 0.1})
     with pytest.raises(TypeError, match="sensor_noise"):
         gym.make("TulipStand-v0", sensor_noise=0.1)
+
+
+def test_counter_normal_channels_from_first() -> None:
+    """Channels first..first+n-1 are those of a draw of first+n channels (the heading
+    estimate's channel is independent of the kernel's); negative channels are refused."""
+    keys = np.array([1, 2, 3], dtype=np.uint64)
+    steps = np.array([0, 5, 9])
+    full = counter_normal(keys, steps, 70)
+    np.testing.assert_array_equal(counter_normal(keys, steps, 6, first=64), full[:, 64:])
+    with pytest.raises(ValueError, match="channels"):
+        counter_normal(keys, steps, 1, first=-1)

@@ -62,6 +62,7 @@ import numpy as np
 
 from tulip_gym.control.walk import COMMAND_RANGE, STANCE_DOUBLE, STANCE_LEFT, WalkOutput, WalkParams, wrap_angle
 from tulip_gym.envs.base import N_DRIVEN
+from tulip_gym.envs.noise import HEADING_CHANNEL, counter_normal
 from tulip_gym.envs.kernels import EnvCore, Frame, TulipKernel, draw_uniform
 from tulip_gym.envs.walk import MeasuredZmp, TulipWalkEnv, WalkConfig, WalkTask, command_ranges
 from tulip_gym.robot import params as P
@@ -106,6 +107,12 @@ class JoystickConfig(WalkConfig):
     #: entries add to the command the gait controller walks at (residual mode only); None: no
     #: such entries (the controller walks at the task's command)
     command_offset: tuple[float, float, float] | None = None
+    #: add ``heading_error`` to the observation: wrap(psi_ref - psi) [rad], the commanded
+    #: heading less the IMU's yaw estimate (``sensor_noise``'s ``heading`` on it). Without it
+    #: the heading and straight terms pay for an error the policy cannot see (an MLP has no
+    #: memory to integrate the gyro): the shipped policy of session 11 turned 2.5-14.5 deg off
+    #: its heading at forward commands (issue 14's path drift)
+    observe_heading: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -147,6 +154,8 @@ class JoystickTask(WalkTask):
 
     def __init__(self, config: JoystickConfig, kernel: TulipKernel, walk_params: WalkParams, batch: int) -> None:
         super().__init__(config, kernel, walk_params, batch)
+        if config.observe_heading:
+            self.obs_layout = (*WalkTask.obs_layout, ("heading_error", 1))
         r = kernel.robot
         self._sole_geom_ids = np.array([r.sole_geom[s] for s in P.SIDES])
         self._gyro = np.arange(r.sensor_slice("torso_gyro").start, r.sensor_slice("torso_gyro").stop)
@@ -204,6 +213,19 @@ class JoystickTask(WalkTask):
         self.prev_action = np.where(mask[:, None], 0.0, self.prev_action)
         self.footstep_error2 = np.where(mask, np.nan, self.footstep_error2)
         return out
+
+    def task_obs(self, frame: Frame, core: EnvCore) -> np.ndarray:
+        """WalkTask's parts, then with ``observe_heading`` the heading error wrap(psi_ref -
+        psi) [rad] (psi the torso's yaw, as the IMU's attitude estimate gives it; plus
+        ``sensor_noise.heading`` noise, counter channel :data:`HEADING_CHANNEL`)."""
+        obs = super().task_obs(frame, core)
+        if not self.config.observe_heading:
+            return obs
+        err = wrap_angle(self.heading_ref - self.torso_yaw(frame))
+        sd = self.kernel.noise.heading
+        if sd > 0:
+            err = err + sd * counter_normal(core.noise_key, core.steps, 1, first=HEADING_CHANNEL)[:, 0]
+        return np.concatenate([obs, err[:, None]], axis=-1)
 
     def started(self, frame: Frame, mask: np.ndarray) -> None:
         """v0's start COM; the commanded path starts at the robot's heading and position."""

@@ -4,7 +4,9 @@
 mapping of those fields; every env takes it, default off = the exact observation, bit for
 bit) adds zero-mean Gaussian noise, the standard deviations in the sensors' units, to the
 observation's ``torso_gyro`` [rad/s], ``gravity_in_torso`` [-], ``joint_pos`` [rad] and
-``joint_vel`` [rad/s] parts, independently per env, control step and channel. Only the
+``joint_vel`` [rad/s] parts, independently per env, control step and channel; ``heading``
+[rad] goes on TulipWalk-v1's ``heading_error`` part (``observe_heading``), channel
+:data:`HEADING_CHANNEL`. Only the
 observation is noisy: the scripted baseline under the policy (the gait controller, the get-up
 routine) reads the exact sensors, so the zero-action trajectory is the same with noise on
 or off.
@@ -27,11 +29,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SensorNoise", "counter_normal", "draw_keys", "NOISE_PARTS"]
+__all__ = ["SensorNoise", "counter_normal", "draw_keys", "NOISE_PARTS", "HEADING_CHANNEL"]
 
 #: the observation parts that get noise, with their SensorNoise field
 NOISE_PARTS: dict[str, str] = {"gravity_in_torso": "gravity", "torso_gyro": "gyro", "joint_pos": "joint_pos",
-                               "joint_vel": "joint_vel"}
+                               "joint_vel": "joint_vel", "heading_error": "heading"}
+#: the counter channel of the heading estimate's noise: past the kernel's channels (6 for the
+#: IMU, then two per joint: 34 for Tulip's 14), so that it is independent of them
+HEADING_CHANNEL = 64
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1, _M2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
@@ -46,6 +51,7 @@ class SensorNoise:
     gravity: float = 0.0  #: [-] on each entry of the gravity direction in the torso frame
     joint_pos: float = 0.0  #: [rad] on the encoders' angles
     joint_vel: float = 0.0  #: [rad/s] on the joint speeds
+    heading: float = 0.0  #: [rad] on the IMU's heading (yaw) estimate (TulipWalk-v1's ``heading_error``)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -88,12 +94,14 @@ def _uniform(bits: np.ndarray) -> np.ndarray:
     return ((bits >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0 ** -53
 
 
-def counter_normal(keys: np.ndarray, counter: np.ndarray, n: int) -> np.ndarray:
+def counter_normal(keys: np.ndarray, counter: np.ndarray, n: int, first: int = 0) -> np.ndarray:
     """(B, n) standard normal numbers, a pure function of each row's ``keys`` (B,) uint64,
-    ``counter`` (B,) (the step) and the channel 0..n-1 (see the module doc)."""
+    ``counter`` (B,) (the step) and the channel first..first+n-1 (see the module doc)."""
+    if first < 0 or n < 0:
+        raise ValueError(f"channels must be >= 0, got first={first}, n={n}")
     k = np.asarray(keys, dtype=np.uint64)[:, None]
     c = np.asarray(counter).astype(np.uint64)[:, None]
-    ch = np.arange(2 * n, dtype=np.uint64)[None, :]
+    ch = np.arange(2 * first, 2 * (first + n), dtype=np.uint64)[None, :]
     with np.errstate(over="ignore"):
         bits = _splitmix64(_splitmix64(k ^ (c * _STEP_MIX)) ^ (ch * _CHANNEL_MIX))
     u1, u2 = _uniform(bits[:, 0::2]), _uniform(bits[:, 1::2])
