@@ -44,8 +44,9 @@ joint encoders (angles, speeds), the gait controller's reference, the foot conta
 the last action, then v0's task parts (gait phase, stance, command, ZMP reference, the
 stance foot's ZMP from its ankle force/torque sensor and the support margin); v0's torso
 height and torso linear velocity (simulator quantities) are left out (``info`` still has
-``torso_height`` for diagnostics); ``sensor_noise=`` (:mod:`tulip_gym.envs.noise`) adds the
-IMU's and the encoders' noise. The action (a residual on the gait
+``torso_height`` for diagnostics); ``observe_heading=True`` appends ``heading_error``, the
+commanded heading less the IMU's yaw estimate (what the heading term pays for);
+``sensor_noise=`` (:mod:`tulip_gym.envs.noise`) adds the IMU's and the encoders' noise. The action (a residual on the gait
 controller, or absolute with ``residual=False``), pushes and the fall test are v0's
 (:mod:`tulip_gym.envs.walk`); the task's state adds the command schedule, the feet's air
 time and the last sole positions.
