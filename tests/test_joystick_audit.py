@@ -65,6 +65,20 @@ def test_the_issue_cases() -> None:
         select(["forward_9"])
 
 
+def test_randomized_cases_judge_every_policy_under_the_same_pushes() -> None:
+    """A policy trained with stronger pushes (its kwargs: 0-40 N every 3-6 s) meets the
+    randomized cases' 10 N every 2-4 s; its own randomization stays."""
+    from tulip_gym.audit import make_case_env
+
+    base = {"push_force": (0.0, 40.0), "push_interval": (3.0, 6.0), "randomization": {"floor_friction": [0.5, 0.6]}}
+    for c in select(["randomized_0.1", "randomized_0.5"]):
+        envs = make_case_env(c.case, 1, env_id=ENV_ID, base_kwargs=base)
+        t = envs.template
+        assert (t.push_force, t.push_interval, t.push_duration) == (10.0, (2.0, 4.0), 0.1)
+        assert tuple(t.randomizer.config.floor_friction) == (0.5, 0.6)
+        envs.close()
+
+
 def _short(name: str, command: tuple[float, float, float], candidates: tuple) -> ComparedCase:
     case = WalkCase(name, command, duration=4.0, transient=1.0, env_kwargs=NOMINAL,
                     targets=(Target("falls", "<=", 0),), reported=("speed",))

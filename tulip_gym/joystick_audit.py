@@ -36,7 +36,7 @@ from tulip_gym.audit import (FIGURES, CaseResult, Command, ScriptedPush, Target,
                              record_case, summarize_trace)
 
 __all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "NOMINAL", "ENV_ID", "compare_all", "select",
-           "FORWARD_GRID", "table", "report", "policy_targets_met", "rank_error"]
+           "FORWARD_GRID", "RANDOMIZED_PUSHES", "table", "report", "policy_targets_met", "rank_error"]
 
 #: the env the policies of issue 14 act in (the controller runs in it too, with a zero residual)
 ENV_ID = "TulipWalk-v1"
@@ -44,6 +44,11 @@ ENV_ID = "TulipWalk-v1"
 #: latency, no random pushes
 NOMINAL: dict[str, Any] = {"randomization": None, "sensor_noise": None, "action_latency": (0.0, 0.0),
                            "push_force": 0.0}
+#: the random pushes of the ``randomized_*`` cases, the same for every policy (those of
+#: configs/ppo.yaml's TulipWalk-v1 entry: 10 N for 0.1 s every 2-4 s, random directions): the
+#: cases keep the policy's own randomization, noise and latency, but a policy trained with
+#: stronger pushes is not judged under harder ones than the others
+RANDOMIZED_PUSHES: dict[str, Any] = {"push_force": 10.0, "push_interval": (2.0, 4.0), "push_duration": 0.1}
 #: forward commands the controller may be given [m/s] (0 to 0.55 in 0.05 steps; above, it falls)
 FORWARD_GRID: tuple[float, ...] = tuple(round(0.05 * i, 2) for i in range(12))
 
@@ -248,8 +253,8 @@ def _issue14_cases() -> tuple[ComparedCase, ...]:
                                            targets=(no_fall, Target("yaw_rate_error", "<=", 0.25 * abs(rate))),
                                            reported=("yaw_rate", "speed")), cands, "yaw_rate_error",
                                   survival_first=False))
-    for vx in (0.1, 0.3, 0.5):  # the training's randomization, noise, latency and pushes: the policy's kwargs
-        cases.append(ComparedCase(WalkCase(f"randomized_{vx:g}", (vx, 0.0, 0.0),
+    for vx in (0.1, 0.3, 0.5):  # the training's randomization, noise, latency: the policy's kwargs
+        cases.append(ComparedCase(WalkCase(f"randomized_{vx:g}", (vx, 0.0, 0.0), env_kwargs=RANDOMIZED_PUSHES,
                                            targets=(Target("survival", ">=", 0.95),),
                                            reported=("survivors", "speed", "speed_error")), fwd, "speed_error"))
     push = 40.0
