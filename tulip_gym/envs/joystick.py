@@ -63,8 +63,8 @@ import numpy as np
 
 from tulip_gym.control.walk import COMMAND_RANGE, STANCE_DOUBLE, STANCE_LEFT, WalkOutput, WalkParams, wrap_angle
 from tulip_gym.envs.base import N_DRIVEN
-from tulip_gym.envs.noise import HEADING_CHANNEL, counter_normal
 from tulip_gym.envs.kernels import EnvCore, Frame, TulipKernel, draw_uniform
+from tulip_gym.envs.noise import HEADING_CHANNEL, counter_normal
 from tulip_gym.envs.walk import MeasuredZmp, TulipWalkEnv, WalkConfig, WalkTask, command_ranges
 from tulip_gym.robot import params as P
 
