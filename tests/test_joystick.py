@@ -53,6 +53,18 @@ def test_zero_and_fixed_commands() -> None:
     np.testing.assert_array_equal(fixed.command, [0.3, 0.05, -0.2])
 
 
+def _assert_tracking(env: TulipJoystickEnv, info: dict, v: np.ndarray, cmd: tuple[float, float]) -> None:
+    """The step's tracking_lin_vel is the kernel of world velocity ``v`` (xy) in the torso's
+    heading frame (its yaw from MuJoCo's body rotation) less ``cmd`` (vx, vy)."""
+    c = env.config
+    R = env.data.xmat[env.robot.torso_id].reshape(3, 3)
+    yaw = np.arctan2(R[1, 0], R[0, 0])
+    vh = np.array([np.cos(yaw) * v[0] + np.sin(yaw) * v[1], -np.sin(yaw) * v[0] + np.cos(yaw) * v[1]])
+    expect = np.exp(-np.sum((vh - np.asarray(cmd)) ** 2) / c.sigma_velocity ** 2)
+    assert info["reward_tracking_lin_vel"] == pytest.approx(c.reward_scales["tracking_lin_vel"] * expect,
+                                                            rel=1e-6, abs=1e-9)
+
+
 def test_reward_terms_against_mujoco_state() -> None:
     """The tracking kernels computed here from MuJoCo's own COM velocity and the torso's
     angular velocity; every cost <= 0; shaping terms in [0, 1]."""
@@ -64,13 +76,7 @@ def test_reward_terms_against_mujoco_state() -> None:
         _, _, _, _, info = env.step(ZERO)
         vel = np.zeros(6)
         mujoco.mj_subtreeVel(m, d)
-        v = d.subtree_linvel[env.robot.torso_id][:2]
-        R = d.xmat[env.robot.torso_id].reshape(3, 3)
-        yaw = np.arctan2(R[1, 0], R[0, 0])
-        vh = np.array([np.cos(yaw) * v[0] + np.sin(yaw) * v[1], -np.sin(yaw) * v[0] + np.cos(yaw) * v[1]])
-        expect = np.exp(-np.sum((vh - [0.3, 0.0]) ** 2) / c.sigma_velocity ** 2)
-        assert info["reward_tracking_lin_vel"] == pytest.approx(c.reward_scales["tracking_lin_vel"] * expect,
-                                                                rel=1e-6, abs=1e-9)
+        _assert_tracking(env, info, d.subtree_linvel[env.robot.torso_id][:2], (0.3, 0.0))
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, env.robot.torso_id, vel, 0)
         expect_w = np.exp(-(vel[2] - 0.2) ** 2 / c.sigma_yaw_rate ** 2)
         assert info["reward_tracking_ang_vel"] == pytest.approx(c.reward_scales["tracking_ang_vel"] * expect_w,
@@ -336,6 +342,65 @@ def test_vector_env_equals_single_envs_with_the_heading_observation() -> None:
     assert_same(vec.reset(seed=8), ref.reset(seed=8), "reset")
     rng = np.random.default_rng(3)
     for k in range(120):
+        a = rng.uniform(-0.2, 0.2, (n, 12)).astype(np.float32)
+        assert_step_same(vec.step(a), ref.step(a), k)
+    vec.close(), ref.close()
+
+
+# ---------------------------------------------------------------------- velocity_window
+def test_windowed_tracking_velocity_against_mujoco_positions() -> None:
+    """With ``velocity_window`` the tracking kernel judges the COM's displacement (MuJoCo's
+    subtree COM, recorded here at every step from the reset) over the last window (over the
+    steps since the reset before it fills) divided by its time, in the torso's heading frame
+    now; it differs from the instantaneous kernel (the sway) and equals it with a zero window."""
+    window = 0.3
+    n = int(round(window / 0.02))
+    env = TulipJoystickEnv(command=(0.3, 0.0, 0.2), randomization=None, sensor_noise=None, velocity_window=window)
+    plain = TulipJoystickEnv(command=(0.3, 0.0, 0.2), randomization=None, sensor_noise=None)
+    env.reset(seed=3), plain.reset(seed=3)
+    d = env.data
+    path = [d.subtree_com[0, :2].copy()]
+    differ = 0
+    for k in range(150):
+        _, _, term, _, info = env.step(ZERO)
+        _, _, _, _, info_p = plain.step(ZERO)
+        assert not term
+        path.append(d.subtree_com[0, :2].copy())
+        back = min(k + 1, n)
+        _assert_tracking(env, info, (path[-1] - path[-1 - back]) / (back * env.dt), (0.3, 0.0))
+        differ += abs(info["reward_tracking_lin_vel"] - info_p["reward_tracking_lin_vel"]) > 1e-3
+        # the simulation is the same: the window changes the reward only
+        np.testing.assert_array_equal(d.qpos, plain.data.qpos)
+    assert differ > 100
+
+
+def test_velocity_window_resets_with_the_episode_and_is_validated() -> None:
+    """A reset starts the window anew (the first step's velocity from the new start, not the
+    last episode's positions); bad windows are refused."""
+    env = TulipJoystickEnv(command=(0.3, 0.0, 0.0), randomization=None, sensor_noise=None, velocity_window=0.6)
+    env.reset(seed=1)
+    for _ in range(60):
+        env.step(ZERO)
+    env.reset(seed=1)
+    _, _, _, _, again = env.step(ZERO)
+    fresh = TulipJoystickEnv(command=(0.3, 0.0, 0.0), randomization=None, sensor_noise=None, velocity_window=0.6)
+    fresh.reset(seed=1)
+    _, _, _, _, first = fresh.step(ZERO)
+    assert again["reward_tracking_lin_vel"] == first["reward_tracking_lin_vel"]
+    with pytest.raises(ValueError, match="velocity_window"):
+        TulipJoystickEnv(velocity_window=-0.1)
+    with pytest.raises(ValueError, match="whole multiple"):
+        TulipJoystickEnv(velocity_window=0.03)
+
+
+def test_vector_env_equals_single_envs_with_a_velocity_window() -> None:
+    """The window per env across resets: the vector env equals the single envs bit for bit."""
+    n = 3
+    vec, ref = make_pair(n, env_id="TulipWalk-v1", episode_time=1.0, resample_interval=(0.3, 0.6),
+                         velocity_window=0.4, observe_heading=True)
+    assert_same(vec.reset(seed=9), ref.reset(seed=9), "reset")
+    rng = np.random.default_rng(4)
+    for k in range(130):  # past the 50-step episodes: autoresets inside
         a = rng.uniform(-0.2, 0.2, (n, 12)).astype(np.float32)
         assert_step_same(vec.step(a), ref.step(a), k)
     vec.close(), ref.close()

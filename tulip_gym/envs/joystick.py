@@ -114,9 +114,21 @@ class JoystickConfig(WalkConfig):
     #: memory to integrate the gyro): the shipped policy of session 11 turned 2.5-14.5 deg off
     #: its heading at forward commands (issue 14's path drift)
     observe_heading: bool = False
+    #: [s] the tracking term's velocity: the COM's mean over this window (its displacement
+    #: over the last ``velocity_window`` s, fewer just after a reset, in the torso's heading
+    #: frame); 0: the instantaneous velocity. A biped's COM sways sideways at the stride's
+    #: period: under the shipped policy at a 0.3 m/s command the instantaneous lateral velocity
+    #: has a 0.17 m/s standard deviation, which left the kernel at 0.10 on average where a
+    #: 0.6 s mean (about one stride, 3.4 footsteps/s) gives 0.30, and 0.21 against 0.73 for
+    #: the controller walking 0.30 m/s: the instantaneous kernel barely tells a slow walk or a
+    #: sideways drift from a tracked command. A whole multiple of the control step.
+    velocity_window: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if not (math.isfinite(self.velocity_window) and self.velocity_window >= 0):
+            raise ValueError(f"velocity_window must be >= 0 [s], got {self.velocity_window}")
+
         lo, hi = self.resample_interval
         if not 0 < lo <= hi:
             raise ValueError(f"resample_interval must be 0 < lo <= hi [s], got {self.resample_interval}")
@@ -157,6 +169,17 @@ class JoystickTask(WalkTask):
         super().__init__(config, kernel, walk_params, batch)
         if config.observe_heading:
             self.obs_layout = (*WalkTask.obs_layout, ("heading_error", 1))
+        n = config.velocity_window / kernel.dt
+        if abs(n - round(n)) > 1e-9:
+            raise ValueError(f"velocity_window ({config.velocity_window} s) must be a whole multiple of the control "
+                             f"step ({kernel.dt} s)")
+        #: the control steps of the tracking velocity's window (0: instantaneous)
+        self.window_steps = int(round(n))
+        #: (B, window_steps + 1, 2) the COM's xy [m] at the last steps, a ring indexed by the
+        #: step count (``com_count`` positions since the episode's start)
+        self.com_history = np.zeros((batch, self.window_steps + 1, 2))
+        self.com_count = np.zeros(batch, dtype=np.int64)
+        self._com_xy = np.array([self._com_x, self._com_x + 1])  # the robot_com sensor's x, y
         r = kernel.robot
         self._sole_geom_ids = np.array([r.sole_geom[s] for s in P.SIDES])
         self._gyro = np.arange(r.sensor_slice("torso_gyro").start, r.sensor_slice("torso_gyro").stop)
@@ -232,6 +255,29 @@ class JoystickTask(WalkTask):
         """v0's start COM; the commanded path starts at the robot's heading and position."""
         super().started(frame, mask)
         self._start_path(frame, mask)
+        self.com_count = np.where(mask, 0, self.com_count)
+        self._record_com(frame, mask)
+        self.com_count = np.where(mask, 1, self.com_count)
+
+    def _record_com(self, frame: Frame, rows: np.ndarray) -> None:
+        """Write the COM's xy now into the ring of the rows of ``rows`` (B,) bool."""
+        slot = self.com_count % (self.window_steps + 1)
+        xy = frame.sensordata[:, self._com_xy]
+        self.com_history[self._rows, slot] = np.where(rows[:, None], xy, self.com_history[self._rows, slot])
+
+    def tracked_velocity_error(self, frame: Frame) -> np.ndarray:
+        """(B, 2): the velocity the tracking term judges less the command's (vx, vy) [m/s]: the
+        COM's mean velocity over the last ``velocity_window`` s (over the steps since the reset
+        when fewer, the instantaneous one at the first step; in the torso's heading frame now),
+        or v0's :meth:`velocity_error` with a zero window."""
+        if self.window_steps == 0:
+            return self.velocity_error(frame)
+        k = np.minimum(self.com_count - 1, self.window_steps)  # steps back to the oldest slot used
+        ring = self.window_steps + 1
+        newest = self.com_history[self._rows, (self.com_count - 1) % ring]
+        oldest = self.com_history[self._rows, (self.com_count - 1 - k) % ring]
+        mean = (newest - oldest) / np.maximum(k, 1)[:, None] / self.kernel.dt
+        return self.velocity_error(frame, np.where((k > 0)[:, None], mean, frame.sensordata[:, self._com_vel_xy]))
 
     def _start_path(self, frame: Frame, mask: np.ndarray) -> None:
         self.heading_ref = np.where(mask, self.torso_yaw(frame), self.heading_ref)
@@ -290,6 +336,8 @@ class JoystickTask(WalkTask):
         across = -np.sin(h) * v[:, 0] + np.cos(h) * v[:, 1]
         self.cross_track = np.where(live, self.cross_track + (across - cmd[:, 1]) * dt, self.cross_track)
         self.heading_ref = np.where(live, h + cmd[:, 2] * dt, h)
+        self._record_com(frame, live)
+        self.com_count = self.com_count + live
 
     def _footstep_error2(self, frame: Frame, before: WalkOutput) -> np.ndarray:
         """(B,) where the controller has just switched its stance foot (the swing foot's
@@ -321,7 +369,7 @@ class JoystickTask(WalkTask):
     # ------------------------------------------------------------------ reward terms (unscaled)
     def _term_tracking_lin_vel(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                                zmp: MeasuredZmp) -> np.ndarray:
-        err = self.velocity_error(frame)
+        err = self.tracked_velocity_error(frame)
         return np.exp(-(err * err).sum(-1) / self.config.sigma_velocity ** 2)
 
     def _term_tracking_ang_vel(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,

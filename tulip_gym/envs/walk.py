@@ -359,12 +359,12 @@ class WalkTask(BatchedTask):
         w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
         return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
-    def velocity_error(self, frame: Frame) -> np.ndarray:
-        """(B, 2): the COM's horizontal velocity in the torso's heading frame minus the
-        command's (vx, vy) [m/s]."""
+    def velocity_error(self, frame: Frame, velocity: np.ndarray | None = None) -> np.ndarray:
+        """(B, 2): the COM's horizontal velocity (or ``velocity``, (B, 2) world xy [m/s]) in
+        the torso's heading frame minus the command's (vx, vy) [m/s]."""
         yaw = self.torso_yaw(frame)
         c, s = np.cos(yaw), np.sin(yaw)
-        v = frame.sensordata[:, self._com_vel_xy]
+        v = frame.sensordata[:, self._com_vel_xy] if velocity is None else velocity
         cmd = self.command
         return np.stack([c * v[:, 0] + s * v[:, 1] - cmd[:, 0], -s * v[:, 0] + c * v[:, 1] - cmd[:, 1]], axis=-1)
 
