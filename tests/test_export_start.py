@@ -187,3 +187,35 @@ def test_a_resume_inside_the_warm_up_keeps_the_actor_held(tmp_path_factory, tmp_
     state = model.policy.state_dict()
     for key, value in read_export(folder).actor.items():
         np.testing.assert_array_equal(state[key].numpy(), value, err_msg=key)
+
+
+def _without_net_arch(argv: list[str]) -> list[str]:
+    """``argv`` less its ``-p policy_kwargs.net_arch=...`` pair (the shipped export's networks)."""
+    i = argv.index(next(a for a in argv if a.startswith("policy_kwargs.net_arch")))
+    return argv[:i - 1] + argv[i + 1:]
+
+
+def test_new_observation_entries_get_measured_statistics(tmp_path) -> None:
+    """The shipped export (no heading entry) into a run that observes its heading with 0.05 rad
+    of noise, standing (the zero command, no pushes): the new entry's normalization is that of the env (a mean of a few hundredths of a
+    radian, a variance of about the noise's 0.05^2), not the placeholder (0, 1); the shared
+    entries keep the export's mean; the count is the rollout's samples."""
+    from tulip_gym.rl.export_start import read_export
+    from tulip_gym.rl.transfer import MEASURE_STEPS
+
+    start, _ = _prepare(["--env", "TulipWalk-v1", "--run-dir", str(tmp_path / "r"), "-i", str(SHIPPED_WALK),
+                         "-p", "env_kwargs.observe_heading=true", "-p", "env_kwargs.sensor_noise={heading: 0.05}",
+                         "-p", "env_kwargs.command=[0.0, 0.0, 0.0]", "-p", "env_kwargs.push_force=0.0",
+                         *_without_net_arch(TINY)])
+    try:
+        venv = start.model.get_env()
+        rms = venv.obs_rms
+        assert rms.mean.shape == (74,)  # the export's 73 entries and heading_error, last
+        # the noise alone gives 0.05^2; the carried policy turns the robot by a degree or two
+        assert abs(rms.mean[-1]) < 0.05 and rms.mean[-1] != 0.0
+        assert 0.7 * 0.05 ** 2 < rms.var[-1] < 3.0 * 0.05 ** 2
+        np.testing.assert_allclose(rms.mean[:-1], read_export(SHIPPED_WALK).obs_mean, rtol=0, atol=0)
+        assert rms.count == 2 * MEASURE_STEPS  # TINY's 2 envs
+    finally:
+        start.lock.release()
+        start.model.get_env().close()

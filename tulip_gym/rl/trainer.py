@@ -196,6 +196,13 @@ def _prepare_new(args: argparse.Namespace, argv: list[str]) -> Start:
         set_action_log_std(model.policy, log_std, action_names)
         if source is not None:
             _load_policy_weights(model, source, args.trained_agent)
+            if source.interfaces is not None:
+                from tulip_gym.rl.transfer import measure_new_moments
+
+                measured = measure_new_moments(model, *source.interfaces)
+                if len(measured):
+                    print(f"--trained-agent {args.trained_agent}: {len(measured)} new observation entries: their "
+                          f"normalization from a rollout of this run's env")
         root.mkdir(parents=True, exist_ok=True)
         lock = RunLock(root)
         lock.acquire()

@@ -16,7 +16,14 @@ statistics. When the new run's env has other observation or action entries than 
   and the new run's initial value (``log_std_init`` / ``action_log_std``) for new ones; every
   other parameter is copied as it is (it must have the same shape);
 * the observation statistics: the model's mean and variance for shared entries, mean 0 and
-  variance 1 (no scaling) for new ones, the model's count and return statistics.
+  variance 1 for new ones, the model's count and return statistics; then, before training,
+  :func:`measure_new_moments` replaces the new entries' mean and variance by those of a short
+  rollout of the new run's env under the carried policy and lowers the (shared) count to that
+  rollout's samples: VecNormalize keeps one count for all entries, and with the model's
+  millions of steps a new entry's statistics would move for millions more (a heading error
+  of 0.15 rad std still had variance 0.65 after 2.6M steps of a fine-tune). The shared
+  entries keep the model's moments; the env being the same, the count only lets the new
+  run's rollouts refine them sooner.
 
 What the policy acts through must agree otherwise: residual or absolute mode, the control
 rate and each shared action's scale (:func:`check_compatible`). gSDE policies are refused
@@ -141,3 +148,48 @@ def transfer_stats(stats: Any, src_iface: Mapping[str, Any], dst_iface: Mapping[
     out = copy.deepcopy(stats)
     out.obs_rms.mean, out.obs_rms.var = transfer_moments(stats.obs_rms.mean, stats.obs_rms.var, src_iface, dst_iface)
     return out
+
+
+#: control steps of the rollout that measures new observation entries' moments (times the
+#: run's envs: 256 x 50 = 12800 samples for TulipWalk-v1, over 1 s of each episode's start)
+MEASURE_STEPS = 50
+
+
+def new_observation_entries(src_iface: Mapping[str, Any], dst_iface: Mapping[str, Any]) -> np.ndarray:
+    """Indices of the new run's observation entries the model's env lacks."""
+    src = set(observation_entry_names(src_iface))
+    return np.array([j for j, n in enumerate(observation_entry_names(dst_iface)) if n not in src], dtype=np.int64)
+
+
+def measure_new_moments(model: Any, src_iface: Mapping[str, Any], dst_iface: Mapping[str, Any],
+                        steps: int = MEASURE_STEPS) -> np.ndarray:
+    """Set the new observation entries' mean and variance in ``model``'s VecNormalize to those
+    of ``steps`` control steps of its env under the model's deterministic action (the carried
+    policy: its new inputs have zero weights, so the placeholder statistics do not change what
+    it does), and the count to the samples taken if it is larger (module doc). An entry that
+    stays constant in the rollout (variance below 1e-8, e.g. the last action of a new action
+    entry, which the carried policy holds at 0) keeps variance 1 until training moves it.
+    Returns the entries measured (none: nothing done, nor without a normalizing VecNormalize).
+    The raw env is reset first and left mid-episode (learning starts with a reset of its own);
+    the statistics are not updated by the rollout itself."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    new = new_observation_entries(src_iface, dst_iface)
+    venv = model.get_env()
+    if len(new) == 0 or not isinstance(venv, VecNormalize) or not venv.norm_obs:
+        return new[:0]
+    if steps < 1:
+        raise ValueError(f"measure_new_moments needs steps >= 1, got {steps}")
+    raw = venv.venv
+    obs = raw.reset()
+    seen = [obs[:, new]]
+    for _ in range(steps - 1):
+        action, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
+        obs, _, _, _ = raw.step(action)
+        seen.append(obs[:, new])
+    sample = np.concatenate(seen, axis=0)
+    var = sample.var(0)
+    venv.obs_rms.mean[new] = sample.mean(0)
+    venv.obs_rms.var[new] = np.where(var < 1e-8, 1.0, var)
+    venv.obs_rms.count = float(min(venv.obs_rms.count, len(sample)))
+    return new
