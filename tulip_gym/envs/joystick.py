@@ -128,7 +128,6 @@ class JoystickConfig(WalkConfig):
         super().__post_init__()
         if not (math.isfinite(self.velocity_window) and self.velocity_window >= 0):
             raise ValueError(f"velocity_window must be >= 0 [s], got {self.velocity_window}")
-
         lo, hi = self.resample_interval
         if not 0 < lo <= hi:
             raise ValueError(f"resample_interval must be 0 < lo <= hi [s], got {self.resample_interval}")
@@ -169,6 +168,10 @@ class JoystickTask(WalkTask):
         super().__init__(config, kernel, walk_params, batch)
         if config.observe_heading:
             self.obs_layout = (*WalkTask.obs_layout, ("heading_error", 1))
+            # the kernel's noise takes channels 0..6 + 2 n - 1 (IMU, then angle and speed per joint)
+            if 6 + 2 * len(kernel.robot.qpos_adr) > HEADING_CHANNEL:
+                raise ValueError(f"the heading noise's channel {HEADING_CHANNEL} overlaps the kernel's for "
+                                 f"{len(kernel.robot.qpos_adr)} joints")
         n = config.velocity_window / kernel.dt
         if abs(n - round(n)) > 1e-9:
             raise ValueError(f"velocity_window ({config.velocity_window} s) must be a whole multiple of the control "
