@@ -64,7 +64,7 @@ import numpy as np
 from tulip_gym.control.walk import COMMAND_RANGE, STANCE_DOUBLE, STANCE_LEFT, WalkOutput, WalkParams, wrap_angle
 from tulip_gym.envs.base import N_DRIVEN
 from tulip_gym.envs.kernels import EnvCore, Frame, TulipKernel, draw_uniform
-from tulip_gym.envs.noise import HEADING_CHANNEL, counter_normal
+from tulip_gym.envs.noise import HEADING_CHANNEL, counter_normal, sensor_channels
 from tulip_gym.envs.walk import MeasuredZmp, TulipWalkEnv, WalkConfig, WalkTask, command_ranges
 from tulip_gym.robot import params as P
 
@@ -168,8 +168,7 @@ class JoystickTask(WalkTask):
         super().__init__(config, kernel, walk_params, batch)
         if config.observe_heading:
             self.obs_layout = (*WalkTask.obs_layout, ("heading_error", 1))
-            # the kernel's noise takes channels 0..6 + 2 n - 1 (IMU, then angle and speed per joint)
-            if 6 + 2 * len(kernel.robot.qpos_adr) > HEADING_CHANNEL:
+            if sensor_channels(len(kernel.robot.qpos_adr)) > HEADING_CHANNEL:  # the kernel's noise channels
                 raise ValueError(f"the heading noise's channel {HEADING_CHANNEL} overlaps the kernel's for "
                                  f"{len(kernel.robot.qpos_adr)} joints")
         n = config.velocity_window / kernel.dt

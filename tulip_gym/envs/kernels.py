@@ -39,7 +39,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from tulip_gym.envs.noise import SensorNoise, counter_normal
+from tulip_gym.envs.noise import SensorNoise, counter_normal, sensor_channels
 from tulip_gym.robot import params as P
 from tulip_gym.robot.model import TulipModel
 from tulip_gym.robot.motors import MotorThermal
@@ -473,7 +473,7 @@ class TulipKernel:
         gyro, q, qd = sens[:, 3:6], frame.qpos[:, r.qpos_adr], frame.qvel[:, r.dof_adr]
         nz = self.noise
         if not nz.is_off:  # the sensors' noise of this (env, step), counter-based (noise.py)
-            e = counter_normal(core.noise_key, core.steps, 6 + 2 * q.shape[1])
+            e = counter_normal(core.noise_key, core.steps, sensor_channels(q.shape[1]))
             n = q.shape[1]
             gravity, gyro = gravity + nz.gravity * e[:, 0:3], gyro + nz.gyro * e[:, 3:6]
             q, qd = q + nz.joint_pos * e[:, 6:6 + n], qd + nz.joint_vel * e[:, 6 + n:]

@@ -29,14 +29,20 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SensorNoise", "counter_normal", "draw_keys", "NOISE_PARTS", "HEADING_CHANNEL"]
+__all__ = ["SensorNoise", "counter_normal", "draw_keys", "NOISE_PARTS", "HEADING_CHANNEL", "sensor_channels"]
 
 #: the observation parts that get noise, with their SensorNoise field
 NOISE_PARTS: dict[str, str] = {"gravity_in_torso": "gravity", "torso_gyro": "gyro", "joint_pos": "joint_pos",
                                "joint_vel": "joint_vel", "heading_error": "heading"}
-#: the counter channel of the heading estimate's noise: past the kernel's channels (6 for the
-#: IMU, then two per joint: 34 for Tulip's 14), so that it is independent of them
+#: the counter channel of the heading estimate's noise: past the kernel's channels
+#: (:func:`sensor_channels`: 34 for Tulip's 14 joints), so that it is independent of them
 HEADING_CHANNEL = 64
+
+
+def sensor_channels(n_joints: int) -> int:
+    """The counter channels the kernel's IMU and encoder noise takes, 0..n-1: gravity (3),
+    gyro (3), then the joints' angles and speeds (``n_joints`` each)."""
+    return 6 + 2 * n_joints
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1, _M2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
