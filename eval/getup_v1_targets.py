@@ -11,10 +11,11 @@ Held-out seeds 1000-1019 by default. The model cases (nominal, torso and whole-b
 noise and latency; ``randomized`` runs the training kwargs (configs/ppo.yaml's TulipGetUp-v1,
 or the policy's). The routine's best constant pace (the fastest of ``--paces`` at which the
 most seeds stand) is searched for the ``--pace-cases``. Success, time to stand and energy
-(integrated at the physics rate) come from ``tulip_gym.getup_audit``. ``--pace-schedule`` runs,
-in the policy's place, the routine with a pace per routine state and zero joint residuals
-(``getup_audit.PaceSchedule``; JSON state index -> pace, ``default`` for the rest; the config's
-``tempo_range`` bounds it). Exit status 0 either way.
+(integrated at the physics rate) come from ``tulip_gym.getup_audit``. ``--pace-schedule`` adds
+a row for the routine with a pace per routine state and zero joint residuals
+(``getup_audit.PaceSchedule``, the env's ``pace_schedule``; JSON state index -> pace,
+``default`` for the rest); a policy trained on a schedule (its kwargs' ``pace_schedule``) gets
+that row by itself. The ratios judge the policy, else the schedule. Exit status 0 either way.
 """
 
 from __future__ import annotations
@@ -41,8 +42,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--policy", default=None, help="run folder, model .zip or exported policy (default: the "
                                                    "routine alone, with configs/ppo.yaml's TulipGetUp-v1 kwargs)")
     ap.add_argument("--pace-schedule", metavar="JSON", default=None,
-                    help='in the policy\'s place: the routine at a pace per routine state, e.g. '
-                         '\'{"default": 2.0, "10": 1.0}\' (zero joint residuals; configs/ppo.yaml\'s kwargs)')
+                    help='also run the routine at a pace per routine state, e.g. '
+                         '\'{"default": 2.0, "10": 1.0}\' (zero joint residuals)')
     ap.add_argument("--starts", nargs="+", choices=STARTS, default=list(STARTS))
     ap.add_argument("--cases", nargs="+", choices=CASES, default=list(CASES))
     ap.add_argument("--seeds", default=HELD_OUT_SEEDS, help="seeds, e.g. 1000-1019 (default, held out)")
@@ -59,16 +60,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ap.error(str(exc))
     if any(not p > 0 for p in args.paces):
         ap.error(f"--paces must be positive, got {args.paces}")
-    if args.pace_schedule is not None and args.policy is not None:
-        ap.error("--pace-schedule runs in the policy's place: give one of --policy and --pace-schedule")
     try:
         policy, kwargs = policy_or_config(ENV_ID, args.policy, CONFIG)
-        if args.pace_schedule is not None:
-            policy = PaceSchedule.parse(args.pace_schedule)
+        schedule = None if args.pace_schedule is None else PaceSchedule.parse(args.pace_schedule)
     except ValueError as exc:
         ap.error(str(exc))
     begin = time.perf_counter()
-    rows = compare(args.starts, args.cases, seeds, env_kwargs=kwargs, policy=policy, pace_cases=args.pace_cases,
+    rows = compare(args.starts, args.cases, seeds, env_kwargs=kwargs, policy=policy, schedule=schedule,
+                   pace_cases=args.pace_cases,
                    grid=args.paces, nthread=args.nthread, progress=lambda line: print(line, flush=True))
     wall = time.perf_counter() - begin
     text = table(rows)

@@ -134,58 +134,50 @@ def test_table_names_the_reference_of_each_time_ratio() -> None:
 _TEMPO = dict(tempo_range=(0.7, 2.0), randomization=None, sensor_noise=None, action_latency=(0.0, 0.0))
 
 
-def test_constant_pace_schedule_is_the_routine_at_that_pace() -> None:
-    """A schedule with one pace everywhere, through the policy's pace entry, stands as the
-    routine run at that constant pace (``routine_pace``): same seeds, same times, the same
-    energy up to the float32 action's rounding of the rate."""
+def test_schedule_of_one_pace_in_every_state_is_the_routine_at_that_pace() -> None:
+    """A schedule naming every routine state at 1.3x (its default 1.0 then never applies)
+    stands exactly as the routine run at the constant pace 1.3 (``routine_pace``)."""
     from tulip_gym.getup_audit import PaceSchedule
 
     seeds = [1000, 1001, 1002]
+    n_states = sensing_routine().n_states
     scripted = run_getup(seeds, "prone", pace=1.3, env_kwargs=_TEMPO, nthread=1)
-    scheduled = run_getup(seeds, "prone", policy=PaceSchedule({}, default=1.3), env_kwargs=_TEMPO, nthread=1)
+    scheduled = PaceSchedule({k: 1.3 for k in range(n_states)}, default=1.0).run(seeds, "prone", env_kwargs=_TEMPO,
+                                                                                  nthread=1)
     assert scripted.n_success == 3
     np.testing.assert_array_equal(scheduled.success, scripted.success)
-    np.testing.assert_allclose(scheduled.time_to_stand, scripted.time_to_stand, atol=1e-9)
-    np.testing.assert_allclose(scheduled.energy, scripted.energy, rtol=1e-5)
+    np.testing.assert_array_equal(scheduled.time_to_stand, scripted.time_to_stand)
+    np.testing.assert_array_equal(scheduled.energy, scripted.energy)
 
 
-def test_pace_schedule_sets_the_routine_clock_rate_per_state() -> None:
-    """Along an episode, the routine's clock (``info["routine_clock"]``) advances by the
-    schedule's pace for the state the routine was in times the control step."""
-    from tulip_gym.getup_audit import PaceSchedule
+def test_policy_on_a_schedule_is_compared_with_the_routine_at_constant_paces_and_the_schedule() -> None:
+    """A policy trained on a schedule (``pace_schedule`` with ``tempo_range`` in its kwargs):
+    the routine rows run without it (as the routine alone), the schedule row is the routine on
+    it, and a zero action on the schedule's base stands exactly as the schedule alone."""
+    from tulip_gym.getup_audit import compare
 
-    schedule = {4: 2.0, 5: 0.8, 10: 1.5}
-    policy = PaceSchedule(schedule, default=1.2)
-    env = gym.make("TulipGetUp-v1", start="prone", **_TEMPO)
-    policy.check_env(env.unwrapped)
-    obs, _ = env.reset(seed=1000)
-    dt = env.unwrapped.dt
-    state, clock = int(env.unwrapped.routine_state), float(env.unwrapped.routine_clock)
-    seen = set()
-    for _ in range(400):
-        obs, _, term, trunc, info = env.step(policy(obs))
-        rate = (info["routine_clock"] - clock) / dt
-        assert rate == pytest.approx(schedule.get(int(state), 1.2), rel=1e-6), (state, rate)
-        seen.add(int(state))
-        state, clock = info["routine_state"], info["routine_clock"]
-        if term or trunc:
-            break
-    assert {4, 5, 10} <= seen and len(seen) >= 5
+    seeds = [1000, 1001]
+    schedule = {4: 1.6, 5: 1.6, 6: 1.4}
+    zero = lambda obs: np.zeros((len(obs), 13), dtype=np.float32)  # noqa: E731
+    (row,) = compare(["prone"], ["nominal"], seeds, env_kwargs={**_TEMPO, "pace_schedule": schedule}, policy=zero,
+                     pace_cases=(), nthread=1)
+    alone = run_getup(seeds, "prone", env_kwargs=_TEMPO, nthread=1)
+    np.testing.assert_array_equal(row.routine.time_to_stand, alone.time_to_stand)
+    assert row.schedule is not None and row.policy is not None and row.schedule.n_success == 2
+    assert row.schedule.mean_time() < alone.mean_time() - 0.3  # the faster states show
+    np.testing.assert_array_equal(row.policy.time_to_stand, row.schedule.time_to_stand)
+    np.testing.assert_allclose(row.policy.energy, row.schedule.energy, rtol=1e-12)
+    assert row.to_dict()["schedule"]["success"] == 2
 
 
 def test_pace_schedule_refusals_name_the_problem() -> None:
     from tulip_gym.getup_audit import PaceSchedule
 
-    env = gym.make("TulipGetUp-v1", **_TEMPO).unwrapped
-    with pytest.raises(ValueError, match="must lie in tempo_range"):
-        PaceSchedule({4: 2.5}).check_env(env)
-    with pytest.raises(ValueError, match="the schedule names \\[40\\]"):
-        PaceSchedule({40: 1.0}).check_env(env)
-    with pytest.raises(ValueError, match="needs TulipGetUp-v1 with tempo_range"):
-        PaceSchedule({}).check_env(gym.make("TulipGetUp-v1").unwrapped)
     with pytest.raises(ValueError, match="must be positive"):
         PaceSchedule({}, default=-1.0)
+    with pytest.raises(ValueError, match="must be positive"):
+        PaceSchedule({4: 0.0})
     with pytest.raises(ValueError, match="maps state indices"):
         PaceSchedule.parse('{"ten": 1.0}')
-    with pytest.raises(RuntimeError, match="check_env"):
-        PaceSchedule({})(np.zeros(60))
+    with pytest.raises(ValueError, match="names states \\[40\\]"):
+        PaceSchedule({40: 1.0}).run([1000], "prone", env_kwargs=_TEMPO, nthread=1)

@@ -105,6 +105,51 @@ def test_routine_pace_runs_the_clock_at_a_constant_rate() -> None:
     assert info["routine_clock"] == pytest.approx(1.5 * env.time, abs=1e-9)
 
 
+@pytest.mark.parametrize("tempo", [False, True])
+def test_pace_schedule_sets_the_clock_rate_per_routine_state(tempo: bool) -> None:
+    """Along an episode the routine's clock (``info["routine_clock"]``) advances by the
+    schedule's rate for the state the routine was in, ``routine_pace`` in the others; with
+    ``tempo_range`` the pace entry's rate (1.5 at p = 0.5 in (0.5, 2.0)) times the
+    schedule's (1 in the others). JSON-style digit keys are read as state indices."""
+    schedule = {4: 2.0, 5: 0.8, 10: 1.5}
+    kwargs = dict(start="prone", pace_schedule={str(k): v for k, v in schedule.items()})
+    if tempo:
+        kwargs["tempo_range"] = (0.5, 2.0)
+    else:
+        kwargs["routine_pace"] = 1.2
+    env = gym.make("TulipGetUp-v1", **kwargs)
+    action = np.zeros(env.action_space.shape, dtype=np.float32)
+    if tempo:
+        action[-1] = 0.5
+    env.reset(seed=1000)
+    dt = env.unwrapped.dt
+    state, clock = int(env.unwrapped.routine_state), float(env.unwrapped.routine_clock)
+    seen = set()
+    for _ in range(500):
+        _, _, term, trunc, info = env.step(action)
+        rate = (info["routine_clock"] - clock) / dt
+        want = schedule.get(state, 1.0 if tempo else 1.2) * (1.5 if tempo else 1.0)
+        assert rate == pytest.approx(want, rel=1e-9), (state, rate)
+        seen.add(state)
+        state, clock = int(info["routine_state"]), float(info["routine_clock"])
+        if term or trunc:
+            break
+    assert {0, 4, 5, 6, 10} <= seen
+
+
+def test_pace_schedule_refusals() -> None:
+    with pytest.raises(ValueError, match="names states \\[11\\]; the routine has states 0..10"):
+        gym.make("TulipGetUp-v1", pace_schedule={11: 1.0})
+    with pytest.raises(ValueError, match="keys are routine state indices"):
+        GetUpV1Config(pace_schedule={"squat": 1.0})
+    with pytest.raises(ValueError, match="rate of state 4 must be positive"):
+        GetUpV1Config(pace_schedule={4: -1.0})
+    with pytest.raises(ValueError, match="rate of state 4 must be a number"):
+        GetUpV1Config(pace_schedule={4: "fast"})
+    with pytest.raises(ValueError, match="maps routine state indices"):
+        GetUpV1Config(pace_schedule=[1.0, 2.0])
+
+
 def test_rewards_pay_no_action_entry() -> None:
     env = TulipGetUpV1Env(start="prone", tempo_range=(0.5, 2.0))
     env.reset(seed=0)

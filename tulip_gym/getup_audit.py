@@ -15,9 +15,11 @@ and a TulipGetUp-v1 policy, from every start and model change, judged from MuJoC
 * :func:`best_pace`: the routine at each pace of a grid on the same seeds; the best is the
   fastest pace at which the most seeds succeed (issue 15: "the fastest pace that still
   succeeds on the held-out seeds").
-* :class:`PaceSchedule`: a scripted controller for the env with ``tempo_range``: zero joint
-  residuals and the routine's pace set per routine state (a probe of what a state-dependent
-  pace, which a policy's pace entry can learn, gains over the best constant one).
+* :class:`PaceSchedule`: the routine with its pace set per routine state (the env's
+  ``pace_schedule``), zero joint residuals: what a state-dependent pace, which a policy's
+  pace entry can learn, gains over the best constant one. A policy trained on a schedule
+  (``pace_schedule`` with ``tempo_range``: its pace entry multiplies the schedule's) is
+  compared with the routine at constant paces and with its schedule alone.
 """
 
 from __future__ import annotations
@@ -168,25 +170,24 @@ def best_pace(seeds: Sequence[int], start: str, case: str = "nominal", *, grid: 
     return max(p for p, o in runs.items() if o.n_success == most), runs
 
 
+@dataclass(frozen=True)
 class PaceSchedule:
-    """``policy(obs) -> action`` for TulipGetUp-v1 with ``tempo_range``: the joint residuals 0
-    (the routine's postures) and the ``routine_pace`` entry at ``paces[state]`` for the routine
-    state the observation's one-hot ``routine_state`` part names (``default`` for the others).
+    """The routine on a pace per routine state (``paces``: state index -> clock rate,
+    ``default`` in the others), run by the env's own ``pace_schedule`` (TulipGetUp-v1) with
+    zero joint residuals: the scripted reference a state-dependent pace gives, which a
+    policy's pace entry can learn (or take as its base, ``pace_schedule`` with
+    ``tempo_range``). :func:`compare` runs it beside the routine and the policy."""
 
-    The entry maps a rate r to the action (r - 1) / (hi - 1) for r >= 1, (r - 1) / (1 - lo)
-    below (the inverse of the env's ``1 + p (hi - 1)`` / ``1 + p (1 - lo)``), so every rate
-    must lie in ``tempo_range`` = (lo, hi). :meth:`check_env` (which :func:`run_getup` calls
-    with the vector env's template) reads the env's observation layout and range first.
-    """
+    paces: Mapping[int, float]
+    default: float = 1.0
 
-    def __init__(self, paces: Mapping[int, float], default: float = 1.0) -> None:
-        rates = {int(k): float(v) for k, v in dict(paces).items()}
-        for state, rate in (*rates.items(), ("default", float(default))):
+    def __post_init__(self) -> None:
+        rates = {int(k): float(v) for k, v in dict(self.paces).items()}
+        for state, rate in (*rates.items(), ("default", float(self.default))):
             if not (math.isfinite(rate) and rate > 0):
                 raise ValueError(f"PaceSchedule: the pace of state {state} must be positive, got {rate}")
-        self.paces, self.default = rates, float(default)
-        self._table: np.ndarray | None = None
-        self._slice: slice | None = None
+        object.__setattr__(self, "paces", rates)
+        object.__setattr__(self, "default", float(self.default))
 
     @classmethod
     def parse(cls, text: str) -> PaceSchedule:
@@ -202,38 +203,11 @@ class PaceSchedule:
         default = data.pop("default", 1.0)
         return cls({int(k): v for k, v in data.items()}, default)
 
-    def check_env(self, env: Any) -> None:
-        """Bind to ``env`` (a TulipGetUp-v1 env or vector template): ValueError without a
-        ``routine_pace`` entry, for a state the routine lacks or a pace outside its range."""
-        layout = dict(env.observation_layout)
-        tempo = getattr(env, "tempo_range", None)
-        if tempo is None or "routine_state" not in layout:
-            raise ValueError("PaceSchedule needs TulipGetUp-v1 with tempo_range (its routine_pace entry)")
-        n_states = layout["routine_state"]
-        start = 0
-        for name, size in env.observation_layout:
-            if name == "routine_state":
-                break
-            start += size
-        bad = [k for k in self.paces if not 0 <= k < n_states]
-        if bad:
-            raise ValueError(f"PaceSchedule: the routine has states 0..{n_states - 1}, the schedule names {bad}")
-        lo, hi = tempo
-        rates = np.array([self.paces.get(k, self.default) for k in range(n_states)])
-        if np.any(rates < lo) or np.any(rates > hi):
-            raise ValueError(f"PaceSchedule: paces {rates.tolist()} must lie in tempo_range {tempo}")
-        self._table = np.where(rates >= 1, (rates - 1) / (hi - 1), (rates - 1) / (1 - lo))
-        self._slice = slice(start, start + n_states)
-        self._n_action = int(np.prod(env.action_space.shape))
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        if self._table is None:
-            raise RuntimeError("PaceSchedule: call check_env(env) first (run_getup does)")
-        x = np.asarray(obs)
-        batch = x[None] if x.ndim == 1 else x
-        action = np.zeros((batch.shape[0], self._n_action), dtype=np.float32)
-        action[:, -1] = self._table[np.argmax(batch[:, self._slice], axis=-1)]
-        return action[0] if x.ndim == 1 else action
+    def run(self, seeds: Sequence[int], start: str, case: str = "nominal", *,
+            env_kwargs: Mapping[str, Any] | None = None, nthread: int | None = None) -> GetUpOutcome:
+        """:func:`run_getup` of the routine on this schedule (``routine_pace`` = ``default``)."""
+        kwargs = {**dict(env_kwargs or {}), "pace_schedule": dict(self.paces)}
+        return run_getup(seeds, start, case, pace=self.default, env_kwargs=kwargs, nthread=nthread)
 
 
 #: kwargs that switch a training config's randomization off: the nominal robot, exact
@@ -247,7 +221,8 @@ RANDOMIZED = "randomized"
 @dataclass(frozen=True)
 class GetUpRow:
     """One (start, case) of the comparison: the routine at its own pace, at its best constant
-    pace (None where no pace grid ran) and the policy (None without one)."""
+    pace (None where no pace grid ran), on a pace schedule (None without one) and the policy
+    (None without one)."""
 
     start: str
     case: str
@@ -255,36 +230,54 @@ class GetUpRow:
     best_pace: float | None = None
     best: GetUpOutcome | None = None
     policy: GetUpOutcome | None = None
+    schedule: GetUpOutcome | None = None
+
+    @property
+    def judged(self) -> GetUpOutcome | None:
+        """What the ratio columns judge: the policy, else the schedule."""
+        return self.policy if self.policy is not None else self.schedule
 
     def to_dict(self) -> dict[str, Any]:
         return {"start": self.start, "case": self.case, "routine": self.routine.summary(),
                 "best_pace": self.best_pace, "best": None if self.best is None else self.best.summary(),
-                "policy": None if self.policy is None else self.policy.summary()}
+                "policy": None if self.policy is None else self.policy.summary(),
+                "schedule": None if self.schedule is None else self.schedule.summary()}
 
 
 def compare(starts: Sequence[str], cases: Sequence[str], seeds: Sequence[int], *,
             env_kwargs: Mapping[str, Any] | None = None, policy: Callable[[np.ndarray], Any] | None = None,
-            pace_cases: Sequence[str] = (RANDOMIZED,), grid: Sequence[float] = PACE_GRID,
-            nthread: int | None = None, progress: Callable[[str], None] | None = None) -> list[GetUpRow]:
+            schedule: PaceSchedule | None = None, pace_cases: Sequence[str] = (RANDOMIZED,),
+            grid: Sequence[float] = PACE_GRID, nthread: int | None = None,
+            progress: Callable[[str], None] | None = None) -> list[GetUpRow]:
     """Every (start, case): the routine at pace 1, at its best constant pace (for the cases of
-    ``pace_cases``) and ``policy`` (if given), on the same seeds. ``case`` :data:`RANDOMIZED`
-    runs ``env_kwargs`` as given (a training config's randomization); the model cases run
-    them with :data:`NOMINAL` on top and the case's perturbation."""
+    ``pace_cases``), on ``schedule`` and ``policy`` (each if given), on the same seeds.
+    ``case`` :data:`RANDOMIZED` runs ``env_kwargs`` as given (a training config's
+    randomization); the model cases run them with :data:`NOMINAL` on top and the case's
+    perturbation. A ``pace_schedule`` in ``env_kwargs`` (a policy trained on one) is the
+    policy's base only: the routine rows run at constant paces, and it is the schedule row
+    when no ``schedule`` is given."""
+    base = dict(env_kwargs or {})
+    trained = base.pop("pace_schedule", None)
+    if schedule is None and trained is not None:
+        schedule = PaceSchedule(trained)
     rows = []
     for start in starts:
         for case in cases:
             if case == RANDOMIZED:
-                model, kw = "nominal", dict(env_kwargs or {})
+                model, kw = "nominal", dict(base)
             else:
-                model, kw = case, {**dict(env_kwargs or {}), **NOMINAL}
+                model, kw = case, {**base, **NOMINAL}
             routine = run_getup(seeds, start, model, env_kwargs=kw, nthread=nthread)
             pace, best = None, None
             if case in pace_cases:
                 pace, runs = best_pace(seeds, start, model, grid=grid, env_kwargs=kw, nthread=nthread)
                 best = runs[pace]
-            learned = None if policy is None else run_getup(seeds, start, model, policy=policy, env_kwargs=kw,
-                                                             nthread=nthread)
-            rows.append(GetUpRow(start, case, routine, pace, best, learned))
+            scheduled = None if schedule is None else schedule.run(seeds, start, model, env_kwargs=kw, nthread=nthread)
+            learned = None
+            if policy is not None:
+                pkw = kw if trained is None else {**kw, "pace_schedule": trained}
+                learned = run_getup(seeds, start, model, policy=policy, env_kwargs=pkw, nthread=nthread)
+            rows.append(GetUpRow(start, case, routine, pace, best, learned, scheduled))
             if progress is not None:
                 progress(f"{start:10s} {case:20s} " + _cells(rows[-1]))
     return rows
@@ -298,23 +291,30 @@ def _cell(o: GetUpOutcome | None) -> str:
 
 def _cells(r: GetUpRow) -> str:
     best = "-" if r.best is None else f"{r.best_pace:.1f}x: {_cell(r.best)}"
-    return f"routine {_cell(r.routine)} | best pace {best} | policy {_cell(r.policy)}"
+    sched = "" if r.schedule is None else f" | schedule {_cell(r.schedule)}"
+    return f"routine {_cell(r.routine)} | best pace {best}{sched} | policy {_cell(r.policy)}"
 
 
 def table(rows: Sequence[GetUpRow]) -> str:
-    """A markdown table: per (start, case) the routine at its pace, at its best constant pace
-    and the policy: successes / seeds, mean time to stand and energy over the successes; the
-    policy's time against the best pace's (against the routine at 1.0x, marked "vs 1.0x",
-    where no pace grid ran) and its energy against the routine's."""
-    lines = ["| start | case | routine (1.0x) | routine at its best pace | policy | policy time / best pace | "
-             "policy energy / routine |", "|---|---|---|---|---|---|---|"]
+    """A markdown table: per (start, case) the routine at its pace, at its best constant pace,
+    on the schedule (a column only when one ran) and the policy: successes / seeds, mean time
+    to stand and energy over the successes; the policy's (else the schedule's) time against
+    the best pace's (against the routine at 1.0x, marked "vs 1.0x", where no pace grid ran)
+    and its energy against the routine's."""
+    with_schedule = any(r.schedule is not None for r in rows)
+    head = ["start", "case", "routine (1.0x)", "routine at its best pace", *(["routine on the schedule"] * with_schedule),
+            "policy", "policy time / best pace",
+            "policy energy / routine"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         best = "-" if r.best is None else f"{r.best_pace:.1f}x: {_cell(r.best)}"
         t_ratio = e_ratio = "-"
-        if r.policy is not None:
+        judged = r.judged
+        if judged is not None:
             ref = r.best if r.best is not None else r.routine
-            t_ratio = f"{r.policy.mean_time() / ref.mean_time():.2f}" + (" (vs 1.0x)" if r.best is None else "")
-            e_ratio = f"{r.policy.mean_energy() / r.routine.mean_energy():.2f}"
-        lines.append(f"| {r.start} | {r.case} | {_cell(r.routine)} | {best} | {_cell(r.policy)} | {t_ratio} | "
-                     f"{e_ratio} |")
+            t_ratio = f"{judged.mean_time() / ref.mean_time():.2f}" + (" (vs 1.0x)" if r.best is None else "")
+            e_ratio = f"{judged.mean_energy() / r.routine.mean_energy():.2f}"
+        cells = [r.start, r.case, _cell(r.routine), best, *([_cell(r.schedule)] * with_schedule), _cell(r.policy),
+                 t_ratio, e_ratio]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -15,8 +15,11 @@ the vector env ``gym.make_vec("TulipGetUp-v1", ...)``):
   robot has settled, rolls from face up to face down when it lies face up, then runs the
   thesis' postures, each state ending on what the robot senses (attitude, feet contact,
   COM over the feet), time-outs only as a fallback. ``routine_pace=p`` runs its clock at a
-  constant rate p (1 = scripted); ``tempo_range=(lo, hi)`` gives the policy a 13th action
-  entry that sets the rate instead (v0's, without a reward for it).
+  constant rate p (1 = scripted); ``pace_schedule={state: rate}`` runs it at a rate per
+  routine state instead (``routine_pace`` in the states it does not name);
+  ``tempo_range=(lo, hi)`` gives the policy a 13th action entry that sets the rate instead
+  (v0's, without a reward for it), times the schedule's rate where there is one (the
+  schedule is then the residual's base pace, as the routine's postures are its base pose).
 * **The episode** goes on after the robot stood (v0's criterion held ``hold_time``): a
   standing phase of ``standing_time`` s (3 s) in which the torso must stay in the standing
   band (height >= 90 % of the standing height, tilt < 15 deg; a sole may lift and land). It
@@ -101,6 +104,10 @@ class GetUpV1Config(GetUpConfig):
         progress=20.0, success=100.0, standing=0.2, fall=50.0, energy=0.002))
     start: str = "random"  #: one of :data:`START_POSES`
     routine_pace: float = 1.0  #: the routine clock's constant rate (without ``tempo_range``)
+    #: the routine clock's rate per routine state (state index -> rate; ``routine_pace`` in the
+    #: others); with ``tempo_range`` the base the policy's pace entry multiplies (1 in the others).
+    #: Digit-string keys (a JSON export's) are read as indices. None = no schedule
+    pace_schedule: dict[int, float] | None = None
     #: [s] of balanced standing after the robot stood (issue 15: at least 3 s)
     standing_time: float = 3.0
 
@@ -115,6 +122,27 @@ class GetUpV1Config(GetUpConfig):
                              "give one of them")
         if not self.standing_time > 0:
             raise ValueError(f"standing_time must be positive [s], got {self.standing_time}")
+        if self.pace_schedule is not None:
+            object.__setattr__(self, "pace_schedule", _schedule(self.pace_schedule))
+
+
+def _schedule(schedule: Any) -> dict[int, float]:
+    """``pace_schedule`` as {state index: rate}: a mapping with int or digit-string keys and
+    positive finite rates (ValueError naming the entry otherwise)."""
+    if not isinstance(schedule, dict):
+        raise ValueError(f"pace_schedule maps routine state indices to clock rates, got {schedule!r}")
+    out = {}
+    for key, rate in schedule.items():
+        if isinstance(key, bool) or not (isinstance(key, int) or (isinstance(key, str) and key.isdigit())):
+            raise ValueError(f"pace_schedule: keys are routine state indices, got {key!r}")
+        try:
+            value = float(rate)
+        except (TypeError, ValueError):
+            raise ValueError(f"pace_schedule: the rate of state {key} must be a number, got {rate!r}") from None
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"pace_schedule: the rate of state {key} must be positive and finite, got {rate!r}")
+        out[int(key)] = value
+    return out
 
 
 class GetUpV1Task(GetUpTask):
@@ -126,6 +154,13 @@ class GetUpV1Task(GetUpTask):
     def __init__(self, config: GetUpV1Config, *args: Any, **kwargs: Any) -> None:
         super().__init__(config, *args, **kwargs)
         batch = len(self.rate)
+        schedule = config.pace_schedule or {}
+        bad = sorted(k for k in schedule if not 0 <= k < self.routine.n_states)
+        if bad:
+            raise ValueError(f"pace_schedule names states {bad}; the routine has states 0..{self.routine.n_states - 1}")
+        other = 1.0 if config.tempo_range is not None else config.routine_pace
+        #: (n_states,) the clock's base rate in each routine state (module doc)
+        self.base_rate = np.array([schedule.get(k, other) for k in range(self.routine.n_states)])
         self.complete = np.zeros(batch, dtype=bool)  #: (B,) the standing phase is complete
         self.fell = np.zeros(batch, dtype=bool)  #: (B,) the standing phase broke
         self._fell_now = np.zeros(batch, dtype=bool)
@@ -133,11 +168,24 @@ class GetUpV1Task(GetUpTask):
     def reset(self, frame: Frame, core: EnvCore, mask: np.ndarray,
               rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
         out = super().reset(frame, core, mask, rngs)
-        self.rate = np.where(mask, self.config.routine_pace, self.rate)
+        self.rate = np.where(mask, self.base_rate[self.routine_state.state], self.rate)
         self.complete = self.complete & ~mask
         self.fell = self.fell & ~mask
         self._fell_now = self._fell_now & ~mask
         return out
+
+    def apply_task_action(self, task_action: np.ndarray) -> None:
+        """v0's rate from the ``routine_pace`` entry, times the base rate of each row's routine
+        state (1 without ``pace_schedule``)."""
+        super().apply_task_action(task_action)
+        self.rate = self.rate * self.base_rate[self.routine_state.state]
+
+    def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
+        """Without the pace entry, the clock runs at the base rate of each row's state (the
+        schedule's, else ``routine_pace``); then v0's setpoints."""
+        if self.config.tempo_range is None:
+            self.rate = self.base_rate[self.routine_state.state]
+        return super().reference(frame, core)
 
     def update(self, frame: Frame, core: EnvCore, live: np.ndarray) -> None:
         """v0's measurement, hold timer and potential; then the standing phase: it starts
