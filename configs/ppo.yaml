@@ -183,6 +183,11 @@ TulipWalk-v1:
     w_footstep: 0.5
     w_tracking_lin_vel: 3.0
     w_alive: 0.0
+    # the path hold (1/s): the gait controller walks a sideways drift back onto the commanded
+    # path (session 13: the shipped policy drifted 0.5-3.1 m per 10 m at forward commands on
+    # validation seeds; with 0.5 and 1.0, unretrained, 0.09-0.27 up to 0.6 m/s, 1.0 keeping
+    # more margin at 0.4 m/s: 0.089 against 0.193; docs/walk_v1.md)
+    path_gain: 1.0
     push_force: 10.0
     randomization:
       floor_friction: [0.5, 1.25]

@@ -394,13 +394,70 @@ def test_velocity_window_resets_with_the_episode_and_is_validated() -> None:
 
 
 def test_vector_env_equals_single_envs_with_a_velocity_window() -> None:
-    """The window per env across resets: the vector env equals the single envs bit for bit."""
+    """The window (and the path hold) per env across resets: the vector env equals the
+    single envs bit for bit."""
     n = 3
     vec, ref = make_pair(n, env_id="TulipWalk-v1", episode_time=1.0, resample_interval=(0.3, 0.6),
-                         velocity_window=0.4, observe_heading=True)
+                         velocity_window=0.4, observe_heading=True, path_gain=0.5)
     assert_same(vec.reset(seed=9), ref.reset(seed=9), "reset")
     rng = np.random.default_rng(4)
     for k in range(130):  # past the 50-step episodes: autoresets inside
         a = rng.uniform(-0.2, 0.2, (n, 12)).astype(np.float32)
         assert_step_same(vec.step(a), ref.step(a), k)
     vec.close(), ref.close()
+
+
+# ---------------------------------------------------------------------------- path hold
+def test_path_hold_hands_the_controller_the_lateral_command_less_the_offset_across_the_path() -> None:
+    """With ``path_gain`` k the controller's lateral command is the task's less k times the
+    COM's offset across the commanded path after the step before (the task's ``cross_track``),
+    limited to the controller's range; the forward and yaw entries are the task's."""
+    from tulip_gym.control.walk import COMMAND_RANGE
+
+    k = 0.8
+    env = TulipJoystickEnv(command=(0.25, 0.05, 0.0), path_gain=k)
+    env.reset(seed=3)
+    offset = float(env.task.cross_track[0])
+    assert offset == 0.0
+    moved = 0.0
+    for _ in range(150):
+        _, _, term, _, info = env.step(ZERO)
+        assert not term
+        np.testing.assert_allclose(info["controller_command"], [0.25, np.clip(0.05 - k * offset, *COMMAND_RANGE[1]), 0.0],
+                                   atol=1e-12)
+        offset = float(env.task.cross_track[0])
+        moved = max(moved, abs(offset))
+    assert moved > 0.005  # the correction did something
+
+
+def test_path_hold_walks_a_drifting_policy_back_onto_its_path() -> None:
+    """The shipped TulipWalk-v1 policy drifts sideways at a 0.3 m/s command (its residual;
+    0.33-0.48 m per 10 m on validation seeds); with the path hold (0.5 /s) its COM, from
+    MuJoCo's subtree COM over 2-12 s, moves less than a third as far across its start heading
+    for the same forward walk."""
+    from tulip_gym.rl.evaluation import load_controller
+
+    c = load_controller("policy", "policies/TulipWalk-v1")
+    drift = {}
+    for k in (0.0, 0.5):
+        env = gym.make("TulipWalk-v1", **{**c.env_kwargs, "randomization": None, "sensor_noise": None,
+                                          "action_latency": (0.0, 0.0), "push_force": 0.0, "command": (0.3, 0.0, 0.0),
+                                          "path_gain": k}).unwrapped
+        obs, _ = env.reset(seed=2000)
+        torso = env.data.xmat[env.robot.torso_id].reshape(3, 3)
+        psi0 = np.arctan2(torso[1, 0], torso[0, 0])
+        ahead, across = np.array([np.cos(psi0), np.sin(psi0)]), np.array([-np.sin(psi0), np.cos(psi0)])
+        for i in range(600):
+            obs, _, term, _, _ = env.step(c.policy(obs[None])[0])
+            assert not term
+            if i == 99:
+                start = env.data.subtree_com[0, :2].copy()
+        d = env.data.subtree_com[0, :2] - start
+        drift[k] = (abs(d @ across), d @ ahead)
+    assert drift[0.0][1] > 1.5 and drift[0.5][1] > 1.5  # both walked on
+    assert drift[0.5][0] < drift[0.0][0] / 3, drift
+
+
+def test_path_gain_is_validated() -> None:
+    with pytest.raises(ValueError, match="path_gain must be >= 0"):
+        JoystickConfig(path_gain=-1.0)

@@ -38,6 +38,10 @@ error that gives almost no gradient a few tenths of a m/s away (issue 14). Tulip
 (:data:`COMMAND_ACTIONS`) that offset the command the gait controller walks at by up to those
 amounts: the policy may ask the controller for more or less than the task's command (it walks
 0.22 m/s at a 0.25 m/s command), while the rewards and the observation keep the task's.
+``path_gain=k`` [1/s] (the path hold) lowers the controller's lateral command by k times the
+``straight`` term's cross-track offset, so the base controller walks a sideways drift back onto
+the commanded path (the residual's or a disturbance's); the policy's inputs and rewards are
+unchanged.
 
 The observation holds only what Tulip senses: the IMU's gravity direction and gyro, the
 joint encoders (angles, speeds), the gait controller's reference, the foot contact forces,
@@ -123,9 +127,20 @@ class JoystickConfig(WalkConfig):
     #: the controller walking 0.30 m/s: the instantaneous kernel barely tells a slow walk or a
     #: sideways drift from a tracked command. A whole multiple of the control step.
     velocity_window: float = 0.0
+    #: [1/s] path hold: the gait controller walks at the lateral command less ``path_gain``
+    #: times the COM's offset across the commanded path (``cross_track``), so a sideways drift
+    #: (the residual's, a slope's) is walked back by the base controller, as its ZMP tracking
+    #: holds the balance; 0: none (the shipped policy's task). The offset integrates the COM's
+    #: velocity (the simulator's; on Tulip leg odometry, the encoders' kinematics from the
+    #: stance foot with the IMU's attitude, would estimate it, with the slip and yaw drift this
+    #: exact value leaves out). The sum is limited to the controller's ``COMMAND_RANGE``
+    #: (``info["controller_command"]`` reports it)
+    path_gain: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if not (math.isfinite(self.path_gain) and self.path_gain >= 0):
+            raise ValueError(f"path_gain must be >= 0 [1/s], got {self.path_gain}")
         if not (math.isfinite(self.velocity_window) and self.velocity_window >= 0):
             raise ValueError(f"velocity_window must be >= 0 [s], got {self.velocity_window}")
         lo, hi = self.resample_interval
@@ -292,12 +307,18 @@ class JoystickTask(WalkTask):
         self.controller.set_command(self.controller_command())
 
     def controller_command(self) -> np.ndarray:
-        """The task's command plus the policy's offset, limited to the controller's
-        ``COMMAND_RANGE`` (the offset can reach past it at the ends of the command ranges;
-        ``info["controller_command"]`` reports what the controller got)."""
-        if self.config.command_offset is None:
+        """The task's command plus the policy's offset and the path hold's lateral correction
+        ``-path_gain * cross_track``, limited to the controller's ``COMMAND_RANGE`` (the sum can
+        reach past it at the ends of the command ranges; ``info["controller_command"]`` reports
+        what the controller got)."""
+        c = self.config
+        if c.command_offset is None and c.path_gain == 0:
             return self.command
-        return np.clip(self.command + self.command_delta, _COMMAND_LO, _COMMAND_HI)
+        cmd = self.command if c.command_offset is None else self.command + self.command_delta
+        if c.path_gain:
+            cmd = cmd + np.stack([np.zeros_like(self.cross_track), -c.path_gain * self.cross_track,
+                                  np.zeros_like(self.cross_track)], axis=-1)
+        return np.clip(cmd, _COMMAND_LO, _COMMAND_HI)
 
     def reference(self, frame: Frame, core: EnvCore) -> tuple[np.ndarray, np.ndarray]:
         """The schedule's command for the coming step (a row entering a new segment gets its
@@ -309,6 +330,8 @@ class JoystickTask(WalkTask):
             self.set_command(self.schedule_cmd[self._rows, seg], enter)
             self.segment = seg
             self._start_path(frame, enter)
+        if self.config.path_gain:  # the offset across the path changed (and starts at 0 in a new segment)
+            self.controller.set_command(self.controller_command())
         before = self.out
         setpoints = super().reference(frame, core)
         self.footstep_error2 = self._footstep_error2(frame, before)
