@@ -130,7 +130,7 @@ class JoystickConfig(WalkConfig):
     #: [1/s] path hold: the gait controller walks at the lateral command less ``path_gain``
     #: times the COM's offset across the commanded path (``cross_track``), so a sideways drift
     #: (the residual's, a slope's) is walked back by the base controller, as its ZMP tracking
-    #: holds the balance; 0: none (the shipped policy's task). The offset integrates the COM's
+    #: holds the balance; 0: none (configs/ppo.yaml and the shipped policy use 1.0). The offset integrates the COM's
     #: velocity (the simulator's; on Tulip leg odometry, the encoders' kinematics from the
     #: stance foot with the IMU's attitude, would estimate it, with the slip and yaw drift this
     #: exact value leaves out). The sum is limited to the controller's ``COMMAND_RANGE``
