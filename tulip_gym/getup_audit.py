@@ -32,6 +32,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from tulip_gym.envs.getup_v1 import pace_schedule_rates
 from tulip_gym.robot.perturb import ModelPerturbation
 
 __all__ = ["ENV_ID", "STARTS", "MODEL_CASES", "PACE_GRID", "NOMINAL", "RANDOMIZED", "GetUpOutcome", "GetUpRow", "run_getup", "final_value",
@@ -182,12 +183,11 @@ class PaceSchedule:
     default: float = 1.0
 
     def __post_init__(self) -> None:
-        rates = {int(k): float(v) for k, v in dict(self.paces).items()}
-        for state, rate in (*rates.items(), ("default", float(self.default))):
-            if not (math.isfinite(rate) and rate > 0):
-                raise ValueError(f"PaceSchedule: the pace of state {state} must be positive, got {rate}")
-        object.__setattr__(self, "paces", rates)
-        object.__setattr__(self, "default", float(self.default))
+        default = float(self.default)
+        if not (math.isfinite(default) and default > 0):
+            raise ValueError(f"PaceSchedule: the default pace must be positive, got {default}")
+        object.__setattr__(self, "paces", pace_schedule_rates(dict(self.paces)))  # the env's own check
+        object.__setattr__(self, "default", default)
 
     @classmethod
     def parse(cls, text: str) -> PaceSchedule:

@@ -54,7 +54,7 @@ from tulip_gym.envs.getup import GetUpConfig, GetUpTask, TulipGetUpEnv
 from tulip_gym.envs.kernels import EnvCore, Frame
 from tulip_gym.robot import params as P
 
-__all__ = ["START_POSES", "GetUpV1Config", "GetUpV1Task", "TulipGetUpV1Env", "start_quaternion"]
+__all__ = ["START_POSES", "GetUpV1Config", "GetUpV1Task", "TulipGetUpV1Env", "pace_schedule_rates", "start_quaternion"]
 
 #: the ``start=`` choices of TulipGetUp-v1
 START_POSES = ("prone", "supine", "left_side", "right_side", "side", "random")
@@ -123,10 +123,10 @@ class GetUpV1Config(GetUpConfig):
         if not self.standing_time > 0:
             raise ValueError(f"standing_time must be positive [s], got {self.standing_time}")
         if self.pace_schedule is not None:
-            object.__setattr__(self, "pace_schedule", _schedule(self.pace_schedule))
+            object.__setattr__(self, "pace_schedule", pace_schedule_rates(self.pace_schedule))
 
 
-def _schedule(schedule: Any) -> dict[int, float]:
+def pace_schedule_rates(schedule: Any) -> dict[int, float]:
     """``pace_schedule`` as {state index: rate}: a mapping with int or digit-string keys and
     positive finite rates (ValueError naming the entry otherwise)."""
     if not isinstance(schedule, dict):
