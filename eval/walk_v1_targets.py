@@ -4,12 +4,18 @@
     python eval/walk_v1_targets.py --policy runs/m14/res_s0 --cases forward_0.3 push_front_40N
     python eval/walk_v1_targets.py                     # the controller alone (configs/ppo.yaml's kwargs)
     python eval/walk_v1_targets.py --policy runs/m14/res_s1 --policy-only --seeds 2000-2019   # selection
+    python eval/walk_v1_targets.py --policy policies/TulipWalk-v1 --cases push_front_40N --push-phases 5
 
 Held-out seeds 1000-1019 by default (training draws from seeds 0-255 and their streams). Each
 case runs its seeds side by side in one vector env; the controller runs at every candidate
 command and is reported at its best (``tulip_gym.joystick_audit``). The table: case, figure,
 target, the policy's value and verdict (MISSED by how much), the controller's best command and
 value. Exit status 0 either way: a missed target is a result, not an error.
+
+``--push-phases N`` also runs the push cases with the push started at N points over one
+stride (``tulip_gym.joystick_audit.push_phase_sweep``: the judged start is one gait phase for
+every seed), the controller at its best command for the judged start; a diagnostic table
+after the targets, not a target.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from typing import Any
 
 import tulip_gym  # noqa: F401  (registers the environments)
 from tulip_gym.audit import parse_seeds, write_json
-from tulip_gym.joystick_audit import ENV_ID, compare_all, report, select
+from tulip_gym.joystick_audit import ENV_ID, compare_all, phase_table, push_phase_sweep, report, select
 from tulip_gym.rl.evaluation import policy_or_config
 
 __all__ = ["main"]
@@ -40,7 +46,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--nthread", type=int, default=None, help="threads per vector env (default: the cores)")
     ap.add_argument("--policy-only", action="store_true",
                     help="skip the controller (e.g. to pick among policies on validation seeds 2000-2019)")
+    ap.add_argument("--push-phases", type=int, default=0, metavar="N",
+                    help="also run the push cases with the push started at N points over one stride (default 0: no)")
     args = ap.parse_args(argv)
+    if args.push_phases < 0:
+        ap.error(f"--push-phases must be >= 0, got {args.push_phases}")
     try:
         seeds = parse_seeds(args.seeds)
         cases = select(args.cases)
@@ -55,11 +65,20 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     start = time.perf_counter()
     results = compare_all(cases, seeds, policy, kwargs, nthread=args.nthread,
                           progress=lambda line: print(line, flush=True), controller=not args.policy_only)
+    sweeps = []
+    if args.push_phases:
+        best = {r.compared.case.name: r.best_command for r in results if r.best_command is not None}
+        sweeps = push_phase_sweep(cases, seeds, policy, kwargs, phases=args.push_phases, nthread=args.nthread,
+                                  controller_commands=best, progress=lambda line: print(line, flush=True))
     wall = time.perf_counter() - start
     text = report(results, args.policy or "controller alone", seeds)
+    if sweeps:
+        text += ("\nPush survival with the push started later within one stride (the judged start first; "
+                 "a diagnostic, not a target):\n\n" + phase_table(sweeps, len(seeds)) + "\n")
     print("\n" + text)
     print(f"wall time {wall:.1f} s")
-    out = {"policy": args.policy, "seeds": seeds, "wall_time_s": wall, "cases": [r.to_dict() for r in results]}
+    out = {"policy": args.policy, "seeds": seeds, "wall_time_s": wall, "cases": [r.to_dict() for r in results],
+           "push_phase_sweep": [s.to_dict() for s in sweeps]}
     if args.json is not None:
         write_json(args.json, out)
     return {**out, "results": results, "table": text}

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from scripts import load_script
-from tulip_gym.audit import Target, Trace, WalkCase, run_case, summarize_trace
-from tulip_gym.joystick_audit import ENV_ID, ISSUE14_CASES, NOMINAL, ComparedCase, compare_all, select, table
+from tulip_gym.audit import ScriptedPush, Target, Trace, WalkCase, run_case, summarize_trace
+from tulip_gym.joystick_audit import (ENV_ID, ISSUE14_CASES, NOMINAL, ComparedCase, compare_all, phase_starts, phase_table,
+                                     push_phase_sweep, select, table)
 
 
 def _straight(case: WalkCase, fwd: float, lat: float, steps: int, dt: float) -> Trace:
@@ -151,3 +152,50 @@ def test_rank_error_counts_a_fall_as_no_tracking() -> None:
     assert {c.case.name.split("_")[0] for c in tracking} == {"forward", "lateral", "yaw"}
     with pytest.raises(ValueError, match="tracking case"):
         ComparedCase(case, (), "survival", survival_first=False)
+
+
+def test_phase_starts_spread_over_one_stride() -> None:
+    """The starts begin at the case's, step by about stride / phases, lie on the control grid
+    and stay within one stride; bad arguments are refused by name."""
+    push = ScriptedPush((40.0, 0.0, 0.0), 5.0, 0.1)
+    starts = phase_starts(push, 5, 0.02, 0.4624)
+    assert starts[0] == 5.0 and len(set(starts)) == 5
+    assert all(abs(t / 0.02 - round(t / 0.02)) < 1e-9 for t in starts)
+    assert all(b - a == pytest.approx(0.4624 / 5, abs=0.0201) for a, b in zip(starts, starts[1:]))  # each within dt/2
+    assert starts[-1] < 5.0 + 0.4624
+    with pytest.raises(ValueError, match="phases"):
+        phase_starts(push, 0, 0.02, 0.46)
+    with pytest.raises(ValueError, match="closer than the control step"):
+        phase_starts(push, 50, 0.02, 0.46)
+
+
+def _push_case(force: float) -> ComparedCase:
+    case = WalkCase(f"push_{force:g}", (0.3, 0.0, 0.0), duration=6.0, transient=1.0, env_kwargs=NOMINAL,
+                    push=ScriptedPush((-force, 0.0, 0.0), 3.0, 0.1), targets=(Target("survival", ">=", 0.9),))
+    return ComparedCase(case, (), "speed_error")
+
+
+def test_push_phase_sweep_judges_each_start_from_the_simulation() -> None:
+    """The controller alone at 0.3 m/s: a 40 N push from the front topples it at every start
+    of the stride (it falls within half a second: docs/walk_v1.md), a 5 N one at none; a case
+    without a push is skipped, and a policy is run at the case's own command."""
+    plain = _short("fwd", (0.3, 0.0, 0.0), ())
+    strong, weak = _push_case(40.0), _push_case(5.0)
+    cmds = {strong.case.name: (0.3, 0.0, 0.0), weak.case.name: (0.3, 0.0, 0.0)}
+    out = push_phase_sweep([plain, strong, weak], [1000], None, {}, phases=2, nthread=1, controller_commands=cmds)
+    assert [s.case for s in out] == [strong.case.name, weak.case.name]
+    assert out[0].policy is None and out[0].starts[0] == 3.0 and len(out[0].starts) == 2
+    assert out[0].controller == (0.0, 0.0)
+    assert out[1].controller == (1.0, 1.0)
+    zero = lambda obs: np.zeros((obs.shape[0], 12))  # noqa: E731
+    (pol,) = push_phase_sweep([weak], [1000], zero, {"residual": True}, phases=2, nthread=1)
+    assert pol.controller is None and pol.policy == (1.0, 1.0)
+    assert "| push_5 (from 3 s) | policy | 1/1 | 1/1 |" in phase_table([pol], 1)
+    with pytest.raises(ValueError, match="nothing to run"):
+        push_phase_sweep([weak], [1000], None, {})
+
+
+def test_cli_refuses_negative_push_phases() -> None:
+    cli = load_script("eval/walk_v1_targets.py")
+    with pytest.raises(SystemExit):
+        cli.main(["--cases", "push_front_40N", "--push-phases", "-1"])

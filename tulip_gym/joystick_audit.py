@@ -20,6 +20,12 @@ and so on). A :class:`ComparedCase` is one of the issue's cases: a :class:`~tuli
 
 Runs that differ only in what they judge share one simulation (:func:`compare_all` caches the
 controller's traces per command and conditions).
+
+The push cases push at one time (t = 5 s). On the nominal model every seed reaches it at nearly
+the same point of the gait, so their 20 seeds judge one phase of the step, and a survival of
+20/20 or 0/20 there can hold at that phase only. :func:`push_phase_sweep` runs them again
+with the push started at ``phases`` points spread over one stride (two steps of the gait
+controller's ``step_time``): a diagnostic beside the judged figure, not a target.
 """
 
 from __future__ import annotations
@@ -34,8 +40,10 @@ import numpy as np
 
 from tulip_gym.audit import (FIGURES, CaseResult, Command, ScriptedPush, Target, Trace, WalkCase, pick_named,
                              record_case, summarize_trace)
+from tulip_gym.control.walk import WalkParams
+from tulip_gym.robot import params as P
 
-__all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "NOMINAL", "ENV_ID", "compare_all", "select",
+__all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "PhaseSweep", "push_phase_sweep", "phase_table", "NOMINAL", "ENV_ID", "compare_all", "select",
            "FORWARD_GRID", "RANDOMIZED_PUSHES", "table", "report", "policy_targets_met", "rank_error"]
 
 #: the env the policies of issue 14 act in (the controller runs in it too, with a zero residual)
@@ -171,6 +179,105 @@ def compare_all(cases: Sequence[ComparedCase], seeds: Sequence[int], policy: Cal
                 ([] if best is None else [f"controller best at {best[2]}"])
                 + ([] if pol is None else [f"policy {'met' if pol.met else 'missed'}"])))
     return out
+
+
+@dataclass(frozen=True)
+class PhaseSweep:
+    """A push case run with its push started at each of ``starts`` [s]: the survival on the
+    seeds at each start, for the policy and for the controller at ``controller_command``
+    (None: not run)."""
+
+    case: str
+    starts: tuple[float, ...]
+    policy: tuple[float, ...] | None
+    controller: tuple[float, ...] | None
+    controller_command: Command | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for JSON."""
+        return {"case": self.case, "starts": list(self.starts),
+                "policy": None if self.policy is None else list(self.policy),
+                "controller": None if self.controller is None else list(self.controller),
+                "controller_command": None if self.controller_command is None else list(self.controller_command)}
+
+
+def phase_starts(push: ScriptedPush, phases: int, dt: float, stride: float) -> tuple[float, ...]:
+    """``phases`` push starts from ``push.start`` over one ``stride`` [s], ``k stride / phases``
+    later for k = 0 .. phases - 1, each rounded to a whole control step ``dt`` (a push acts
+    over whole steps) and kept distinct; ``phases`` >= 1."""
+    if not (isinstance(phases, int) and phases >= 1):
+        raise ValueError(f"phases must be a whole number >= 1, got {phases!r}")
+    if not (stride > 0 and dt > 0):
+        raise ValueError(f"stride and dt must be positive, got {stride}, {dt}")
+    if stride / phases < dt:
+        raise ValueError(f"{phases} phases over a {stride} s stride are closer than the control step ({dt} s)")
+    k0 = round(push.start / dt)
+    return tuple(round((k0 + round(k * stride / phases / dt)) * dt, 10) for k in range(phases))
+
+
+def push_phase_sweep(cases: Sequence[ComparedCase], seeds: Sequence[int], policy: Callable[[np.ndarray], Any] | None,
+                     base_kwargs: Mapping[str, Any], phases: int = 5, nthread: int | None = None,
+                     controller_commands: Mapping[str, Command] | None = None,
+                     progress: Callable[[str], None] | None = None) -> list[PhaseSweep]:
+    """The push cases among ``cases`` (those with a ``push``; the others are skipped) with the
+    push started at :func:`phase_starts` over one stride of the gait controller (two steps of
+    the parameter table's ``step_time``, at its ``control_dt``): the survival on ``seeds`` at each start, for
+    ``policy`` (None: skipped) and for the controller at ``controller_commands[case]`` (its
+    best command from :func:`compare_all`; a case missing there is not run for it), in
+    :data:`ENV_ID` with ``base_kwargs`` (the controller's with ``residual=True``)."""
+    seeds = tuple(int(s) for s in seeds)
+    commands = dict(controller_commands or {})
+    if policy is None and not commands:
+        raise ValueError("push_phase_sweep has nothing to run: no policy and no controller command")
+    stride = 2.0 * WalkParams().step_time
+    out = []
+    for cc in cases:
+        case = cc.case
+        if case.push is None:
+            continue
+        starts = phase_starts(case.push, phases, P.CONTROL_DT.value, stride)
+        runs: dict[str, list[float]] = {}
+        for who, cmd in (("policy", None if policy is None else case.schedule[0][1]),
+                         ("controller", commands.get(case.name))):
+            if cmd is None:
+                continue
+            surv = []
+            for t0 in starts:
+                run = replace(case, push=replace(case.push, start=t0))
+                if who == "policy":
+                    tr = record_case(run, seeds, nthread=nthread, policy=policy, env_id=ENV_ID, base_kwargs=base_kwargs)
+                else:
+                    run = replace(run, command=cmd, judged_against=case.schedule[0][1])
+                    tr = record_case(run, seeds, nthread=nthread, env_id=ENV_ID,
+                                     base_kwargs={**base_kwargs, "residual": True})
+                surv.append(float(summarize_trace(run, tr)[1]["survival"]))
+            runs[who] = surv
+        sweep = PhaseSweep(case.name, starts, tuple(runs["policy"]) if "policy" in runs else None,
+                           tuple(runs["controller"]) if "controller" in runs else None,
+                           commands.get(case.name))
+        out.append(sweep)
+        if progress is not None:
+            progress(f"{case.name} push phases: " + ", ".join(
+                f"{w} {list(v)}" for w, v in (("policy", sweep.policy), ("controller", sweep.controller))
+                if v is not None))
+    return out
+
+
+def phase_table(sweeps: Sequence[PhaseSweep], n_seeds: int) -> str:
+    """The sweeps as a markdown table: a row per (case, who), survivors / seeds at each push
+    start (the starts in the header are the first case's, relative to its judged start)."""
+    if not sweeps:
+        return ""
+    offsets = [t - sweeps[0].starts[0] for t in sweeps[0].starts]
+    head = "| case | who | " + " | ".join(f"+{o:.2f} s" for o in offsets) + " |"
+    lines = [head, "|" + "---|" * (2 + len(offsets))]
+    for s in sweeps:
+        for who, vals in (("policy", s.policy), ("controller " + ("" if s.controller_command is None else
+                                                                   _cmd(s.controller_command)), s.controller)):
+            if vals is not None:
+                lines.append(f"| {s.case} (from {s.starts[0]:g} s) | {who.strip()} | "
+                             + " | ".join(f"{round(v * n_seeds)}/{n_seeds}" for v in vals) + " |")
+    return "\n".join(lines)
 
 
 def _fmt(value: float) -> str:
