@@ -13,7 +13,8 @@ training, which drew seeds from 0..:
 ``walk_v1`` is issue 14's comparison (:mod:`tulip_gym.joystick_audit`): the shipped TulipWalk-v1
 policy and the gait controller at its best command in every case, on the same held-out seeds,
 judged from MuJoCo state (``table.md`` and ``results.json``; the same run as
-``eval/walk_v1_targets.py --policy policies/TulipWalk-v1``).
+``eval/walk_v1_targets.py --policy policies/TulipWalk-v1 --push-phases 5``: the push cases also
+with the push started at five points over one stride, a diagnostic beside the judged start).
 
 ``getup_v1`` is issue 15's comparison (:mod:`tulip_gym.getup_audit`): the shipped
 TulipGetUp-v1 policy, the sensing routine at its own pace and at its best constant pace (the
@@ -52,6 +53,9 @@ TABLES: dict[str, tuple[str, dict]] = {
 #: name -> shipped policy folder of the issues' comparisons: walk_v1 is issue 14's (every case of
 #: ``JA.ISSUE14_CASES``), getup_v1 issue 15's (every start of ``GA.STARTS``, every ``GETUP_CASES``)
 COMPARISONS: dict[str, str] = {"walk_v1": "TulipWalk-v1", "getup_v1": "TulipGetUp-v1"}
+#: walk_v1 also runs its push cases with the push started at this many points over one stride
+#: (``JA.push_phase_sweep``: the judged start is one gait phase for every nominal seed)
+PUSH_PHASES = 5
 #: issue 15's cases: the model changes and the training randomization
 GETUP_CASES: tuple[str, ...] = (*GA.MODEL_CASES, GA.RANDOMIZED)
 
@@ -61,10 +65,18 @@ def compare(folder: str, out: Path, episodes: int, cases: list[str] | None) -> N
     command, on seeds HELD_OUT_SEED..+episodes; writes ``out/table.md`` and ``out/results.json``."""
     policy = OnnxPolicy.load(POLICIES / folder)
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
-    results = JA.compare_all(JA.select(cases), seeds, policy, policy.spec.env_kwargs,
+    selected = JA.select(cases)
+    results = JA.compare_all(selected, seeds, policy, policy.spec.env_kwargs,
                              progress=lambda line: print(line, flush=True))
-    _write_comparison(out, JA.report(results, f"{folder} (shipped)", seeds),
-                      {"policy": folder, "seeds": seeds, "cases": [r.to_dict() for r in results]})
+    best = {r.compared.case.name: r.best_command for r in results if r.best_command is not None}
+    sweeps = JA.push_phase_sweep(selected, seeds, policy, policy.spec.env_kwargs, phases=PUSH_PHASES,
+                                 controller_commands=best, progress=lambda line: print(line, flush=True))
+    text = JA.report(results, f"{folder} (shipped)", seeds)
+    if sweeps:
+        text += ("\nPush survival with the push started later within one stride (the judged start first; "
+                 "a diagnostic, not a target):\n\n" + JA.phase_table(sweeps, len(seeds)) + "\n")
+    _write_comparison(out, text, {"policy": folder, "seeds": seeds, "cases": [r.to_dict() for r in results],
+                                  "push_phase_sweep": [s.to_dict() for s in sweeps]})
 
 
 def compare_getup(folder: str, out: Path, episodes: int, starts: list[str] | None) -> None:

@@ -49,6 +49,26 @@ def test_reproduce_walk_v1_comparison(tmp_path):
     assert case["controller_command"] in [c["command"] for c in case["searched"]]
     assert case["policy"]["figures"]["falls"] == 0 and case["policy"]["figures"]["speed"] > 0.15
     assert "| forward_0.3 | speed_error |" in (tmp_path / "walk_v1" / "table.md").read_text()
+    assert data["push_phase_sweep"] == []  # no push case selected: no sweep
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (reproduce.POLICIES / "TulipWalk-v1").is_dir(), reason="no shipped TulipWalk-v1 policy")
+def test_reproduce_walk_v1_sweeps_the_push_phase(tmp_path):
+    """A push case is also run with the push started at PUSH_PHASES points over one stride; its
+    first start is the judged one, so its survival there is the case's own."""
+    import json
+
+    assert reproduce.main(["--episodes", "1", "--only", "walk_v1", "--cases", "push_right_40N",
+                           "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "walk_v1" / "results.json").read_text())
+    (case,), (sweep,) = data["cases"], data["push_phase_sweep"]
+    assert sweep["case"] == "push_right_40N" and len(sweep["starts"]) == reproduce.PUSH_PHASES
+    assert sweep["starts"][0] == 5.0 and sweep["starts"] == sorted(sweep["starts"])
+    assert sweep["policy"][0] == case["policy"]["figures"]["survival"]
+    assert sweep["controller"][0] == case["controller"]["figures"]["survival"]
+    assert sweep["controller_command"] == case["controller_command"]
+    assert "| push_right_40N (from 5 s) | policy |" in (tmp_path / "walk_v1" / "table.md").read_text()
 
 
 def test_unknown_comparison_case_is_named(capsys):
