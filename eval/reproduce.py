@@ -71,10 +71,7 @@ def compare(folder: str, out: Path, episodes: int, cases: list[str] | None) -> N
     best = {r.compared.case.name: r.best_command for r in results if r.best_command is not None}
     sweeps = JA.push_phase_sweep(selected, seeds, policy, policy.spec.env_kwargs, phases=PUSH_PHASES,
                                  controller_commands=best, progress=lambda line: print(line, flush=True))
-    text = JA.report(results, f"{folder} (shipped)", seeds)
-    if sweeps:
-        text += ("\nPush survival with the push started later within one stride (the judged start first; "
-                 "a diagnostic, not a target):\n\n" + JA.phase_table(sweeps, len(seeds)) + "\n")
+    text = JA.report(results, f"{folder} (shipped)", seeds) + JA.phase_report(sweeps, len(seeds))
     _write_comparison(out, text, {"policy": folder, "seeds": seeds, "cases": [r.to_dict() for r in results],
                                   "push_phase_sweep": [s.to_dict() for s in sweeps]})
 

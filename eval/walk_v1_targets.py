@@ -27,7 +27,7 @@ from typing import Any
 
 import tulip_gym  # noqa: F401  (registers the environments)
 from tulip_gym.audit import parse_seeds, write_json
-from tulip_gym.joystick_audit import ENV_ID, compare_all, phase_table, push_phase_sweep, report, select
+from tulip_gym.joystick_audit import ENV_ID, compare_all, phase_report, push_phase_sweep, report, select
 from tulip_gym.rl.evaluation import policy_or_config
 
 __all__ = ["main"]
@@ -71,10 +71,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         sweeps = push_phase_sweep(cases, seeds, policy, kwargs, phases=args.push_phases, nthread=args.nthread,
                                   controller_commands=best, progress=lambda line: print(line, flush=True))
     wall = time.perf_counter() - start
-    text = report(results, args.policy or "controller alone", seeds)
-    if sweeps:
-        text += ("\nPush survival with the push started later within one stride (the judged start first; "
-                 "a diagnostic, not a target):\n\n" + phase_table(sweeps, len(seeds)) + "\n")
+    text = report(results, args.policy or "controller alone", seeds) + phase_report(sweeps, len(seeds))
     print("\n" + text)
     print(f"wall time {wall:.1f} s")
     out = {"policy": args.policy, "seeds": seeds, "wall_time_s": wall, "cases": [r.to_dict() for r in results],

@@ -12,8 +12,8 @@ import pytest
 
 from scripts import load_script
 from tulip_gym.audit import ScriptedPush, Target, Trace, WalkCase, run_case, summarize_trace
-from tulip_gym.joystick_audit import (ENV_ID, ISSUE14_CASES, NOMINAL, ComparedCase, compare_all, phase_starts, phase_table,
-                                     push_phase_sweep, select, table)
+from tulip_gym.joystick_audit import (ENV_ID, ISSUE14_CASES, NOMINAL, ComparedCase, compare_all, phase_report, phase_starts,
+                                     phase_table, push_phase_sweep, select, table)
 
 
 def _straight(case: WalkCase, fwd: float, lat: float, steps: int, dt: float) -> Trace:
@@ -191,6 +191,7 @@ def test_push_phase_sweep_judges_each_start_from_the_simulation() -> None:
     (pol,) = push_phase_sweep([weak], [1000], zero, {"residual": True}, phases=2, nthread=1)
     assert pol.controller is None and pol.policy == (1.0, 1.0)
     assert "| push_5 (from 3 s) | policy | 1/1 | 1/1 |" in phase_table([pol], 1)
+    assert phase_table([pol], 1) in phase_report([pol], 1) and phase_report([], 1) == ""
     with pytest.raises(ValueError, match="nothing to run"):
         push_phase_sweep([weak], [1000], None, {})
 

@@ -43,7 +43,7 @@ from tulip_gym.audit import (FIGURES, CaseResult, Command, ScriptedPush, Target,
 from tulip_gym.control.walk import WalkParams
 from tulip_gym.robot import params as P
 
-__all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "PhaseSweep", "push_phase_sweep", "phase_table", "NOMINAL", "ENV_ID", "compare_all", "select",
+__all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "PhaseSweep", "push_phase_sweep", "phase_table", "phase_report", "NOMINAL", "ENV_ID", "compare_all", "select",
            "FORWARD_GRID", "RANDOMIZED_PUSHES", "table", "report", "policy_targets_met", "rank_error"]
 
 #: the env the policies of issue 14 act in (the controller runs in it too, with a zero residual)
@@ -278,6 +278,15 @@ def phase_table(sweeps: Sequence[PhaseSweep], n_seeds: int) -> str:
                 lines.append(f"| {s.case} (from {s.starts[0]:g} s) | {who.strip()} | "
                              + " | ".join(f"{round(v * n_seeds)}/{n_seeds}" for v in vals) + " |")
     return "\n".join(lines)
+
+
+def phase_report(sweeps: Sequence[PhaseSweep], n_seeds: int) -> str:
+    """:func:`phase_table` under a line that says what it is, for the end of a report ("" when
+    there are no sweeps)."""
+    if not sweeps:
+        return ""
+    return ("\nPush survival with the push started later within one stride (the judged start first; a "
+            "diagnostic, not a target):\n\n" + phase_table(sweeps, n_seeds) + "\n")
 
 
 def _fmt(value: float) -> str:
