@@ -43,8 +43,9 @@ from tulip_gym.audit import (FIGURES, CaseResult, Command, ScriptedPush, Target,
 from tulip_gym.control.walk import WalkParams
 from tulip_gym.robot import params as P
 
-__all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "PhaseSweep", "push_phase_sweep", "phase_table", "phase_report", "NOMINAL", "ENV_ID", "compare_all", "select",
-           "FORWARD_GRID", "RANDOMIZED_PUSHES", "table", "report", "policy_targets_met", "rank_error"]
+__all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "NOMINAL", "ENV_ID", "compare_all", "select",
+           "FORWARD_GRID", "RANDOMIZED_PUSHES", "table", "report", "policy_targets_met", "rank_error",
+           "PhaseSweep", "phase_starts", "push_phase_sweep", "phase_table", "phase_report"]
 
 #: the env the policies of issue 14 act in (the controller runs in it too, with a zero residual)
 ENV_ID = "TulipWalk-v1"
@@ -204,7 +205,7 @@ class PhaseSweep:
 def phase_starts(push: ScriptedPush, phases: int, dt: float, stride: float) -> tuple[float, ...]:
     """``phases`` push starts from ``push.start`` over one ``stride`` [s], ``k stride / phases``
     later for k = 0 .. phases - 1, each rounded to a whole control step ``dt`` (a push acts
-    over whole steps) and kept distinct; ``phases`` >= 1."""
+    over whole steps; distinct, as the spacing must be at least ``dt``); ``phases`` >= 1."""
     if not (isinstance(phases, int) and phases >= 1):
         raise ValueError(f"phases must be a whole number >= 1, got {phases!r}")
     if not (stride > 0 and dt > 0):
@@ -221,8 +222,9 @@ def push_phase_sweep(cases: Sequence[ComparedCase], seeds: Sequence[int], policy
                      progress: Callable[[str], None] | None = None) -> list[PhaseSweep]:
     """The push cases among ``cases`` (those with a ``push``; the others are skipped) with the
     push started at :func:`phase_starts` over one stride of the gait controller (two steps of
-    the parameter table's ``step_time``, at its ``control_dt``): the survival on ``seeds`` at each start, for
-    ``policy`` (None: skipped) and for the controller at ``controller_commands[case]`` (its
+    the parameter table's ``step_time``, on its ``control_dt`` grid): the survival on ``seeds``
+    at each start, for ``policy`` (None: skipped) and for the controller at
+    ``controller_commands[case]`` (its
     best command from :func:`compare_all`; a case missing there is not run for it), in
     :data:`ENV_ID` with ``base_kwargs`` (the controller's with ``residual=True``)."""
     seeds = tuple(int(s) for s in seeds)
