@@ -65,12 +65,10 @@ def compare(folder: str, out: Path, episodes: int, cases: list[str] | None) -> N
     command, on seeds HELD_OUT_SEED..+episodes; writes ``out/table.md`` and ``out/results.json``."""
     policy = OnnxPolicy.load(POLICIES / folder)
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + episodes))
-    selected = JA.select(cases)
-    results = JA.compare_all(selected, seeds, policy, policy.spec.env_kwargs,
+    results = JA.compare_all(JA.select(cases), seeds, policy, policy.spec.env_kwargs,
                              progress=lambda line: print(line, flush=True))
-    best = {r.compared.case.name: r.best_command for r in results if r.best_command is not None}
-    sweeps = JA.push_phase_sweep(selected, seeds, policy, policy.spec.env_kwargs, phases=PUSH_PHASES,
-                                 controller_commands=best, progress=lambda line: print(line, flush=True))
+    sweeps = JA.push_phase_sweep(results, seeds, policy, policy.spec.env_kwargs, phases=PUSH_PHASES,
+                                 progress=lambda line: print(line, flush=True))
     text = JA.report(results, f"{folder} (shipped)", seeds) + JA.phase_report(sweeps, len(seeds))
     _write_comparison(out, text, {"policy": folder, "seeds": seeds, "cases": [r.to_dict() for r in results],
                                   "push_phase_sweep": [s.to_dict() for s in sweeps]})

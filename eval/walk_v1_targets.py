@@ -67,9 +67,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                           progress=lambda line: print(line, flush=True), controller=not args.policy_only)
     sweeps = []
     if args.push_phases:
-        best = {r.compared.case.name: r.best_command for r in results if r.best_command is not None}
-        sweeps = push_phase_sweep(cases, seeds, policy, kwargs, phases=args.push_phases, nthread=args.nthread,
-                                  controller_commands=best, progress=lambda line: print(line, flush=True))
+        sweeps = push_phase_sweep(results, seeds, policy, kwargs, phases=args.push_phases, nthread=args.nthread,
+                                  progress=lambda line: print(line, flush=True))
     wall = time.perf_counter() - start
     text = report(results, args.policy or "controller alone", seeds) + phase_report(sweeps, len(seeds))
     print("\n" + text)

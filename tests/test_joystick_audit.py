@@ -181,19 +181,21 @@ def test_push_phase_sweep_judges_each_start_from_the_simulation() -> None:
     without a push is skipped, and a policy is run at the case's own command."""
     plain = _short("fwd", (0.3, 0.0, 0.0), ())
     strong, weak = _push_case(40.0), _push_case(5.0)
-    cmds = {strong.case.name: (0.3, 0.0, 0.0), weak.case.name: (0.3, 0.0, 0.0)}
-    out = push_phase_sweep([plain, strong, weak], [1000], None, {}, phases=2, nthread=1, controller_commands=cmds)
+    results = compare_all([plain, strong, weak], [1000], None, {}, nthread=1)
+    out = push_phase_sweep(results, [1000], None, {}, phases=2, nthread=1)
     assert [s.case for s in out] == [strong.case.name, weak.case.name]
     assert out[0].policy is None and out[0].starts[0] == 3.0 and len(out[0].starts) == 2
+    assert out[0].controller_command == (0.3, 0.0, 0.0)
     assert out[0].controller == (0.0, 0.0)
     assert out[1].controller == (1.0, 1.0)
     zero = lambda obs: np.zeros((obs.shape[0], 12))  # noqa: E731
-    (pol,) = push_phase_sweep([weak], [1000], zero, {"residual": True}, phases=2, nthread=1)
+    judged = compare_all([weak], [1000], zero, {"residual": True}, nthread=1, controller=False)
+    (pol,) = push_phase_sweep(judged, [1000], zero, {"residual": True}, phases=2, nthread=1)
     assert pol.controller is None and pol.policy == (1.0, 1.0)
     assert "| push_5 (from 3 s) | policy | 1/1 | 1/1 |" in phase_table([pol], 1)
     assert phase_table([pol], 1) in phase_report([pol], 1) and phase_report([], 1) == ""
-    with pytest.raises(ValueError, match="nothing to run"):
-        push_phase_sweep([weak], [1000], None, {})
+    with pytest.raises(ValueError, match="got none"):  # a policy's comparison swept without the policy
+        push_phase_sweep(judged, [1000], None, {})
 
 
 def test_cli_refuses_negative_push_phases() -> None:

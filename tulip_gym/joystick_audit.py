@@ -216,35 +216,34 @@ def phase_starts(push: ScriptedPush, phases: int, dt: float, stride: float) -> t
     return tuple(round((k0 + round(k * stride / phases / dt)) * dt, 10) for k in range(phases))
 
 
-def push_phase_sweep(cases: Sequence[ComparedCase], seeds: Sequence[int], policy: Callable[[np.ndarray], Any] | None,
-                     base_kwargs: Mapping[str, Any], phases: int = 5, nthread: int | None = None,
-                     controller_commands: Mapping[str, Command] | None = None,
-                     progress: Callable[[str], None] | None = None) -> list[PhaseSweep]:
-    """The push cases among ``cases`` (those with a ``push``; the others are skipped) with the
-    push started at :func:`phase_starts` over one stride of the gait controller (two steps of
-    the parameter table's ``step_time``, on its ``control_dt`` grid): the survival on ``seeds``
-    at each start, for ``policy`` (None: skipped) and for the controller at
-    ``controller_commands[case]`` (its
-    best command from :func:`compare_all`; a case missing there is not run for it), in
-    :data:`ENV_ID` with ``base_kwargs`` (the controller's with ``residual=True``)."""
+def push_phase_sweep(comparisons: Sequence[Comparison], seeds: Sequence[int],
+                     policy: Callable[[np.ndarray], Any] | None, base_kwargs: Mapping[str, Any], phases: int = 5,
+                     nthread: int | None = None, progress: Callable[[str], None] | None = None) -> list[PhaseSweep]:
+    """The push cases among ``comparisons`` (:func:`compare_all`'s, on the same ``seeds``,
+    ``policy`` and ``base_kwargs``; the cases without a ``push`` are skipped) with the push
+    started at :func:`phase_starts` over one stride of the gait controller (two steps of the
+    parameter table's ``step_time``, on its ``control_dt`` grid): the survival on ``seeds`` at
+    each start, for the policy where the comparison ran it and for the controller at the
+    comparison's best command where it ran that, in :data:`ENV_ID` (the controller's kwargs
+    with ``residual=True``). The first start is the judged one: its survival is the
+    comparison's own, not run again."""
     seeds = tuple(int(s) for s in seeds)
-    commands = dict(controller_commands or {})
-    if policy is None and not commands:
-        raise ValueError("push_phase_sweep has nothing to run: no policy and no controller command")
     stride = 2.0 * WalkParams().step_time
     out = []
-    for cc in cases:
-        case = cc.case
+    for cmp in comparisons:
+        case = cmp.compared.case
         if case.push is None:
             continue
         starts = phase_starts(case.push, phases, P.CONTROL_DT.value, stride)
-        runs: dict[str, list[float]] = {}
-        for who, cmd in (("policy", None if policy is None else case.schedule[0][1]),
-                         ("controller", commands.get(case.name))):
-            if cmd is None:
+        runs: dict[str, tuple[float, ...]] = {}
+        for who, judged, cmd in (("policy", cmp.policy, case.schedule[0][1]),
+                                 ("controller", cmp.controller, cmp.best_command)):
+            if judged is None:
                 continue
-            surv = []
-            for t0 in starts:
+            if who == "policy" and policy is None:
+                raise ValueError(f"case {case.name!r}: the comparison ran a policy, push_phase_sweep got none")
+            surv = [float(judged.figures["survival"])]
+            for t0 in starts[1:]:
                 run = replace(case, push=replace(case.push, start=t0))
                 if who == "policy":
                     tr = record_case(run, seeds, nthread=nthread, policy=policy, env_id=ENV_ID, base_kwargs=base_kwargs)
@@ -253,15 +252,11 @@ def push_phase_sweep(cases: Sequence[ComparedCase], seeds: Sequence[int], policy
                     tr = record_case(run, seeds, nthread=nthread, env_id=ENV_ID,
                                      base_kwargs={**base_kwargs, "residual": True})
                 surv.append(float(summarize_trace(run, tr)[1]["survival"]))
-            runs[who] = surv
-        sweep = PhaseSweep(case.name, starts, tuple(runs["policy"]) if "policy" in runs else None,
-                           tuple(runs["controller"]) if "controller" in runs else None,
-                           commands.get(case.name))
+            runs[who] = tuple(surv)
+        sweep = PhaseSweep(case.name, starts, runs.get("policy"), runs.get("controller"), cmp.best_command)
         out.append(sweep)
         if progress is not None:
-            progress(f"{case.name} push phases: " + ", ".join(
-                f"{w} {list(v)}" for w, v in (("policy", sweep.policy), ("controller", sweep.controller))
-                if v is not None))
+            progress(f"{case.name} push phases: " + ", ".join(f"{w} {list(v)}" for w, v in runs.items()))
     return out
 
 
