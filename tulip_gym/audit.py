@@ -77,7 +77,7 @@ from tulip_gym.envs.kernels import MOTOR_MODELS, Frame
 from tulip_gym.robot import params as P
 from tulip_gym.robot.perturb import ModelPerturbation
 
-__all__ = ["Command", "ScriptedPush", "PushDriver", "Target", "WalkCase", "CaseResult", "FIGURES", "ISSUE13_CASES", "TERRAIN_CASES",
+__all__ = ["Command", "ScriptedPush", "PushDriver", "case_env_kwargs", "Target", "WalkCase", "CaseResult", "FIGURES", "ISSUE13_CASES", "TERRAIN_CASES",
            "Trace", "run_case", "record_case", "make_case_env", "summarize_trace", "fallen_state", "torso_pose", "heading_velocity", "select_cases", "parse_seeds", "write_json", "pick_named"]
 
 #: (vx [m/s], vy [m/s], yaw_rate [rad/s]): forward and lateral speed and turning rate
@@ -364,10 +364,17 @@ def _command_kwargs(command: Command) -> dict[str, Any]:
 def make_case_env(case: WalkCase, num_envs: int, walk_params: WalkParams | None = None,
                   nthread: int | None = None, env_id: str = "TulipWalk-v0",
                   base_kwargs: Mapping[str, Any] | None = None) -> Any:
-    """The case's vector env of ``env_id`` (TulipWalk-v0, or v1 for a policy trained there):
-    ``base_kwargs`` (e.g. a policy's training kwargs), then the case's, then its command, its
-    perturbation and motor model and an episode one control step longer than the case, so that
-    no row is truncated and reset before the last state is read."""
+    """The case's vector env of ``env_id`` (TulipWalk-v0, or v1 for a policy trained there)
+    with :func:`case_env_kwargs`."""
+    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", nthread=nthread,
+                        **case_env_kwargs(case, walk_params, base_kwargs))
+
+
+def case_env_kwargs(case: WalkCase, walk_params: WalkParams | None = None,
+                    base_kwargs: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The env kwargs of a case: ``base_kwargs`` (e.g. a policy's training kwargs), then the
+    case's, then its command, its perturbation and motor model and an episode one control step
+    longer than the case, so that no row is truncated and reset before the last state is read."""
     merged = {**(base_kwargs or {}), **case.env_kwargs}
     dt = float(merged.get("control_dt", P.CONTROL_DT.value))
     steps = case.duration / dt
@@ -378,8 +385,7 @@ def make_case_env(case: WalkCase, num_envs: int, walk_params: WalkParams | None 
                   perturbation=case.perturbation, motor_model=case.motor_model)
     if walk_params is not None:
         kwargs["walk_params"] = walk_params
-    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", nthread=nthread,
-                        **kwargs)
+    return kwargs
 
 
 @dataclass
