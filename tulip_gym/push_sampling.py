@@ -109,6 +109,8 @@ class PushedWalk:
         self.frame = MjDataFrame(env.data)
         self.push = PushDriver(push, env.robot.torso_id, 1, self.dt)
         self._yaw0 = float(torso_pose(self.frame, env.robot.imu_site)[2][0])
+        dof = int(env.model.body_dofadr[env.robot.torso_id])  # the torso's free joint
+        self._omega = slice(dof + 3, dof + 6)  # its angular velocity (torso frame)
         self.fell = False
 
     @property
@@ -132,7 +134,7 @@ class PushedWalk:
         self.step_index += 1
         height, tilt, _ = torso_pose(self.frame, self.env.robot.imu_site)
         self.fell = self.fell or bool(fallen_state(height, tilt)[0])
-        omega = self.env.data.qvel[3:6]  # the free joint's angular velocity (local frame)
+        omega = self.env.data.qvel[self._omega]
         return action, float(tilt[0]), float(omega @ omega)
 
 
