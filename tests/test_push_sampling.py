@@ -69,7 +69,7 @@ def test_the_push_is_applied_in_its_steps_and_removed_after():
 
 def test_a_residual_step_is_clipped_to_the_action_box():
     walk = pushed_walks(_make(), None, ScriptedPush((0.0, 0.0, 0.0), 1.0, 0.1), [0])[0]
-    action, tilt, rate2 = walk.step(np.full(walk.env.action_space.shape, 5.0))
+    _, action, tilt, rate2 = walk.step(np.full(walk.env.action_space.shape, 5.0))
     np.testing.assert_array_equal(action, 1.0)
     assert 0.0 <= tilt < 0.5 and rate2 >= 0.0
 

@@ -52,8 +52,8 @@ Base = Callable[[np.ndarray], np.ndarray] | None
 
 @dataclass(frozen=True)
 class SamplerSettings:
-    """The sampler's numbers (see the module doc). Defaults: those of docs/walk_v1.md's
-    session-15 runs."""
+    """The sampler's numbers (see the module doc). docs/walk_v1.md's session-15 runs use these
+    but 48 samples (``eval/push_feasibility.py --samples 48``)."""
 
     samples: int = 40  #: rollouts per replanning
     sigma: float = 1.0  #: knot noise per action entry (action units)
@@ -122,20 +122,20 @@ class PushedWalk:
             return np.asarray(self.env.baseline_action(), dtype=np.float64)
         return np.asarray(self.base(self.obs), dtype=np.float64)
 
-    def step(self, residual: np.ndarray | None = None) -> tuple[np.ndarray, float, float]:
-        """One control step of base + residual (clipped to [-1, 1]); returns the action taken,
-        the torso's tilt [rad] and |angular velocity|^2 [rad^2/s^2] after it; sets ``fell``."""
+    def step(self, residual: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, float, float]:
+        """One control step of base + residual (clipped to [-1, 1]); returns the base's action,
+        the action taken, the torso's tilt [rad] and |angular velocity|^2 [rad^2/s^2] after it;
+        sets ``fell``."""
         heading = self._yaw0 + float(self.env.command[2]) * self.time
         self.push.write(self.frame, self.step_index, np.array([heading]))
-        action = self.base_action()
-        if residual is not None:
-            action = np.clip(action + residual, -1.0, 1.0)
+        base = self.base_action()
+        action = base if residual is None else np.clip(base + residual, -1.0, 1.0)
         self.obs, _, _, _, _ = self.env.step(action.astype(np.float32))
         self.step_index += 1
         height, tilt, _ = torso_pose(self.frame, self.env.robot.imu_site)
         self.fell = self.fell or bool(fallen_state(height, tilt)[0])
         omega = self.env.data.qvel[self._omega]
-        return action, float(tilt[0]), float(omega @ omega)
+        return base, action, float(tilt[0]), float(omega @ omega)
 
 
 @dataclass
@@ -155,7 +155,7 @@ def _rollout_cost(walk: PushedWalk, residuals: np.ndarray, s: SamplerSettings) -
     n = len(residuals) + s.tail_steps
     cost = s.w_effort * float(np.sum(residuals ** 2))
     for k in range(n):
-        _, tilt, rate2 = w.step(residuals[k] if k < len(residuals) else None)
+        _, _, tilt, rate2 = w.step(residuals[k] if k < len(residuals) else None)
         cost += tilt ** 2 + s.w_rate * rate2
         if w.fell:
             return cost + s.fall_penalty + (n - k - 1)
@@ -182,6 +182,12 @@ def _worker_cost(args: tuple[PushedWalk, np.ndarray, SamplerSettings]) -> float:
     return _rollout_cost(walk, residuals, settings)
 
 
+def _without_window(walk: PushedWalk) -> Recovery:
+    """The verdict of a run that sampled nothing (its window arrays empty)."""
+    empty = np.zeros((0,))
+    return Recovery(not walk.fell, walk.time if walk.fell else math.nan, empty, empty, empty, empty)
+
+
 def _run_to(walk: PushedWalk, end: float) -> None:
     while walk.time < end - 1e-9 and not walk.fell:
         walk.step()
@@ -190,8 +196,7 @@ def _run_to(walk: PushedWalk, end: float) -> None:
 def run_base(walk: PushedWalk, end: float) -> Recovery:
     """The base alone through the push to ``end`` [s] (the comparison for :func:`recover`)."""
     _run_to(walk, end)
-    empty = np.zeros((0,))
-    return Recovery(not walk.fell, walk.time if walk.fell else math.nan, empty, empty, empty, empty)
+    return _without_window(walk)
 
 
 def recover(walk: PushedWalk, window: float, end: float, settings: SamplerSettings | None = None,
@@ -207,7 +212,7 @@ def recover(walk: PushedWalk, window: float, end: float, settings: SamplerSettin
         raise ValueError(f"recover needs workers >= 1, got {workers}")
     _run_to(walk, start)
     if walk.fell:
-        return Recovery(False, walk.time, *(np.zeros((0,)) for _ in range(4)))
+        return _without_window(walk)
     rng = np.random.default_rng(seed)
     dim = int(np.prod(walk.env.action_space.shape))
     plan = np.zeros((s.plan_steps, dim))
@@ -232,8 +237,8 @@ def recover(walk: PushedWalk, window: float, end: float, settings: SamplerSettin
                     progress(f"t {walk.time:.2f} s: best cost {costs.min():.2f}, zero residual {costs[1]:.2f}")
             times.append(walk.time)
             observations.append(walk.obs.copy())
-            base_actions.append(walk.base_action())
-            action, _, _ = walk.step(plan[0])
+            base, action, _, _ = walk.step(plan[0])
+            base_actions.append(base)
             actions.append(action)
             plan = np.vstack([plan[1:], np.zeros((1, dim))])
             if walk.fell:
