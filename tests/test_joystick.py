@@ -226,6 +226,18 @@ def test_command_offset_is_limited_to_the_controllers_range_and_validated() -> N
         TulipJoystickEnv(command_offset=OFFSET, residual=False)
 
 
+def test_a_zero_command_offset_switches_that_entry_off() -> None:
+    """A zero scale keeps the entry in the action (a trained policy's interface) but the
+    controller's command ignores it: an inference-time ablation of one entry, the others act."""
+    env = TulipJoystickEnv(command=(0.2, 0.0, 0.0), command_offset=(0.0, 0.05, 0.1), randomization=None,
+                           sensor_noise=None)
+    env.reset(seed=0)
+    a = np.zeros(15, np.float32)
+    a[12:] = (1.0, 1.0, -1.0)
+    _, _, _, _, info = env.step(a)
+    np.testing.assert_allclose(info["controller_command"], [0.2, 0.05, -0.1])
+
+
 def test_vector_env_equals_single_envs_with_command_offsets() -> None:
     """The command entries act per env: the vector env equals the single envs bit for bit."""
     n = 3
@@ -461,3 +473,40 @@ def test_path_hold_walks_a_drifting_policy_back_onto_its_path() -> None:
 def test_path_gain_is_validated() -> None:
     with pytest.raises(ValueError, match="path_gain must be >= 0"):
         JoystickConfig(path_gain=-1.0)
+
+
+def test_gravity_filter_appends_the_imu_gravity_low_passed() -> None:
+    """``gravity_filter=tau``: a ``gravity_lowpass`` part after the others; at a reset it is the
+    reading, from the first step on the first-order filter of the observed (noisy) readings,
+    recomputed here from the observation's own gravity part; the vector env gives the same."""
+    tau = 0.5
+    kwargs = dict(command=(0.3, 0.0, 0.0), gravity_filter=tau, sensor_noise={"gravity": 0.02})
+    env = TulipJoystickEnv(**kwargs)
+    obs, _ = env.reset(seed=2)
+    layout = env.observation_layout
+    assert layout[-1] == ("gravity_lowpass", 3) and obs.shape == (sum(n for _, n in layout),)
+    g0 = [k for k, _ in layout].index("gravity_in_torso")
+    assert g0 == 0 and layout[0][1] == 3
+    np.testing.assert_array_equal(obs[-3:], obs[:3])
+    a = env.dt / tau
+    vec = gym.make_vec("TulipWalk-v1", num_envs=1, vectorization_mode="vector_entry_point", **kwargs)
+    vobs, _ = vec.reset(seed=[2])
+    readings, filtered = [], []
+    for _ in range(150):
+        obs, *_ = env.step(np.zeros(env.action_space.shape, np.float32))
+        vobs, *_ = vec.step(np.zeros((1,) + env.action_space.shape, np.float32))
+        np.testing.assert_array_equal(vobs[0], obs)
+        readings.append(obs[:3].astype(float))
+        filtered.append(obs[-3:].astype(float))
+    expect = readings[0]
+    np.testing.assert_allclose(filtered[0], expect, atol=1e-6)
+    for r, f in zip(readings[1:], filtered[1:]):
+        expect = expect + a * (r - expect)
+        np.testing.assert_allclose(f, expect, atol=1e-5)
+    assert np.std(np.array(filtered)[-50:, 0]) < 0.5 * np.std(np.array(readings)[-50:, 0])
+    obs, _ = env.reset(seed=3)
+    np.testing.assert_array_equal(obs[-3:], obs[:3])
+    vec.close()
+    for bad in (-1.0, 0.001, float("nan")):
+        with pytest.raises(ValueError, match="gravity_filter"):
+            TulipJoystickEnv(gravity_filter=bad)

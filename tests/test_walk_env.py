@@ -260,3 +260,19 @@ def test_batched_controller_is_each_row_alone() -> None:
         batch.set_command(np.array([[0.3, 0, 0], [2.0, 0, 0], [0.3, 0, 0]]))
     with pytest.raises(ValueError, match="runs 3 robots"):
         batch(states[0])
+
+
+def test_walk_params_as_a_mapping_over_the_table_and_bad_ones_refused() -> None:
+    """A YAML config or a policy's json sets controller numbers by name; the rest stay the
+    table's; an unknown name or a bad value is refused by name."""
+    env = gym.make("TulipWalk-v1", walk_params={"pitch_ref": 0.05, "clearance": 0.03})
+    p = env.unwrapped.walk_params
+    assert (p.pitch_ref, p.clearance, p.step_time) == (0.05, 0.03, WalkParams().step_time)
+    assert env.unwrapped.controller.p is p
+    env.close()
+    with pytest.raises(ValueError, match=r"no fields \['k_trm'\]"):
+        gym.make("TulipWalk-v1", walk_params={"k_trm": 2.0})
+    with pytest.raises(ValueError, match="min_swing"):
+        gym.make("TulipWalk-v1", walk_params={"min_swing": 1.5})
+    with pytest.raises(ValueError, match="walk_params must be a WalkParams or a mapping"):
+        gym.make("TulipWalk-v1", walk_params=3.0)

@@ -37,7 +37,8 @@ error that gives almost no gradient a few tenths of a m/s away (issue 14). Tulip
 ``command_offset=(dvx, dvy, dyaw)`` (residual mode) adds three action entries
 (:data:`COMMAND_ACTIONS`) that offset the command the gait controller walks at by up to those
 amounts: the policy may ask the controller for more or less than the task's command (it walks
-0.22 m/s at a 0.25 m/s command), while the rewards and the observation keep the task's.
+0.22 m/s at a 0.25 m/s command), while the rewards and the observation keep the task's. A
+zero amount keeps its entry in the action but switches it off (an ablation of a trained policy's entry).
 ``path_gain=k`` [1/s] (the path hold) lowers the controller's lateral command by k times the
 ``straight`` term's cross-track offset, so the base controller walks a sideways drift back onto
 the commanded path (the residual's or a disturbance's); the policy's inputs and rewards are
@@ -49,7 +50,8 @@ the last action, then v0's task parts (gait phase, stance, command, ZMP referenc
 stance foot's ZMP from its ankle force/torque sensor and the support margin); v0's torso
 height and torso linear velocity (simulator quantities) are left out (``info`` still has
 ``torso_height`` for diagnostics); ``observe_heading=True`` appends ``heading_error``, the
-commanded heading less the IMU's yaw estimate (what the heading term pays for);
+commanded heading less the IMU's yaw estimate (what the heading term pays for),
+``gravity_filter=tau`` ``gravity_lowpass``, the IMU's gravity direction low-passed (a steady lean);
 ``sensor_noise=`` (:mod:`tulip_gym.envs.noise`) adds the IMU's and the encoders' noise. The action (a residual on the gait
 controller, or absolute with ``residual=False``), pushes and the fall test are v0's
 (:mod:`tulip_gym.envs.walk`); the task's state adds the command schedule, the feet's air
@@ -136,9 +138,18 @@ class JoystickConfig(WalkConfig):
     #: exact value leaves out). The sum is limited to the controller's ``COMMAND_RANGE``
     #: (``info["controller_command"]`` reports it)
     path_gain: float = 0.0
+    #: [s] append ``gravity_lowpass``, the IMU's gravity direction (as observed, noise included)
+    #: through a first-order low-pass of this time constant, g_f += (dt / tau)(g - g_f), started
+    #: at the first reading; 0: none. An MLP has no memory, and the steady lean that tells a
+    #: torso COM off its modelled place (+0.023 rad for 2 cm forward at 0.5 m/s) is the size of
+    #: one reading's noise (0.02) and of the lean's swing over a stride; the filtered direction
+    #: shows it (docs/walk_v1.md, session 16). At least the control step
+    gravity_filter: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if not (math.isfinite(self.gravity_filter) and self.gravity_filter >= 0):
+            raise ValueError(f"gravity_filter must be >= 0 [s], got {self.gravity_filter}")
         if not (math.isfinite(self.path_gain) and self.path_gain >= 0):
             raise ValueError(f"path_gain must be >= 0 [1/s], got {self.path_gain}")
         if not (math.isfinite(self.velocity_window) and self.velocity_window >= 0):
@@ -160,8 +171,8 @@ class JoystickConfig(WalkConfig):
                 offset = tuple(float(v) for v in self.command_offset)
             except (TypeError, ValueError):
                 offset = ()
-            if len(offset) != 3 or not all(math.isfinite(v) and v > 0 for v in offset):
-                raise ValueError(f"command_offset must be three positive numbers (dvx [m/s], dvy [m/s], "
+            if len(offset) != 3 or not all(math.isfinite(v) and v >= 0 for v in offset):
+                raise ValueError(f"command_offset must be three non-negative numbers (dvx [m/s], dvy [m/s], "
                                  f"dyaw [rad/s]), got {self.command_offset!r}")
             object.__setattr__(self, "command_offset", offset)
 
@@ -182,10 +193,19 @@ class JoystickTask(WalkTask):
     def __init__(self, config: JoystickConfig, kernel: TulipKernel, walk_params: WalkParams, batch: int) -> None:
         super().__init__(config, kernel, walk_params, batch)
         if config.observe_heading:
-            self.obs_layout = (*WalkTask.obs_layout, ("heading_error", 1))
+            self.obs_layout = (*self.obs_layout, ("heading_error", 1))
             if sensor_channels(len(kernel.robot.qpos_adr)) > HEADING_CHANNEL:  # the kernel's noise channels
                 raise ValueError(f"the heading noise's channel {HEADING_CHANNEL} overlaps the kernel's for "
                                  f"{len(kernel.robot.qpos_adr)} joints")
+        if config.gravity_filter:
+            if config.gravity_filter < kernel.dt:
+                raise ValueError(f"gravity_filter ({config.gravity_filter} s) must be at least the control step "
+                                 f"({kernel.dt} s)")
+            self.obs_layout = (*self.obs_layout, ("gravity_lowpass", 3))
+        #: (B, 3) the low-pass IMU gravity direction (``gravity_filter``); rows of ``_lowpass_fresh``
+        #: start at the next reading
+        self.gravity_lowpass = np.zeros((batch, 3))
+        self._lowpass_fresh = np.ones(batch, dtype=bool)
         n = config.velocity_window / kernel.dt
         if abs(n - round(n)) > 1e-9:
             raise ValueError(f"velocity_window ({config.velocity_window} s) must be a whole multiple of the control "
@@ -253,20 +273,24 @@ class JoystickTask(WalkTask):
         self.sole_xy = np.where(mask[:, None, None], frame.geom_xpos[:, self._sole_geom_ids, :2], self.sole_xy)
         self.prev_action = np.where(mask[:, None], 0.0, self.prev_action)
         self.footstep_error2 = np.where(mask, np.nan, self.footstep_error2)
+        self._lowpass_fresh = self._lowpass_fresh | mask
         return out
 
     def task_obs(self, frame: Frame, core: EnvCore) -> np.ndarray:
         """WalkTask's parts, then with ``observe_heading`` the heading error wrap(psi_ref -
         psi) [rad] (psi the torso's yaw, as the IMU's attitude estimate gives it; plus
         ``sensor_noise.heading`` noise, counter channel :data:`HEADING_CHANNEL`)."""
-        obs = super().task_obs(frame, core)
-        if not self.config.observe_heading:
-            return obs
-        err = wrap_angle(self.heading_ref - self.torso_yaw(frame))
-        sd = self.kernel.noise.heading
-        if sd > 0:
-            err = err + sd * counter_normal(core.noise_key, core.steps, 1, first=HEADING_CHANNEL)[:, 0]
-        return np.concatenate([obs, err[:, None]], axis=-1)
+        parts = [super().task_obs(frame, core)]
+        if self.config.observe_heading:
+            err = wrap_angle(self.heading_ref - self.torso_yaw(frame))
+            sd = self.kernel.noise.heading
+            if sd > 0:
+                err = err + sd * counter_normal(core.noise_key, core.steps, 1, first=HEADING_CHANNEL)[:, 0]
+            parts.append(err[:, None])
+        if self.config.gravity_filter:
+            fresh = self._lowpass_fresh[:, None]
+            parts.append(np.where(fresh, self.kernel.measured_gravity(frame, core), self.gravity_lowpass))
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=-1)
 
     def started(self, frame: Frame, mask: np.ndarray) -> None:
         """v0's start COM; the commanded path starts at the robot's heading and position."""
@@ -363,6 +387,13 @@ class JoystickTask(WalkTask):
         self.heading_ref = np.where(live, h + cmd[:, 2] * dt, h)
         self._record_com(frame, live)
         self.com_count = self.com_count + live
+        if self.config.gravity_filter:
+            g = self.kernel.measured_gravity(frame, core)
+            a = self.kernel.dt / self.config.gravity_filter
+            fresh = self._lowpass_fresh[:, None]
+            self.gravity_lowpass = np.where(live[:, None], np.where(fresh, g, self.gravity_lowpass + a * (g - self.gravity_lowpass)),
+                                            self.gravity_lowpass)
+            self._lowpass_fresh = self._lowpass_fresh & ~live
 
     def _footstep_error2(self, frame: Frame, before: WalkOutput) -> np.ndarray:
         """(B,) where the controller has just switched its stance foot (the swing foot's

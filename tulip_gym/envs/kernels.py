@@ -469,13 +469,13 @@ class TulipKernel:
         IMU's and the encoders' parts carry it (:mod:`tulip_gym.envs.noise`)."""
         r = self.robot
         sens = frame.sensordata[:, self.obs_sensor_idx]
-        gravity = -frame.site_xmat[:, self.imu, 6:9]  # R^T (0, 0, -1) = -(row 2 of R)
+        gravity = self.measured_gravity(frame, core)
         gyro, q, qd = sens[:, 3:6], frame.qpos[:, r.qpos_adr], frame.qvel[:, r.dof_adr]
         nz = self.noise
         if not nz.is_off:  # the sensors' noise of this (env, step), counter-based (noise.py)
             e = counter_normal(core.noise_key, core.steps, sensor_channels(q.shape[1]))
             n = q.shape[1]
-            gravity, gyro = gravity + nz.gravity * e[:, 0:3], gyro + nz.gyro * e[:, 3:6]
+            gyro = gyro + nz.gyro * e[:, 3:6]
             q, qd = q + nz.joint_pos * e[:, 6:6 + n], qd + nz.joint_vel * e[:, 6 + n:]
         head = ([self.torso_height(frame)[:, None], gravity, sens[:, 0:3], gyro] if privileged else [gravity, gyro])
         return np.concatenate([
@@ -487,6 +487,14 @@ class TulipKernel:
             core.last_action,
             task_obs,
         ], axis=-1)
+
+    def measured_gravity(self, frame: Frame, core: EnvCore) -> np.ndarray:
+        """(B, 3) the IMU's gravity direction in the torso frame as the observation has it at
+        this (env, step): R^T (0, 0, -1) plus ``noise.gravity`` (counter channels 0-2)."""
+        gravity = -frame.site_xmat[:, self.imu, 6:9]  # R^T (0, 0, -1) = -(row 2 of R)
+        if self.noise.gravity > 0:
+            gravity = gravity + self.noise.gravity * counter_normal(core.noise_key, core.steps, 3)
+        return gravity
 
     def step_info(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray) -> dict[str, np.ndarray]:
         """The base entries of a (not diverged) step's info, (B,) each; ``tilt`` this state's

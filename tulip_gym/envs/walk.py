@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -406,6 +406,22 @@ def _fields(out: WalkOutput) -> tuple[np.ndarray, ...]:
     return tuple(getattr(out, f.name) for f in dataclasses.fields(out))
 
 
+def coerce_walk_params(value: WalkParams | Mapping[str, float] | None) -> WalkParams:
+    """``value`` as the controller's :class:`WalkParams`: itself, the table's (None) or the table's
+    with a mapping's fields (an unknown name is refused by name, a bad value by WalkParams' checks)."""
+    if value is None:
+        return WalkParams.from_table()
+    if isinstance(value, WalkParams):
+        return value
+    if not isinstance(value, Mapping):
+        raise ValueError(f"walk_params must be a WalkParams or a mapping of its fields, got {value!r}")
+    names = {f.name for f in dataclasses.fields(WalkParams)}
+    unknown = sorted(set(value) - names)
+    if unknown:
+        raise ValueError(f"walk_params has no fields {unknown}; its fields are {sorted(names)}")
+    return WalkParams.from_table(**{k: float(v) for k, v in value.items()})
+
+
 class TulipWalkEnv(TulipEnv):
     """Walk at ``command`` = (vx, vy, yaw_rate) (each a number, or a (lo, hi) range drawn per
     episode); :meth:`set_command` changes it during an episode.
@@ -416,13 +432,15 @@ class TulipWalkEnv(TulipEnv):
     #: the task config's class (a subclass's task may extend WalkConfig)
     CONFIG: type[WalkConfig] = WalkConfig
 
-    def __init__(self, *, config: WalkConfig | None = None, walk_params: WalkParams | None = None,
-                 **kwargs: Any) -> None:
+    def __init__(self, *, config: WalkConfig | None = None,
+                 walk_params: WalkParams | Mapping[str, float] | None = None, **kwargs: Any) -> None:
         """``config``: a :class:`WalkConfig` (``CONFIG``); keywords ``w_<term>`` and config field
         names (``command``, ``velocity_margin``, ...) override it, the rest go to
-        :class:`~tulip_gym.envs.base.TulipEnv`. ``walk_params``: the gait controller's."""
+        :class:`~tulip_gym.envs.base.TulipEnv`. ``walk_params``: the gait controller's numbers, a
+        :class:`WalkParams` or a mapping of field names to values over the parameter table's (so a
+        YAML config or a policy's json can set them)."""
         self.config, kwargs = split_config(self.CONFIG(), config, kwargs)
-        self.walk_params = walk_params or WalkParams.from_table()
+        self.walk_params = coerce_walk_params(walk_params)
         self._stand_q = standing_pose(self.walk_params)
         super().__init__(**kwargs)
 
