@@ -48,7 +48,7 @@ def test_summary_and_bins_on_known_draws() -> None:
 def test_bad_ranges_and_arguments_are_refused_by_name() -> None:
     _, kwargs = policy_or_config(ENV_ID, None, CONFIG)
     case = select(["randomized_0.3"])[0].case
-    with pytest.raises(ValueError, match=r"unknown randomization draws \['torso_mass'\]"):
+    with pytest.raises(ValueError, match=r"unknown DomainRandomization fields \['torso_mass'\]"):
         falls_by_draw(case, [0], None, kwargs, ranges={"torso_mass": (1.0, 1.2)})
     with pytest.raises(ValueError, match="floor_friction"):
         falls_by_draw(case, [0], None, kwargs, ranges={"floor_friction": (1.2, 1.1)})

@@ -270,9 +270,9 @@ def test_walk_params_as_a_mapping_over_the_table_and_bad_ones_refused() -> None:
     assert (p.pitch_ref, p.clearance, p.step_time) == (0.05, 0.03, WalkParams().step_time)
     assert env.unwrapped.controller.p is p
     env.close()
-    with pytest.raises(ValueError, match=r"no fields \['k_trm'\]"):
+    with pytest.raises(ValueError, match=r"unknown WalkParams fields \['k_trm'\]"):
         gym.make("TulipWalk-v1", walk_params={"k_trm": 2.0})
     with pytest.raises(ValueError, match="min_swing"):
         gym.make("TulipWalk-v1", walk_params={"min_swing": 1.5})
-    with pytest.raises(ValueError, match="walk_params must be a WalkParams or a mapping"):
+    with pytest.raises(TypeError, match="walk_params must be a WalkParams, a mapping of its fields or None"):
         gym.make("TulipWalk-v1", walk_params=3.0)

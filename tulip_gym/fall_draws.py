@@ -18,7 +18,7 @@ come with the torso COM more than 1 cm from its modelled place.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -26,10 +26,7 @@ import numpy as np
 from tulip_gym.audit import WalkCase, make_case_env, run_case
 from tulip_gym.envs.randomization import DomainRandomization
 
-__all__ = ["FallsAndDraws", "falls_by_draw", "draw_summary", "binned", "DRAW_NAMES"]
-
-#: the draws' names (DomainRandomization's fields, in its order)
-DRAW_NAMES: tuple[str, ...] = tuple(f.name for f in fields(DomainRandomization))
+__all__ = ["FallsAndDraws", "falls_by_draw", "draw_summary", "binned"]
 
 
 @dataclass
@@ -47,13 +44,6 @@ class FallsAndDraws:
                 "fell": self.fell.tolist(), "end_time": [None if np.isnan(t) else float(t) for t in self.end_time]}
 
 
-def _check_ranges(ranges: Mapping[str, tuple[float, float]]) -> None:
-    """Unknown draws refused by name (the values are DomainRandomization's to check)."""
-    unknown = sorted(set(ranges) - set(DRAW_NAMES))
-    if unknown:
-        raise ValueError(f"unknown randomization draws {unknown}; the draws are {list(DRAW_NAMES)}")
-
-
 def falls_by_draw(case: WalkCase, seeds: Sequence[int], policy: Callable[[np.ndarray], Any] | None,
                   base_kwargs: Mapping[str, Any], ranges: Mapping[str, tuple[float, float]] | None = None,
                   only: bool = False, push_force: float | None = None, nthread: int | None = 1,
@@ -62,14 +52,12 @@ def falls_by_draw(case: WalkCase, seeds: Sequence[int], policy: Callable[[np.nda
     with ``base_kwargs`` (the policy's training kwargs) whose randomization ranges ``ranges``
     replace (``only``: the only ones drawn; the others at their nominal values) and, if
     ``push_force`` is given, the case's random pushes at that force [N] (0: none)."""
-    ranges = dict(ranges or {})
-    _check_ranges(ranges)
     kwargs = dict(base_kwargs)
     current = {} if only else dict(kwargs.get("randomization") or {})
-    current.update({k: (float(lo), float(hi)) for k, (lo, hi) in ranges.items()})
+    current.update({k: (float(lo), float(hi)) for k, (lo, hi) in (ranges or {}).items()})
     if not current:
         raise ValueError("no randomization to draw: give ranges, or a base whose training randomizes")
-    kwargs["randomization"] = DomainRandomization.coerce(current)
+    kwargs["randomization"] = DomainRandomization.coerce(current)  # an unknown draw refused by name
     if push_force is not None:
         if not push_force >= 0:
             raise ValueError(f"push_force must be >= 0 N, got {push_force}")

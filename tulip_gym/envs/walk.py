@@ -67,6 +67,7 @@ from tulip_gym.envs.config import TaskConfig, split_config
 from tulip_gym.envs.kernels import BatchedTask, EnvCore, Frame, MjDataFrame, TulipKernel, draw_uniform
 from tulip_gym.envs.rewards import Tolerance
 from tulip_gym.robot import params as P
+from tulip_gym.robot.perturb import coerce_settings
 
 __all__ = ["TulipWalkEnv", "WalkConfig", "WalkSensors", "WalkTask", "WalkTrace", "walk_state", "command_ranges"]
 
@@ -406,22 +407,6 @@ def _fields(out: WalkOutput) -> tuple[np.ndarray, ...]:
     return tuple(getattr(out, f.name) for f in dataclasses.fields(out))
 
 
-def coerce_walk_params(value: WalkParams | Mapping[str, float] | None) -> WalkParams:
-    """``value`` as the controller's :class:`WalkParams`: itself, the table's (None) or the table's
-    with a mapping's fields (an unknown name is refused by name, a bad value by WalkParams' checks)."""
-    if value is None:
-        return WalkParams.from_table()
-    if isinstance(value, WalkParams):
-        return value
-    if not isinstance(value, Mapping):
-        raise ValueError(f"walk_params must be a WalkParams or a mapping of its fields, got {value!r}")
-    names = {f.name for f in dataclasses.fields(WalkParams)}
-    unknown = sorted(set(value) - names)
-    if unknown:
-        raise ValueError(f"walk_params has no fields {unknown}; its fields are {sorted(names)}")
-    return WalkParams.from_table(**{k: float(v) for k, v in value.items()})
-
-
 class TulipWalkEnv(TulipEnv):
     """Walk at ``command`` = (vx, vy, yaw_rate) (each a number, or a (lo, hi) range drawn per
     episode); :meth:`set_command` changes it during an episode.
@@ -440,7 +425,7 @@ class TulipWalkEnv(TulipEnv):
         :class:`WalkParams` or a mapping of field names to values over the parameter table's (so a
         YAML config or a policy's json can set them)."""
         self.config, kwargs = split_config(self.CONFIG(), config, kwargs)
-        self.walk_params = coerce_walk_params(walk_params)
+        self.walk_params = coerce_settings(WalkParams, walk_params, "walk_params")
         self._stand_q = standing_pose(self.walk_params)
         super().__init__(**kwargs)
 
