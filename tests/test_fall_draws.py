@@ -52,6 +52,8 @@ def test_bad_ranges_and_arguments_are_refused_by_name() -> None:
         falls_by_draw(case, [0], None, kwargs, ranges={"torso_mass": (1.0, 1.2)})
     with pytest.raises(ValueError, match="floor_friction"):
         falls_by_draw(case, [0], None, kwargs, ranges={"floor_friction": (1.2, 1.1)})
+    with pytest.raises(ValueError, match="'forward_0.3' sets its own randomization"):
+        falls_by_draw(select(["forward_0.3"])[0].case, [0], None, kwargs)
     with pytest.raises(ValueError, match="push_force"):
         falls_by_draw(case, [0], None, kwargs, push_force=-1.0)
     from tests.scripts import load_script

@@ -52,6 +52,9 @@ def falls_by_draw(case: WalkCase, seeds: Sequence[int], policy: Callable[[np.nda
     with ``base_kwargs`` (the policy's training kwargs) whose randomization ranges ``ranges``
     replace (``only``: the only ones drawn; the others at their nominal values) and, if
     ``push_force`` is given, the case's random pushes at that force [N] (0: none)."""
+    if "randomization" in case.env_kwargs:
+        raise ValueError(f"case {case.name!r} sets its own randomization (a nominal case); its draws are "
+                         f"not the policy's: use a randomized_* case")
     kwargs = dict(base_kwargs)
     current = {} if only else dict(kwargs.get("randomization") or {})
     current.update({k: (float(lo), float(hi)) for k, (lo, hi) in (ranges or {}).items()})

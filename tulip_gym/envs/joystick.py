@@ -279,7 +279,9 @@ class JoystickTask(WalkTask):
     def task_obs(self, frame: Frame, core: EnvCore) -> np.ndarray:
         """WalkTask's parts, then with ``observe_heading`` the heading error wrap(psi_ref -
         psi) [rad] (psi the torso's yaw, as the IMU's attitude estimate gives it; plus
-        ``sensor_noise.heading`` noise, counter channel :data:`HEADING_CHANNEL`)."""
+        ``sensor_noise.heading`` noise, counter channel :data:`HEADING_CHANNEL`), then with
+        ``gravity_filter`` the low-passed gravity (:meth:`update` filters it; a row just reset
+        shows its reading)."""
         parts = [super().task_obs(frame, core)]
         if self.config.observe_heading:
             err = wrap_angle(self.heading_ref - self.torso_yaw(frame))
@@ -288,8 +290,10 @@ class JoystickTask(WalkTask):
                 err = err + sd * counter_normal(core.noise_key, core.steps, 1, first=HEADING_CHANNEL)[:, 0]
             parts.append(err[:, None])
         if self.config.gravity_filter:
-            fresh = self._lowpass_fresh[:, None]
-            parts.append(np.where(fresh, self.kernel.measured_gravity(frame, core), self.gravity_lowpass))
+            lowpass = self.gravity_lowpass
+            if self._lowpass_fresh.any():  # just reset: the reading itself
+                lowpass = np.where(self._lowpass_fresh[:, None], self.kernel.measured_gravity(frame, core), lowpass)
+            parts.append(lowpass)
         return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=-1)
 
     def started(self, frame: Frame, mask: np.ndarray) -> None:
@@ -390,9 +394,8 @@ class JoystickTask(WalkTask):
         if self.config.gravity_filter:
             g = self.kernel.measured_gravity(frame, core)
             a = self.kernel.dt / self.config.gravity_filter
-            fresh = self._lowpass_fresh[:, None]
-            self.gravity_lowpass = np.where(live[:, None], np.where(fresh, g, self.gravity_lowpass + a * (g - self.gravity_lowpass)),
-                                            self.gravity_lowpass)
+            prev = np.where(self._lowpass_fresh[:, None], g, self.gravity_lowpass)  # a fresh row starts at g
+            self.gravity_lowpass = np.where(live[:, None], prev + a * (g - prev), self.gravity_lowpass)
             self._lowpass_fresh = self._lowpass_fresh & ~live
 
     def _footstep_error2(self, frame: Frame, before: WalkOutput) -> np.ndarray:
