@@ -510,3 +510,24 @@ def test_gravity_filter_appends_the_imu_gravity_low_passed() -> None:
     for bad in (-1.0, 0.001, float("nan")):
         with pytest.raises(ValueError, match="gravity_filter"):
             TulipJoystickEnv(gravity_filter=bad)
+
+
+def test_gravity_filter_axes_keeps_the_named_components() -> None:
+    """``gravity_filter_axes="x"``: the part holds the forward component alone, the same value
+    as the full filter's first entry on the same seed (the filter runs on all three; the
+    observation picks); "zx" gives those two in that order; bad letters are refused by name."""
+    kwargs = dict(command=(0.3, 0.1, 0.0), gravity_filter=0.5, sensor_noise={"gravity": 0.02})
+    full, fwd, zx = (TulipJoystickEnv(**kwargs, gravity_filter_axes=a) for a in ("xyz", "x", "zx"))
+    assert fwd.observation_layout[-1] == ("gravity_lowpass", 1)
+    assert zx.observation_layout[-1] == ("gravity_lowpass", 2)
+    for env in (full, fwd, zx):
+        env.reset(seed=4)
+    zero = np.zeros(full.action_space.shape, np.float32)
+    for _ in range(60):
+        a, b, c = (env.step(zero)[0] for env in (full, fwd, zx))
+        np.testing.assert_array_equal(a[:-3], b[:-1])  # every other part unchanged
+        assert b[-1] == a[-3] and tuple(c[-2:]) == (a[-1], a[-3])
+    assert abs(a[-3]) > 1e-4  # a real lean reading, not an empty entry
+    for bad in ("", "xx", "q", 1):
+        with pytest.raises(ValueError, match="gravity_filter_axes"):
+            TulipJoystickEnv(gravity_filter=1.0, gravity_filter_axes=bad)

@@ -51,7 +51,8 @@ stance foot's ZMP from its ankle force/torque sensor and the support margin); v0
 height and torso linear velocity (simulator quantities) are left out (``info`` still has
 ``torso_height`` for diagnostics); ``observe_heading=True`` appends ``heading_error``, the
 commanded heading less the IMU's yaw estimate (what the heading term pays for),
-``gravity_filter=tau`` ``gravity_lowpass``, the IMU's gravity direction low-passed (a steady lean);
+``gravity_filter=tau`` ``gravity_lowpass``, the IMU's gravity direction low-passed (a steady lean;
+``gravity_filter_axes`` picks its components);
 ``sensor_noise=`` (:mod:`tulip_gym.envs.noise`) adds the IMU's and the encoders' noise. The action (a residual on the gait
 controller, or absolute with ``residual=False``), pushes and the fall test are v0's
 (:mod:`tulip_gym.envs.walk`); the task's state adds the command schedule, the feet's air
@@ -145,11 +146,21 @@ class JoystickConfig(WalkConfig):
     #: one reading's noise (0.02) and of the lean's swing over a stride; the filtered direction
     #: shows it (docs/walk_v1.md, session 16). At least the control step
     gravity_filter: float = 0.0
+    #: which torso-frame components of the low-passed gravity ``gravity_lowpass`` holds, in
+    #: order ("xyz": all three; "x": the forward one, the sagittal lean). The randomized walks
+    #: fall with the torso COM off forward or back (session 16); with all three the fine-tunes
+    #: lost one lateral command's direction (the sideways lean a lateral walk makes is read as
+    #: an offset to lean against; docs/walk_v1.md, session 17)
+    gravity_filter_axes: str = "xyz"
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not (math.isfinite(self.gravity_filter) and self.gravity_filter >= 0):
             raise ValueError(f"gravity_filter must be >= 0 [s], got {self.gravity_filter}")
+        axes = self.gravity_filter_axes
+        if not (isinstance(axes, str) and axes and set(axes) <= set("xyz") and len(set(axes)) == len(axes)):
+            raise ValueError(f"gravity_filter_axes must be distinct letters of 'xyz' (the torso-frame components "
+                             f"kept), got {axes!r}")
         if not (math.isfinite(self.path_gain) and self.path_gain >= 0):
             raise ValueError(f"path_gain must be >= 0 [1/s], got {self.path_gain}")
         if not (math.isfinite(self.velocity_window) and self.velocity_window >= 0):
@@ -201,7 +212,9 @@ class JoystickTask(WalkTask):
             if config.gravity_filter < kernel.dt:
                 raise ValueError(f"gravity_filter ({config.gravity_filter} s) must be at least the control step "
                                  f"({kernel.dt} s)")
-            self.obs_layout = (*self.obs_layout, ("gravity_lowpass", 3))
+            self.obs_layout = (*self.obs_layout, ("gravity_lowpass", len(config.gravity_filter_axes)))
+        #: the components of the filtered gravity the observation shows (``gravity_filter_axes``)
+        self._lowpass_axes = np.array(["xyz".index(a) for a in config.gravity_filter_axes])
         #: (B, 3) the low-pass IMU gravity direction (``gravity_filter``); rows of ``_lowpass_fresh``
         #: start at the next reading
         self.gravity_lowpass = np.zeros((batch, 3))
@@ -280,8 +293,8 @@ class JoystickTask(WalkTask):
         """WalkTask's parts, then with ``observe_heading`` the heading error wrap(psi_ref -
         psi) [rad] (psi the torso's yaw, as the IMU's attitude estimate gives it; plus
         ``sensor_noise.heading`` noise, counter channel :data:`HEADING_CHANNEL`), then with
-        ``gravity_filter`` the low-passed gravity (:meth:`update` filters it; a row just reset
-        shows its reading)."""
+        ``gravity_filter`` the low-passed gravity's ``gravity_filter_axes`` components
+        (:meth:`update` filters all three; a row just reset shows its reading)."""
         parts = [super().task_obs(frame, core)]
         if self.config.observe_heading:
             err = wrap_angle(self.heading_ref - self.torso_yaw(frame))
@@ -293,7 +306,7 @@ class JoystickTask(WalkTask):
             lowpass = self.gravity_lowpass
             if self._lowpass_fresh.any():  # just reset: the reading itself
                 lowpass = np.where(self._lowpass_fresh[:, None], self.kernel.measured_gravity(frame, core), lowpass)
-            parts.append(lowpass)
+            parts.append(lowpass[:, self._lowpass_axes])
         return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=-1)
 
     def started(self, frame: Frame, mask: np.ndarray) -> None:
