@@ -63,6 +63,9 @@ def _assert_tracking(env: TulipJoystickEnv, info: dict, v: np.ndarray, cmd: tupl
     expect = np.exp(-np.sum((vh - np.asarray(cmd)) ** 2) / c.sigma_velocity ** 2)
     assert info["reward_tracking_lin_vel"] == pytest.approx(c.reward_scales["tracking_lin_vel"] * expect,
                                                             rel=1e-6, abs=1e-9)
+    expect_y = np.exp(-(vh[1] - cmd[1]) ** 2 / c.sigma_velocity ** 2)
+    assert info["reward_tracking_lat_vel"] == pytest.approx(c.reward_scales["tracking_lat_vel"] * expect_y,
+                                                            rel=1e-6, abs=1e-9)
 
 
 def test_reward_terms_against_mujoco_state() -> None:
@@ -85,6 +88,26 @@ def test_reward_terms_against_mujoco_state() -> None:
             assert info[f"reward_{name}"] <= 0.0
         assert 0.0 <= info["reward_zmp"] <= c.reward_scales["zmp"]
     assert env.task.segment[0] == 0
+
+
+def test_lateral_tracking_term_pays_where_the_product_kernel_does_not() -> None:
+    """``w_tracking_lat_vel``: the lateral kernel alone, from MuJoCo's COM velocity; standing
+    still at a (0.4, 0.1) command the product kernel pays almost nothing (0.4 m/s short) and the
+    lateral one is its factor exp(-0.1^2 / sigma^2) (0.37 at sigma 0.1), not the product's 0.37 x 1e-7;
+    the default scale is 0 (the shipped task's reward unchanged)."""
+    assert JoystickConfig().reward_scales["tracking_lat_vel"] == 0.0
+    env = TulipJoystickEnv(command=(0.4, 0.1, 0.0), w_tracking_lat_vel=2.0)
+    env.reset(seed=1)
+    m, d = env.model, env.data
+    for _ in range(40):
+        _, _, _, _, info = env.step(ZERO)
+        mujoco.mj_subtreeVel(m, d)
+        _assert_tracking(env, info, d.subtree_linvel[env.robot.torso_id][:2], (0.4, 0.1))
+    still = TulipJoystickEnv(command=(0.4, 0.1, 0.0), w_tracking_lat_vel=1.0)
+    still.reset(seed=1)
+    _, _, _, _, info = still.step(ZERO)
+    assert info["reward_tracking_lin_vel"] < 1e-5
+    assert info["reward_tracking_lat_vel"] == pytest.approx(np.exp(-1.0), abs=0.05)
 
 
 def test_heading_and_straight_path_terms_against_mujoco_state() -> None:

@@ -15,7 +15,11 @@ error that gives almost no gradient a few tenths of a m/s away (issue 14). Tulip
 
   ``tracking_lin_vel`` exp(-|v_xy - cmd_xy|^2 / sigma_v^2), v_xy the COM's horizontal
   velocity in the torso's heading frame; ``tracking_ang_vel`` exp(-(w_z - cmd_yaw)^2 /
-  sigma_w^2), w_z the torso's yaw rate (gyro about the world vertical); ``zmp`` the gait
+  sigma_w^2), w_z the torso's yaw rate (gyro about the world vertical); ``tracking_lat_vel``
+  exp(-(v_y - cmd_y)^2 / sigma_v^2), the lateral error alone (scale 0 by default: the
+  product kernel above scales its lateral factor by the forward one, about 0.02 at a 0.2 m/s
+  forward miss, so where the forward command is missed a lateral error costs almost
+  nothing); ``zmp`` the gait
   controller's ZMP reference as a shaping term, exp(-(zmp - zmp_ref)^2 / sigma_zmp^2) over
   a loaded stance foot; ``feet_air_time`` at a foot's touchdown its time in the air minus
   ``air_time_target`` (0 at a zero command); ``heading`` exp(-wrap(psi - psi_ref)^2 /
@@ -92,7 +96,8 @@ class JoystickConfig(WalkConfig):
 
     reward_scales: dict[str, float] = field(default_factory=lambda: dict(
         tracking_lin_vel=1.5, tracking_ang_vel=0.75, zmp=0.2, feet_air_time=0.5, heading=0.5, straight=0.5,
-        alive=0.5, orientation=2.0, action_rate=0.05, power=0.002, foot_slip=0.5, footstep=0.0))
+        alive=0.5, orientation=2.0, action_rate=0.05, power=0.002, foot_slip=0.5, footstep=0.0,
+        tracking_lat_vel=0.0))
     command: tuple[float | tuple[float, float], ...] = ((0.0, 0.694), (-0.1, 0.1), (-0.5, 0.5))
     resample_interval: tuple[float, float] = (4.0, 8.0)  #: [s] between two drawn commands
     zero_command_prob: float = 0.1  #: probability that a drawn command is (0, 0, 0)
@@ -443,6 +448,11 @@ class JoystickTask(WalkTask):
                                zmp: MeasuredZmp) -> np.ndarray:
         err = self.tracked_velocity_error(frame)
         return np.exp(-(err * err).sum(-1) / self.config.sigma_velocity ** 2)
+
+    def _term_tracking_lat_vel(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
+                               zmp: MeasuredZmp) -> np.ndarray:
+        err = self.tracked_velocity_error(frame)[:, 1]
+        return np.exp(-err * err / self.config.sigma_velocity ** 2)
 
     def _term_tracking_ang_vel(self, frame: Frame, core: EnvCore, fallen: np.ndarray, tilt: np.ndarray,
                                zmp: MeasuredZmp) -> np.ndarray:
