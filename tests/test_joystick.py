@@ -466,15 +466,16 @@ def test_path_hold_hands_the_controller_the_lateral_command_less_the_offset_acro
 
 
 def test_path_hold_walks_a_drifting_policy_back_onto_its_path() -> None:
-    """The shipped TulipWalk-v1 policy drifts sideways at a 0.3 m/s command (its residual;
-    0.33-0.48 m per 10 m on validation seeds); with the path hold (0.5 /s) its COM, from
-    MuJoCo's subtree COM over 2-12 s, moves less than a third as far across its start heading
-    for the same forward walk."""
+    """The shipped TulipWalk-v1 policy drifts sideways at a 0.3 m/s command without the path
+    hold (its residual; session 11's network 0.33-0.48 m per 10 m on validation seeds); with
+    the hold at the gain it ships with (1 /s) its COM, from MuJoCo's subtree COM over 2-12 s,
+    moves less than a third as far across its start heading for the same forward walk."""
     from tulip_gym.rl.evaluation import load_controller
 
     c = load_controller("policy", "policies/TulipWalk-v1")
     drift = {}
-    for k in (0.0, 0.5):
+    assert c.env_kwargs["path_gain"] == 1.0
+    for k in (0.0, 1.0):
         env = gym.make("TulipWalk-v1", **{**c.env_kwargs, "randomization": None, "sensor_noise": None,
                                           "action_latency": (0.0, 0.0), "push_force": 0.0, "command": (0.3, 0.0, 0.0),
                                           "path_gain": k}).unwrapped
@@ -489,8 +490,8 @@ def test_path_hold_walks_a_drifting_policy_back_onto_its_path() -> None:
                 start = env.data.subtree_com[0, :2].copy()
         d = env.data.subtree_com[0, :2] - start
         drift[k] = (abs(d @ across), d @ ahead)
-    assert drift[0.0][1] > 1.5 and drift[0.5][1] > 1.5  # both walked on
-    assert drift[0.5][0] < drift[0.0][0] / 3, drift
+    assert drift[0.0][1] > 1.5 and drift[1.0][1] > 1.5  # both walked on
+    assert drift[1.0][0] < drift[0.0][0] / 3, drift
 
 
 def test_path_gain_is_validated() -> None:

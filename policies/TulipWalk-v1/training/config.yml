@@ -23,6 +23,9 @@ TulipWalk-v1:
     - 0.06
     - 0.05
     w_footstep: 0.5
+    w_tracking_lin_vel: 3.0
+    w_alive: 0.0
+    path_gain: 1.0
     push_force: 10.0
     randomization:
       floor_friction:
@@ -60,8 +63,7 @@ TulipWalk-v1:
     action_latency:
     - 0.0
     - 0.02
-    w_tracking_lin_vel: 3.0
-    w_alive: 0.0
+    gravity_filter: 1.0
   eval_freq: 200000
   n_eval_episodes: 20
   save_freq: 500000
