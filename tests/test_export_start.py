@@ -4,6 +4,7 @@ still during the critic warm-up (FreezeActor) and trains after it; refusals name
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import gymnasium as gym
@@ -174,7 +175,6 @@ def test_export_start_refusals(tmp_path_factory, tmp_path, capsys: pytest.Captur
 def test_a_resume_inside_the_warm_up_keeps_the_actor_held(tmp_path_factory, tmp_path) -> None:
     """--critic-warmup is the run's own: a resume before it ends trains the critic only, so the
     resumed run's final actor is still the export's (args.json records the warm-up)."""
-    import json
 
     folder = _export_of("TulipStand-v0", tmp_path_factory)
     run = tmp_path / "r"
@@ -210,11 +210,16 @@ def test_new_observation_entries_get_measured_statistics(tmp_path) -> None:
     try:
         venv = start.model.get_env()
         rms = venv.obs_rms
-        assert rms.mean.shape == (74,)  # the export's 73 entries and heading_error, last
+        layout = json.loads((SHIPPED_WALK / "policy.json").read_text())["observation_layout"]
+        shared = sum(n for name, n in layout if name != "gravity_lowpass")  # the run has no filter
+        assert rms.mean.shape == (shared + 1,)  # the export's entries this run has, and heading_error, last
         # the noise alone gives 0.05^2; the carried policy turns the robot by a degree or two
         assert abs(rms.mean[-1]) < 0.05 and rms.mean[-1] != 0.0
         assert 0.7 * 0.05 ** 2 < rms.var[-1] < 3.0 * 0.05 ** 2
-        np.testing.assert_allclose(rms.mean[:-1], read_export(SHIPPED_WALK).obs_mean, rtol=0, atol=0)
+        offsets = np.cumsum([0] + [n for _, n in layout])
+        kept = np.concatenate([np.arange(offsets[i], offsets[i] + n) for i, (name, n) in enumerate(layout)
+                               if name != "gravity_lowpass"])
+        np.testing.assert_allclose(rms.mean[:-1], read_export(SHIPPED_WALK).obs_mean[kept], rtol=0, atol=0)
         assert rms.count == 2 * MEASURE_STEPS  # TINY's 2 envs
     finally:
         start.lock.release()
