@@ -152,10 +152,10 @@ class JoystickConfig(WalkConfig):
     #: shows it (docs/walk_v1.md, session 16). At least the control step
     gravity_filter: float = 0.0
     #: which torso-frame components of the low-passed gravity ``gravity_lowpass`` holds, in
-    #: order ("xyz": all three; "x": the forward one, the sagittal lean). The randomized walks
-    #: fall with the torso COM off forward or back (session 16); with all three the fine-tunes
-    #: lost one lateral command's direction (the sideways lean a lateral walk makes is read as
-    #: an offset to lean against; docs/walk_v1.md, session 17)
+    #: order ("xyz": all three; "x": the forward one, the sagittal lean, where the randomized
+    #: walks' falls come from: the torso COM off forward or back, session 16). An ablation: the
+    #: fine-tunes lost one lateral command's direction with "x" alone as with all three
+    #: (docs/walk_v1.md, session 17)
     gravity_filter_axes: str = "xyz"
 
     def __post_init__(self) -> None:
