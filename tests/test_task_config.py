@@ -57,6 +57,32 @@ def test_a_zero_scale_reports_a_zero_term() -> None:
     assert reward == pytest.approx(sum(v for k, v in info.items() if k.startswith("reward_")))
 
 
+def test_a_zero_scale_term_is_not_computed(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A term switched off (scale 0) is skipped, not computed and multiplied by 0: its method
+    is never called, its entry is 0, and the other terms are the same as with it computed."""
+    from tulip_gym.envs.joystick import JoystickTask
+
+    def run(w_lat: float) -> tuple[float, dict]:
+        env = gym.make("TulipWalk-v1", command=(0.2, 0.0, 0.0), w_tracking_lat_vel=w_lat)
+        env.reset(seed=3)
+        for _ in range(5):
+            _, reward, _, _, info = env.step(np.zeros(env.action_space.shape))
+        return reward, info
+
+    reward_on, info_on = run(1.0)
+    assert info_on["reward_tracking_lat_vel"] > 0.0  # the term is live at a nonzero scale
+
+    def boom(self, *args):  # noqa: ANN001, ANN002, ANN202
+        raise AssertionError("a zero-scale term was computed")
+
+    monkeypatch.setattr(JoystickTask, "_term_tracking_lat_vel", boom)
+    reward_off, info_off = run(0.0)
+    assert info_off["reward_tracking_lat_vel"] == 0.0
+    others = [k for k in info_on if k.startswith("reward_") and k != "reward_tracking_lat_vel"]
+    assert others and all(info_off[k] == info_on[k] for k in others)
+    assert reward_off == pytest.approx(reward_on - info_on["reward_tracking_lat_vel"])
+
+
 def test_stand_terms_from_the_state_by_hand() -> None:
     """dm_control's gaussian tolerance, exp(-(d/margin)^2 ln(1/0.1)), on the torso's tilt and
     height read from MuJoCo, and the action cost as the plain mean square."""

@@ -12,18 +12,20 @@ in one place. An env is built from its config, with Gymnasium-style keyword over
 field by its name; the remaining keywords go to :class:`~tulip_gym.envs.base.TulipEnv`
 (physics, actions, pushes, rendering). A task computes each reward term in an array method
 ``_term_<term>`` of its batched task (an unscaled value: bounded shaping terms in [0, 1],
-costs <= 0), multiplied by its scale in one place.
+costs <= 0), multiplied by its scale in one place (:func:`scaled_terms`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
-__all__ = ["TaskConfig", "split_config"]
+import numpy as np
+
+__all__ = ["TaskConfig", "split_config", "scaled_terms"]
 
 
 @dataclass(frozen=True)
@@ -71,3 +73,17 @@ def split_config(default: C, config: C | None, kwargs: dict[str, Any]) -> tuple[
         else:
             rest[key] = value
     return dataclasses.replace(base, reward_scales=scales, **fields_), rest
+
+
+def scaled_terms(task: Any, names: Sequence[str], scales: Mapping[str, float], batch: int,
+                 *args: Any) -> dict[str, np.ndarray]:
+    """Each reward term of ``names``, scaled: ``scales[n] * task._term_<n>(*args)``, (batch,)
+    each, in ``names``' order.
+
+    A term at scale 0 is not computed (its entry is zeros, what the product would be for a
+    finite term), so a term switched off in the config costs nothing per step. Term methods
+    compute and change no task state (a task updates its state before it evaluates), so
+    skipping one changes nothing else.
+    """
+    return {n: scales[n] * getattr(task, f"_term_{n}")(*args) if scales[n] != 0.0 else np.zeros(batch)
+            for n in names}

@@ -68,7 +68,7 @@ import numpy as np
 from tulip_gym.control.getup import GetUpRoutine, RoutineSenses, RoutineState, StandCriterion, StandTimer
 from tulip_gym.control.pid import PidGains
 from tulip_gym.envs.base import N_DRIVEN, TulipEnv
-from tulip_gym.envs.config import TaskConfig, split_config
+from tulip_gym.envs.config import TaskConfig, scaled_terms, split_config
 from tulip_gym.envs.kernels import BatchedTask, EnvCore, Frame, ServoGains, TulipKernel
 from tulip_gym.envs.rewards import Tolerance
 from tulip_gym.robot import params as P
@@ -259,7 +259,7 @@ class GetUpTask(BatchedTask):
         """The step's scaled reward terms, termination (success) and info (reward terms, the
         base entries, then ``is_success``, ``routine_state``, ``routine_clock``), each (B,)."""
         scales = self.config.reward_scales
-        terms = {n: scales[n] * getattr(self, f"_term_{n}")(core) for n in self.term_names}
+        terms = scaled_terms(self, self.term_names, scales, len(core.steps), core)
         info = {f"reward_{n}": v for n, v in terms.items()}
         info.update(self.kernel.step_info(frame, core, self.kernel.fallen(frame, core, self.tilt), self.tilt))
         info["is_success"] = self.success

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from tulip_gym.envs.base import N_DRIVEN, TulipEnv
-from tulip_gym.envs.config import TaskConfig, split_config
+from tulip_gym.envs.config import TaskConfig, scaled_terms, split_config
 from tulip_gym.envs.kernels import BatchedTask, EnvCore, Frame, TulipKernel
 from tulip_gym.envs.rewards import Tolerance
 from tulip_gym.robot import params as P
@@ -87,7 +87,7 @@ class StandTask(BatchedTask):
         tilt = k.tilt(frame)
         fallen = k.fallen(frame, core, tilt)
         scales = self.config.reward_scales
-        terms = {n: scales[n] * getattr(self, f"_term_{n}")(frame, core, fallen, tilt) for n in self.term_names}
+        terms = scaled_terms(self, self.term_names, scales, len(fallen), frame, core, fallen, tilt)
         info = {f"reward_{n}": v for n, v in terms.items()}
         info.update(k.step_info(frame, core, fallen, tilt))
         info["survived"] = ~fallen

@@ -63,7 +63,7 @@ from tulip_gym.control.walk import (COMMAND_NAMES, STANCE_DOUBLE, STANCE_NAMES, 
                                     WalkController, WalkOutput, WalkParams, WalkState, check_command, standing_pose,
                                     with_command)
 from tulip_gym.envs.base import N_DRIVEN, TulipEnv
-from tulip_gym.envs.config import TaskConfig, split_config
+from tulip_gym.envs.config import TaskConfig, scaled_terms, split_config
 from tulip_gym.envs.kernels import BatchedTask, EnvCore, Frame, MjDataFrame, TulipKernel, draw_uniform
 from tulip_gym.envs.rewards import Tolerance
 from tulip_gym.robot import params as P
@@ -272,7 +272,7 @@ class WalkTask(BatchedTask):
         fallen = k.fallen(frame, core, tilt)
         zmp = self.measured_zmp(frame)
         scales = self.config.reward_scales
-        terms = {n: scales[n] * getattr(self, f"_term_{n}")(frame, core, fallen, tilt, zmp) for n in self.term_names}
+        terms = scaled_terms(self, self.term_names, scales, len(fallen), frame, core, fallen, tilt, zmp)
         info = {f"reward_{n}": v for n, v in terms.items()}
         info.update(k.step_info(frame, core, fallen, tilt))
         out = self.out
