@@ -458,6 +458,29 @@ def test_trained_agent_starts_a_new_run_from_its_weights(tmp_path_factory, tmp_p
         start.model.get_env().close()
 
 
+def test_reset_log_std_starts_from_this_runs_std(tmp_path_factory, tmp_path) -> None:
+    """--reset-log-std: the agent's networks, but the action log std of this run's config (a
+    wider exploration in a fine-tune); without it the agent's learnt std is kept."""
+    env_id = tulip_gym.ENV_IDS[0]
+    src = runs.RunArtifacts(trained_run(env_id, tmp_path_factory))
+    source = PPO.load(src.model, device="cpu")
+    learnt = source.policy.log_std.detach().numpy().copy()
+    for reset, folder in ((False, "keep"), (True, "reset")):
+        argv = ["--env", env_id, "--run-dir", str(tmp_path / folder), "-i", str(src.model), *TINY,
+                "--total-timesteps", "128", "-p", "policy_kwargs.log_std_init=-1.25"]
+        args = train_parser().parse_args(argv + (["--reset-log-std"] if reset else []))
+        start = trainer.prepare(args, [], {})
+        try:
+            got = start.model.policy.log_std.detach().numpy()
+            np.testing.assert_array_equal(got, np.full_like(learnt, -1.25) if reset else learnt)
+            np.testing.assert_array_equal(start.model.policy.action_net.weight.detach().numpy(),
+                                          source.policy.action_net.weight.detach().numpy())
+        finally:
+            start.lock.release()
+            start.model.get_env().close()
+    assert not np.allclose(learnt, -1.25)  # the two cases differ
+
+
 def test_trained_agent_refusals(tmp_path_factory, tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
     stand = runs.RunArtifacts(trained_run(tulip_gym.ENV_IDS[0], tmp_path_factory))
     with pytest.raises(SystemExit):  # another env's observation
@@ -470,6 +493,9 @@ def test_trained_agent_refusals(tmp_path_factory, tmp_path, capsys: pytest.Captu
     with pytest.raises(SystemExit):
         train_main(["--resume", str(stand.root), "-i", str(stand.model)])
     assert "give one of them" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train_main(["--env", tulip_gym.ENV_IDS[0], "--run-dir", str(tmp_path / "c"), "--reset-log-std", *TINY])
+    assert "--reset-log-std only applies to --trained-agent" in capsys.readouterr().err
 
 
 def test_every_evaluation_runs_the_same_episodes(tmp_path) -> None:

@@ -59,6 +59,10 @@ checkpoint (exit code 130); --resume continues from the newest checkpoint or fin
     p.add_argument("--critic-warmup", type=int, metavar="STEPS",
                    help="with --trained-agent: hold the actor still for the first STEPS steps while "
                         "the critic learns (default: 200000 for an exported policy, 0 for a zip)")
+    p.add_argument("--reset-log-std", action="store_true",
+                   help="with --trained-agent: start from this run's configured action log std "
+                        "(policy_kwargs' log_std_init, action_log_std) instead of the agent's learnt "
+                        "one, e.g. to explore wider in a fine-tune")
     p.add_argument("--trust", action="store_true", help=f"with --resume or --trained-agent: {_TRUST_HELP}")
     p.add_argument("-p", "--param", action="append", default=[], metavar="KEY=VALUE",
                    help="hyperparameter override (YAML value), repeatable")

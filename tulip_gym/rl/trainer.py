@@ -129,6 +129,8 @@ def _check_args(args: argparse.Namespace) -> None:
         raise ConfigError("--trust only applies to --resume and --trained-agent (a new run loads no files)")
     if args.resume and args.trained_agent:
         raise ConfigError("--trained-agent starts a new run; --resume continues one: give one of them")
+    if getattr(args, "reset_log_std", False) and not args.trained_agent:
+        raise ConfigError("--reset-log-std only applies to --trained-agent (a new model starts at the config's std)")
     warmup = getattr(args, "critic_warmup", None)
     if warmup is not None and not args.trained_agent:
         raise ConfigError("--critic-warmup only applies to --trained-agent (a resume keeps the run's own)")
@@ -195,7 +197,14 @@ def _prepare_new(args: argparse.Namespace, argv: list[str]) -> Start:
         model = new_model(cfg, venv, args.seed, args.device, str(run_folder.tb), args.verbose)
         set_action_log_std(model.policy, log_std, action_names)
         if source is not None:
+            reset = getattr(args, "reset_log_std", False)  # this run's exploration, not the agent's learnt std
+            fresh_log_std = model.policy.log_std.detach().clone() if reset else None
             _load_policy_weights(model, source, args.trained_agent)
+            if fresh_log_std is not None:
+                import torch
+
+                with torch.no_grad():
+                    model.policy.log_std.copy_(fresh_log_std)
             if source.interfaces is not None:
                 from tulip_gym.rl.transfer import measure_new_moments
 
