@@ -53,6 +53,35 @@ def test_zero_and_fixed_commands() -> None:
     np.testing.assert_array_equal(fixed.command, [0.3, 0.05, -0.2])
 
 
+def test_entry_zero_prob_zeroes_single_entries() -> None:
+    """``entry_zero_prob`` sets each later segment's entry to 0 with its own probability: at
+    (1, 0, 1) every later command is a pure lateral one (vx = yaw rate = 0, vy drawn in its
+    range); at 0.5 on vy about half the later lateral entries are 0 and the others keep their
+    draws; at (0, 0, 0) the schedule is the default's, draw for draw."""
+    lateral = TulipJoystickEnv(entry_zero_prob=(1.0, 0.0, 1.0), zero_command_prob=0.0, resample_interval=(2.0, 3.0))
+    lateral.reset(seed=0)
+    later = lateral.task.schedule_cmd[0, 1:][np.isfinite(lateral.task.schedule_t[0, 1:])]
+    assert len(later) >= 5
+    assert np.all(later[:, [0, 2]] == 0.0)
+    assert np.all(np.abs(later[:, 1]) <= 0.1) and np.all(later[:, 1] != 0.0)
+    default, off = TulipJoystickEnv(), TulipJoystickEnv(entry_zero_prob=(0.0, 0.0, 0.0))
+    half = TulipJoystickEnv(entry_zero_prob=(0.0, 0.5, 0.0), zero_command_prob=0.0, resample_interval=(2.0, 3.0))
+    zeros = drawn = 0
+    for seed in range(6):
+        default.reset(seed=seed)
+        off.reset(seed=seed)
+        np.testing.assert_array_equal(default.task.schedule_cmd, off.task.schedule_cmd)
+        np.testing.assert_array_equal(default.task.schedule_t, off.task.schedule_t)
+        half.reset(seed=seed)
+        vy = half.task.schedule_cmd[0, 1:, 1][np.isfinite(half.task.schedule_t[0, 1:])]
+        zeros, drawn = zeros + int((vy == 0.0).sum()), drawn + len(vy)
+    assert drawn >= 30 and 0.25 < zeros / drawn < 0.75
+    with pytest.raises(ValueError, match="entry_zero_prob"):
+        JoystickConfig(entry_zero_prob=(0.5, 1.5, 0.0))
+    with pytest.raises(ValueError, match="entry_zero_prob"):
+        JoystickConfig(entry_zero_prob=(0.5,))
+
+
 def _assert_tracking(env: TulipJoystickEnv, info: dict, v: np.ndarray, cmd: tuple[float, float]) -> None:
     """The step's tracking_lin_vel is the kernel of world velocity ``v`` (xy) in the torso's
     heading frame (its yaw from MuJoCo's body rotation) less ``cmd`` (vx, vy)."""
@@ -468,14 +497,16 @@ def test_path_hold_hands_the_controller_the_lateral_command_less_the_offset_acro
 def test_path_hold_walks_a_drifting_policy_back_onto_its_path() -> None:
     """The shipped TulipWalk-v1 policy drifts sideways at a 0.3 m/s command without the path
     hold (its residual; session 11's network 0.33-0.48 m per 10 m on validation seeds); with
-    the hold at the gain it ships with (1 /s) its COM, from MuJoCo's subtree COM over 2-12 s,
-    moves less than a third as far across its start heading for the same forward walk."""
+    the hold at the gain it ships with (policy.json's ``path_gain``, 3 /s; trained at 1 /s) its
+    COM, from MuJoCo's subtree COM over 2-12 s, moves less than a third as far across its start
+    heading for the same forward walk."""
     from tulip_gym.rl.evaluation import load_controller
 
     c = load_controller("policy", "policies/TulipWalk-v1")
     drift = {}
-    assert c.env_kwargs["path_gain"] == 1.0
-    for k in (0.0, 1.0):
+    gain = c.env_kwargs["path_gain"]
+    assert gain > 0
+    for k in (0.0, gain):
         env = gym.make("TulipWalk-v1", **{**c.env_kwargs, "randomization": None, "sensor_noise": None,
                                           "action_latency": (0.0, 0.0), "push_force": 0.0, "command": (0.3, 0.0, 0.0),
                                           "path_gain": k}).unwrapped
@@ -490,8 +521,8 @@ def test_path_hold_walks_a_drifting_policy_back_onto_its_path() -> None:
                 start = env.data.subtree_com[0, :2].copy()
         d = env.data.subtree_com[0, :2] - start
         drift[k] = (abs(d @ across), d @ ahead)
-    assert drift[0.0][1] > 1.5 and drift[1.0][1] > 1.5  # both walked on
-    assert drift[1.0][0] < drift[0.0][0] / 3, drift
+    assert drift[0.0][1] > 1.5 and drift[gain][1] > 1.5  # both walked on
+    assert drift[gain][0] < drift[0.0][0] / 3, drift
 
 
 def test_path_gain_is_validated() -> None:

@@ -7,7 +7,8 @@ error that gives almost no gradient a few tenths of a m/s away (issue 14). Tulip
 * **Commands** (vx, vy, yaw rate) resampled at random times: at every reset the episode's
   schedule is drawn, a new command every ``resample_interval`` = (lo, hi) s, each entry
   uniform in its ``command`` range (default vx 0..0.694 m/s, vy +-0.1 m/s, yaw +-0.5 rad/s),
-  the zero command with probability ``zero_command_prob``. ``command=(vx, vy, yaw_rate)``
+  the zero command with probability ``zero_command_prob`` (and each entry 0 with
+  ``entry_zero_prob``'s probability). ``command=(vx, vy, yaw_rate)``
   (three numbers) holds one command for the whole episode instead (evaluation);
   ``set_command`` as in v0 holds a command until the next resample.
 * **Rewards** as legged_gym and MuJoCo Playground's joystick tasks, one method per term,
@@ -88,6 +89,15 @@ COMMAND_ACTIONS = ("command_vx", "command_vy", "command_yaw_rate")
 _COMMAND_LO, _COMMAND_HI = np.array(COMMAND_RANGE, dtype=float).T
 
 
+def _three_floats(value: Any) -> tuple[float, ...]:
+    """``value`` as a tuple of floats (a config's three-entry field from YAML or JSON: a list),
+    or () where it is not a sequence of numbers; the caller checks the length and the range."""
+    try:
+        return tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        return ()
+
+
 @dataclass(frozen=True)
 class JoystickConfig(WalkConfig):
     """TulipWalk-v1's task settings (defaults here only; see the module doc). ``command``
@@ -101,6 +111,13 @@ class JoystickConfig(WalkConfig):
     command: tuple[float | tuple[float, float], ...] = ((0.0, 0.694), (-0.1, 0.1), (-0.5, 0.5))
     resample_interval: tuple[float, float] = (4.0, 8.0)  #: [s] between two drawn commands
     zero_command_prob: float = 0.1  #: probability that a drawn command is (0, 0, 0)
+    #: (vx, vy, yaw rate): the probability that a later segment's drawn entry is set to 0, each
+    #: entry on its own (after the zero command's draw), so that pure lateral or pure yaw
+    #: commands, rare corners of three independent uniform draws (a lateral command at vx
+    #: within 0.05 m/s of 0 is 7 % of draws), come up as often as asked; (0, 0, 0): off (the
+    #: random stream as before). A fine-tune with (0.3, 0.3, 0.3) lost the -0.1 m/s lateral
+    #: command at zero forward speed as the fine-tunes without it did (docs/walk_v1.md, session 18)
+    entry_zero_prob: tuple[float, float, float] = (0.0, 0.0, 0.0)
     #: [m/s] of the linear tracking kernel: 0.1, a third of a mid command, so that a 0.1 m/s
     #: error costs 63 % of the term (at 0.25 it cost 15 %, and a first 8.5M-step run walked
     #: 0.20 m/s at a 0.3 m/s command, slower than the controller alone)
@@ -178,15 +195,17 @@ class JoystickConfig(WalkConfig):
                              f"in a {self.episode_time} s episode")
         if not 0 <= self.zero_command_prob <= 1:
             raise ValueError(f"zero_command_prob must be in [0, 1], got {self.zero_command_prob}")
+        each = _three_floats(self.entry_zero_prob)
+        if len(each) != 3 or not all(0 <= v <= 1 for v in each):
+            raise ValueError(f"entry_zero_prob must be three probabilities in [0, 1] (vx, vy, yaw rate), "
+                             f"got {self.entry_zero_prob!r}")
+        object.__setattr__(self, "entry_zero_prob", each)
         for name in ("sigma_velocity", "sigma_yaw_rate", "sigma_zmp", "air_time_target", "sigma_heading",
                      "sigma_cross_track", "sigma_footstep"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
         if self.command_offset is not None:
-            try:
-                offset = tuple(float(v) for v in self.command_offset)
-            except (TypeError, ValueError):
-                offset = ()
+            offset = _three_floats(self.command_offset)
             if len(offset) != 3 or not all(math.isfinite(v) and v >= 0 for v in offset):
                 raise ValueError(f"command_offset must be three non-negative numbers (dvx [m/s], dvy [m/s], "
                                  f"dyaw [rad/s]), got {self.command_offset!r}")
@@ -265,7 +284,8 @@ class JoystickTask(WalkTask):
               rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
         """The rows of ``mask`` start with a new schedule: the first command is v0's draw (each
         entry from ``command``'s range), then, after it, the segments' lengths and for each later
-        segment whether it is the zero command and its three entries (per env, in that order);
+        segment whether it is the zero command and its three entries, then with
+        ``entry_zero_prob`` whether each entry is set to 0 (per env, in that order);
         the feet on the ground."""
         self.command_delta = np.where(mask[:, None], 0.0, self.command_delta)
         out = super().reset(frame, core, mask, rngs)
@@ -284,6 +304,10 @@ class JoystickTask(WalkTask):
             for k in range(3):
                 drawn = draw_uniform(rngs, ids, lo[k], hi[k], size=MAX_SEGMENTS - 1)
                 cmds[:, 1:, k] = np.where(zero, 0.0, drawn)
+            for k, p in enumerate(c.entry_zero_prob):
+                if p > 0:  # drawn only when asked for, so the default keeps its random stream
+                    off = draw_uniform(rngs, ids, 0.0, 1.0, size=MAX_SEGMENTS - 1) < p
+                    cmds[:, 1:, k] = np.where(off, 0.0, cmds[:, 1:, k])
         self.schedule_t[ids], self.schedule_cmd[ids] = times, cmds
         self.segment = np.where(mask, 0, self.segment)
         self.air_time = np.where(mask[:, None], 0.0, self.air_time)
