@@ -528,6 +528,45 @@ def test_path_hold_walks_a_drifting_policy_back_onto_its_path() -> None:
 def test_path_gain_is_validated() -> None:
     with pytest.raises(ValueError, match="path_gain must be >= 0"):
         JoystickConfig(path_gain=-1.0)
+    with pytest.raises(ValueError, match="path_hold_dropout must be a probability"):
+        JoystickConfig(path_gain=1.0, path_hold_dropout=1.5)
+    with pytest.raises(ValueError, match="path_gain is 0"):
+        JoystickConfig(path_hold_dropout=0.5)
+
+
+def test_path_hold_dropout_runs_whole_episodes_without_the_hold() -> None:
+    """``path_hold_dropout=p``: an episode runs without the hold with probability p, drawn at
+    its reset and held for the episode: with p = 1 the controller gets the task's lateral
+    command while the COM is off its path; with p = 0.5 over 64 envs about half the episodes
+    hold, each episode's gain is 0 or ``path_gain`` at every step, and a reset draws anew."""
+    k = 2.0
+    env = TulipJoystickEnv(command=(0.25, 0.05, 0.0), path_gain=k, path_hold_dropout=1.0)
+    env.reset(seed=3)
+    moved = 0.0
+    for _ in range(150):
+        _, _, term, _, info = env.step(ZERO)
+        assert not term
+        assert info["path_gain"] == 0.0
+        np.testing.assert_allclose(info["controller_command"], [0.25, 0.05, 0.0], atol=1e-12)
+        moved = max(moved, abs(float(env.task.cross_track[0])))
+    assert moved > 0.005  # off the path, and no correction
+    vec = gym.make_vec("TulipWalk-v1", num_envs=64, vectorization_mode="vector_entry_point", path_gain=k,
+                       path_hold_dropout=0.5, episode_time=0.2)
+    vec.reset(seed=0)
+    gains = []
+    for _ in range(20):  # two episodes of 10 steps (all envs end and reset at step 10: its info is theirs)
+        _, _, _, trunc, info = vec.step(np.zeros(vec.action_space.shape))
+        gains.append(info["final_info"]["path_gain"] if trunc.all() else info["path_gain"])
+    vec.close()
+    g = np.array(gains)
+    first, second = g[0], g[10]
+    assert set(np.unique(g)) <= {0.0, k}
+    assert np.all(g[:10] == first) and np.all(g[10:] == second)  # held over each episode
+    assert 20 <= (first == 0.0).sum() <= 44
+    assert np.any(first != second)  # drawn anew at the reset
+    default = TulipJoystickEnv(path_gain=k)
+    default.reset(seed=0)
+    assert default.step(ZERO)[4]["path_gain"] == k
 
 
 def test_gravity_filter_appends_the_imu_gravity_low_passed() -> None:

@@ -47,7 +47,7 @@ zero amount keeps its entry in the action but switches it off (an ablation of a 
 ``path_gain=k`` [1/s] (the path hold) lowers the controller's lateral command by k times the
 ``straight`` term's cross-track offset, so the base controller walks a sideways drift back onto
 the commanded path (the residual's or a disturbance's); the policy's inputs and rewards are
-unchanged.
+unchanged. ``path_hold_dropout=p`` runs an episode without the hold with probability p.
 
 The observation holds only what Tulip senses: the IMU's gravity direction and gyro, the
 joint encoders (angles, speeds), the gait controller's reference, the foot contact forces,
@@ -161,6 +161,13 @@ class JoystickConfig(WalkConfig):
     #: exact value leaves out). The sum is limited to the controller's ``COMMAND_RANGE``
     #: (``info["controller_command"]`` reports it)
     path_gain: float = 0.0
+    #: the probability that an episode runs without the path hold (its gain 0 for that episode,
+    #: drawn at the reset, after the command schedule; the policy is not told). Training with
+    #: the hold in every episode lets a sideways bias in the residual go almost free (the hold
+    #: walks it back; the shipped network's hold corrects 0.05 m/s at a zero command and
+    #: saturates at the -0.1 m/s lateral one), training without it loses the straight walk at
+    #: 0.4 m/s and up (docs/walk_v1.md, session 19); 0: the hold in every episode
+    path_hold_dropout: float = 0.0
     #: [s] append ``gravity_lowpass``, the IMU's gravity direction (as observed, noise included)
     #: through a first-order low-pass of this time constant, g_f += (dt / tau)(g - g_f), started
     #: at the first reading; 0: none. An MLP has no memory, and the steady lean that tells a
@@ -185,6 +192,10 @@ class JoystickConfig(WalkConfig):
                              f"kept), got {axes!r}")
         if not (math.isfinite(self.path_gain) and self.path_gain >= 0):
             raise ValueError(f"path_gain must be >= 0 [1/s], got {self.path_gain}")
+        if not 0 <= self.path_hold_dropout <= 1:
+            raise ValueError(f"path_hold_dropout must be a probability in [0, 1], got {self.path_hold_dropout}")
+        if self.path_hold_dropout and not self.path_gain:
+            raise ValueError("path_hold_dropout drops the path hold from episodes, and path_gain is 0 (no hold)")
         if not (math.isfinite(self.velocity_window) and self.velocity_window >= 0):
             raise ValueError(f"velocity_window must be >= 0 [s], got {self.velocity_window}")
         lo, hi = self.resample_interval
@@ -268,6 +279,9 @@ class JoystickTask(WalkTask):
         self.prev_action = z((batch, kernel.n_action))  #: (B, n_action) the action of the step before
         self.heading_ref = z(batch)  #: (B,) the heading the command asks for [rad] (module doc)
         self.cross_track = z(batch)  #: (B,) the COM's offset across the commanded path [m]
+        #: (B,) the path hold's gain [1/s] of each env's episode (``path_gain``, 0 where
+        #: ``path_hold_dropout`` dropped the hold)
+        self.path_gain = np.full(batch, float(config.path_gain))
         # this step's touchdowns, air time at them, foot-slip sum and action change (set in update)
         self._touchdown = z((batch, 2), dtype=bool)
         self._air_at_touchdown = z((batch, 2))
@@ -285,8 +299,9 @@ class JoystickTask(WalkTask):
         """The rows of ``mask`` start with a new schedule: the first command is v0's draw (each
         entry from ``command``'s range), then, after it, the segments' lengths and for each later
         segment whether it is the zero command and its three entries, then with
-        ``entry_zero_prob`` whether each entry is set to 0 (per env, in that order);
-        the feet on the ground."""
+        ``entry_zero_prob`` whether each entry is set to 0 (per env, in that order); with
+        ``path_hold_dropout`` whether the episode runs without the path hold; the feet on the
+        ground."""
         self.command_delta = np.where(mask[:, None], 0.0, self.command_delta)
         out = super().reset(frame, core, mask, rngs)
         ids = np.flatnonzero(mask)
@@ -309,6 +324,9 @@ class JoystickTask(WalkTask):
                     off = draw_uniform(rngs, ids, 0.0, 1.0, size=MAX_SEGMENTS - 1) < p
                     cmds[:, 1:, k] = np.where(off, 0.0, cmds[:, 1:, k])
         self.schedule_t[ids], self.schedule_cmd[ids] = times, cmds
+        if c.path_hold_dropout > 0:  # drawn only when asked for, so the default keeps its random stream
+            dropped = draw_uniform(rngs, ids, 0.0, 1.0) < c.path_hold_dropout
+            self.path_gain[ids] = np.where(dropped, 0.0, c.path_gain)
         self.segment = np.where(mask, 0, self.segment)
         self.air_time = np.where(mask[:, None], 0.0, self.air_time)
         self.was_loaded = np.where(mask[:, None], True, self.was_loaded)
@@ -378,7 +396,8 @@ class JoystickTask(WalkTask):
 
     def controller_command(self) -> np.ndarray:
         """The task's command plus the policy's offset and the path hold's lateral correction
-        ``-path_gain * cross_track``, limited to the controller's ``COMMAND_RANGE`` (the sum can
+        ``-path_gain * cross_track`` (the episode's gain: 0 where ``path_hold_dropout`` dropped
+        the hold), limited to the controller's ``COMMAND_RANGE`` (the sum can
         reach past it at the ends of the command ranges; ``info["controller_command"]`` reports
         what the controller got)."""
         c = self.config
@@ -386,7 +405,7 @@ class JoystickTask(WalkTask):
             return self.command
         cmd = self.command if c.command_offset is None else self.command + self.command_delta
         if c.path_gain:
-            cmd = cmd + np.stack([np.zeros_like(self.cross_track), -c.path_gain * self.cross_track,
+            cmd = cmd + np.stack([np.zeros_like(self.cross_track), -self.path_gain * self.cross_track,
                                   np.zeros_like(self.cross_track)], axis=-1)
         return np.clip(cmd, _COMMAND_LO, _COMMAND_HI)
 
@@ -462,6 +481,7 @@ class JoystickTask(WalkTask):
         terms, fallen, info = super().evaluate(frame, core)
         info["command_segment"] = self.segment.copy()
         info["controller_command"] = self.controller.command.copy()
+        info["path_gain"] = self.path_gain.copy()
         stepped = np.isfinite(self.footstep_error2)  # finite values only: Gymnasium compares infos with ==
         info["footstep"] = stepped
         info["footstep_error"] = np.sqrt(np.where(stepped, self.footstep_error2, 0.0))
