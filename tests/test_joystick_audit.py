@@ -202,3 +202,24 @@ def test_cli_refuses_negative_push_phases() -> None:
     cli = load_script("eval/walk_v1_targets.py")
     with pytest.raises(SystemExit):
         cli.main(["--cases", "push_front_40N", "--push-phases", "-1"])
+
+
+def test_controller_lateral_is_what_the_gait_controller_got_sideways() -> None:
+    """``controller_lateral``: the lateral command the gait controller was handed less the
+    case's. A policy holding its lateral command entry at +1 (command_offset 0.06 m/s) without
+    the path hold: 0.06 exactly; with the hold at 3 /s it differs (the hold's correction);
+    TulipWalk-v0, which has no such info: NaN."""
+    case = WalkCase("lat", (0.2, 0.05, 0.0), duration=4.0, env_kwargs=NOMINAL)
+    kw = {"residual": True, "command_offset": (0.1, 0.06, 0.1)}
+
+    def entry_vy(obs: np.ndarray) -> np.ndarray:
+        a = np.zeros((obs.shape[0], 15))
+        a[:, 13] = 1.0  # command_vy, after the 12 joints and command_vx
+        return a
+
+    plain = run_case(case, [1000], nthread=1, env_id=ENV_ID, policy=entry_vy, base_kwargs={**kw, "path_gain": 0.0})
+    assert plain.figures["controller_lateral"] == pytest.approx(0.06, abs=1e-12)
+    held = run_case(case, [1000], nthread=1, env_id=ENV_ID, policy=entry_vy, base_kwargs={**kw, "path_gain": 3.0})
+    assert abs(held.figures["controller_lateral"] - 0.06) > 1e-3
+    v0 = run_case(WalkCase("v0", (0.2, 0.0, 0.0), duration=3.5), [1000], nthread=1)
+    assert math.isnan(v0.figures["controller_lateral"])

@@ -52,6 +52,10 @@ time average; dt the control step, 0.02 s):
   reference it set); ``zmp_unloaded`` the fraction of those single-support steps without a
   measurement.
 * ``winding_temp_peak``: the hottest motor winding over the episode, max over seeds [C].
+* ``controller_lateral``: the lateral command the gait controller was handed less the case's,
+  mean over [t0, T] and over survivors [m/s] (TulipWalk-v1's ``info["controller_command"]``:
+  a policy's command offset plus the path hold's correction; NaN in an env without it): how
+  much of a straight or lateral walk is the hold's and the offset's, not the residual's.
 
 A :class:`ScriptedPush` is a force on the torso's COM in the heading frame, for the control
 steps in [start, start + duration): the harness adds it to the torso's ``xfrc_applied`` (the
@@ -102,6 +106,8 @@ FIGURES: dict[str, tuple[str, str]] = {
     "zmp_rms": ("m", "RMS of sagittal ZMP measured - reference over single support, survivors, t >= t0"),
     "zmp_unloaded": ("", "fraction of those single-support steps without a measured ZMP"),
     "winding_temp_peak": ("C", "hottest motor winding over the episodes, max over seeds"),
+    "controller_lateral": ("m/s", "the gait controller's lateral command less the case's over [t0, T], "
+                                  "mean over survivors"),
 }
 
 #: the start transient excluded from every time average [s] (the double-support start and the
@@ -406,16 +412,24 @@ class Trace:
     ended: np.ndarray  #: (B,) bool: ended without a fall
     end_time: np.ndarray  #: (B,) [s] when the episode ended (NaN: ran through)
     dt: float
+    #: (K, B) the lateral command the gait controller was handed [m/s] (NaN once ended or where
+    #: the env does not report it; None: not recorded)
+    controller_vy: np.ndarray | None = None
 
 
-def _step_value(info: dict[str, Any], key: str, ended: np.ndarray) -> np.ndarray:
-    """A step's info value per row: from ``final_info`` for the rows whose episode ended in it."""
-    final = info.get("final_info", {})
-    live = np.asarray(info[key], dtype=float) if key in info else np.full(ended.shape, np.nan)
+def _step_value(info: dict[str, Any], key: str, ended: np.ndarray, entry: int | None = None) -> np.ndarray:
+    """A step's info value per row: from ``final_info`` for the rows whose episode ended in it;
+    ``entry``: that column of a (B, n) value; NaN where the info has no ``key``."""
+    def rows(d: dict[str, Any]) -> np.ndarray:
+        if key not in d:
+            return np.full(ended.shape, np.nan)
+        value = np.asarray(d[key], dtype=float)
+        return value if entry is None else value[:, entry]
+
+    live = rows(info)
     if not ended.any():
         return live
-    last = np.asarray(final[key], dtype=float) if key in final else np.full(ended.shape, np.nan)
-    return np.where(ended, last, live)
+    return np.where(ended, rows(info.get("final_info", {})), live)
 
 
 def _record(case: WalkCase, envs: Any, seeds: Sequence[int], policy: Callable[[np.ndarray], Any] | None = None
@@ -430,7 +444,7 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int], policy: Callable[[n
     com = np.full((steps + 1, n, 2), np.nan)
     yaw = np.full((steps + 1, n), np.nan)
     heading = np.empty((steps + 1, n))
-    zmp_meas, zmp_ref, stance, winding = (np.full((steps, n), np.nan) for _ in range(4))
+    zmp_meas, zmp_ref, stance, winding, controller_vy = (np.full((steps, n), np.nan) for _ in range(5))
     loaded = np.zeros((steps, n, 2), dtype=bool)
     fell, ended_other = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
     end_time = np.full(n, np.nan)
@@ -453,6 +467,7 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int], policy: Callable[[n
         for arr, key in ((zmp_meas, "zmp_meas"), (zmp_ref, "zmp_ref"), (stance, "stance"),
                          (winding, "winding_temp_max")):
             arr[k] = np.where(live, _step_value(info, key, done), np.nan)
+        controller_vy[k] = np.where(live, _step_value(info, "controller_command", done, entry=1), np.nan)
         height, tilt, yaw_now = torso_pose(f, imu)
         height = height - t.terrain.height(f.site_xpos[:, imu, :2])  # above the ground under it
         loaded[k] = (live & ~done)[:, None] & (f.sensordata[:, touch] >= P.WALK_TOUCH_FORCE.value)
@@ -471,7 +486,7 @@ def _record(case: WalkCase, envs: Any, seeds: Sequence[int], policy: Callable[[n
         if not live.any():
             break
     return Trace(com, yaw, heading, commands, zmp_meas, zmp_ref, stance, loaded, winding, fell, ended_other,
-                 end_time, dt)
+                 end_time, dt, controller_vy)
 
 
 def summarize_trace(case: WalkCase, tr: Trace) -> tuple[dict[str, np.ndarray], dict[str, float]]:
@@ -504,6 +519,8 @@ def summarize_trace(case: WalkCase, tr: Trace) -> tuple[dict[str, np.ndarray], d
         "com_displacement": np.linalg.norm(tr.com[-1] - tr.com[0], axis=-1),
         "path_drift": np.where(speed > 0, 10.0 * np.abs(lateral) / np.where(speed > 0, speed, 1.0), np.nan),
         "winding_temp_peak": np.nanmax(tr.winding, axis=0, initial=-np.inf),
+        "controller_lateral": (np.full(n, np.nan) if tr.controller_vy is None
+                               else (tr.controller_vy[k0:] - cmd[k0:, 1, None]).mean(0)),
     }
     # single support from the touch sensors: the controller's stance foot loaded, the other not
     side = np.where(tr.stance == STANCE_RIGHT, 1, 0)
@@ -521,7 +538,8 @@ def summarize_trace(case: WalkCase, tr: Trace) -> tuple[dict[str, np.ndarray], d
         "falls": float(tr.fell.sum()), "ended": float(tr.ended.sum()), "survivors": float(survivor.sum()),
         "survival": float(survivor.mean()),
         **{name: over_survivors(name) for name in ("speed", "speed_error", "speed_error_1s", "lateral_speed",
-                                                    "lateral_error", "yaw_rate", "yaw_rate_error")},
+                                                    "lateral_error", "yaw_rate", "yaw_rate_error",
+                                                    "controller_lateral")},
         "heading_drift": over_survivors("heading_drift", np.max),
         "path_drift": over_survivors("path_drift", np.max),
         "com_displacement": over_survivors("com_displacement", np.max),
