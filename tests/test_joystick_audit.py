@@ -223,3 +223,22 @@ def test_controller_lateral_is_what_the_gait_controller_got_sideways() -> None:
     assert abs(held.figures["controller_lateral"] - 0.06) > 1e-3
     v0 = run_case(WalkCase("v0", (0.2, 0.0, 0.0), duration=3.5), [1000], nthread=1)
     assert math.isnan(v0.figures["controller_lateral"])
+
+
+def test_every_case_runs_the_path_hold_for_a_policy_trained_without_it_at_times() -> None:
+    """A policy trained with ``path_hold_dropout`` 1.0 (no episode with the hold) is judged
+    with its hold in every episode: the case's env keeps the policy's gain (3 /s) in every
+    row, and its trace equals that of the same policy trained without dropout."""
+    from tulip_gym.audit import make_case_env
+
+    base = {"residual": True, "path_gain": 3.0, "path_hold_dropout": 1.0}
+    for c in ISSUE14_CASES:
+        envs = make_case_env(c.case, 4, env_id=ENV_ID, base_kwargs=base, nthread=1)
+        envs.reset(seed=1000)
+        assert np.all(envs.template.task.path_gain == 3.0), c.case.name
+        envs.close()
+    case = WalkCase("fwd", (0.2, 0.0, 0.0), duration=4.0, transient=1.0, env_kwargs=NOMINAL)
+    dropped = run_case(case, [1000], nthread=1, env_id=ENV_ID, base_kwargs=base)
+    kept = run_case(case, [1000], nthread=1, env_id=ENV_ID, base_kwargs={**base, "path_hold_dropout": 0.0})
+    assert dropped.figures["path_drift"] == kept.figures["path_drift"]
+    assert dropped.figures["controller_lateral"] == kept.figures["controller_lateral"]

@@ -7,7 +7,9 @@ and so on). A :class:`ComparedCase` is one of the issue's cases: a :class:`~tuli
 
 * The **policy** runs the case as it is, at the case's command, in TulipWalk-v1 with its
   training kwargs under the case's (``NOMINAL`` switches the training's randomization, sensor
-  noise, action latency and random pushes off; the ``randomized_*`` cases keep them).
+  noise, action latency and random pushes off; the ``randomized_*`` cases keep them). Every case
+  runs the path hold in every episode (``DEPLOYED``), also for a policy trained with
+  ``path_hold_dropout``.
 * The **gait controller** runs the same case, the same env and seeds, at each of the
   ``candidates`` commands, and is judged for the case's command (``WalkCase.judged_against``):
   its **best setting** is the candidate with the smallest tracking error over all seeds, a
@@ -43,21 +45,25 @@ from tulip_gym.audit import (FIGURES, CaseResult, Command, ScriptedPush, Target,
 from tulip_gym.control.walk import WalkParams
 from tulip_gym.robot import params as P
 
-__all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "NOMINAL", "ENV_ID", "compare_all", "select",
+__all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "DEPLOYED", "NOMINAL", "ENV_ID", "compare_all", "select",
            "FORWARD_GRID", "RANDOMIZED_PUSHES", "table", "report", "policy_targets_met", "rank_error",
            "PhaseSweep", "phase_starts", "push_phase_sweep", "phase_table", "phase_report"]
 
 #: the env the policies of issue 14 act in (the controller runs in it too, with a zero residual)
 ENV_ID = "TulipWalk-v1"
+#: kwargs every case runs with, whatever the policy trained with: the path hold in every episode
+#: (``path_hold_dropout`` drops it from training episodes only; a deployed walk runs its hold)
+DEPLOYED: dict[str, Any] = {"path_hold_dropout": 0.0}
 #: kwargs that switch the training's randomization off: the nominal robot, exact sensors, no
 #: latency, no random pushes
 NOMINAL: dict[str, Any] = {"randomization": None, "sensor_noise": None, "action_latency": (0.0, 0.0),
-                           "push_force": 0.0}
+                           "push_force": 0.0, **DEPLOYED}
 #: the random pushes of the ``randomized_*`` cases, the same for every policy (those of
 #: configs/ppo.yaml's TulipWalk-v1 entry: 10 N for 0.1 s every 2-4 s, random directions): the
 #: cases keep the policy's own randomization, noise and latency, but a policy trained with
 #: stronger pushes is not judged under harder ones than the others
-RANDOMIZED_PUSHES: dict[str, Any] = {"push_force": 10.0, "push_interval": (2.0, 4.0), "push_duration": 0.1}
+RANDOMIZED_PUSHES: dict[str, Any] = {"push_force": 10.0, "push_interval": (2.0, 4.0), "push_duration": 0.1,
+                                      **DEPLOYED}
 #: forward commands the controller may be given [m/s] (0 to 0.55 in 0.05 steps; above, it falls)
 FORWARD_GRID: tuple[float, ...] = tuple(round(0.05 * i, 2) for i in range(12))
 
