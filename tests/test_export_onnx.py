@@ -152,3 +152,28 @@ def test_runtime_needs_neither_torch_nor_sb3(tmp_path_factory) -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert 1 <= int(proc.stdout.split()[0]) <= 20
+
+
+def test_env_kwarg_at_export_sets_a_deployment_setting(tmp_path_factory, tmp_path, capsys) -> None:
+    """``--env-kwarg path_gain=3.0``: policy.json's env_kwargs carry the new gain (listed in
+    ``extra``), its env runs with it, the graph is the plain export's; a key the env rejects,
+    or one that changes the observation's size, is refused naming it, and an export already in
+    the folder is left as it was."""
+    run, plain = _exported("TulipWalk-v1", tmp_path_factory)
+    out = tmp_path / "held"
+    assert export_main([str(run), "--out", str(out), "--env-kwarg", "path_gain=3.0"]) == 0
+    spec = PolicySpec.from_json((out / "policy.json").read_text())
+    assert spec.env_kwargs["path_gain"] == 3.0 and spec.extra["env_kwargs_at_export"] == {"path_gain": 3.0}
+    assert load_run(run).env_kwargs.get("path_gain") != 3.0  # the run's config is not touched
+    held, base = OnnxPolicy.load(out), OnnxPolicy.load(plain)
+    env = held.make_env()
+    assert env.unwrapped.task.config.path_gain == 3.0
+    obs, _ = env.reset(seed=3)
+    np.testing.assert_array_equal(held(obs), base(obs))
+    env.close()
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    for bad, named in (("no_such_setting=1", "no_such_setting"), ("gravity_filter=0.5", "gravity_filter")):
+        with pytest.raises(SystemExit):
+            export_main([str(run), "--out", str(out), "--env-kwarg", bad])
+        assert named in capsys.readouterr().err
+        assert {p.name: p.read_bytes() for p in out.iterdir()} == before, named

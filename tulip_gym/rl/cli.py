@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from tulip_gym.policy import ONNX_FILE, SPEC_FILE, PolicyMismatchError
-from tulip_gym.rl.config import DEFAULT_CONFIG, resolve_env_id
+from tulip_gym.rl.config import DEFAULT_CONFIG, apply_overrides, resolve_env_id
 from tulip_gym.rl.errors import ArtifactError, ConfigError
 from tulip_gym.rl.factory import DEFAULT_VEC_ENV, VEC_ENVS
 
@@ -199,15 +199,23 @@ def export_main(argv: list[str] | None = None) -> int:
 examples:
   python eval/export.py runs/TulipStand-v0__0__20250101-120000 --out out/export
   python eval/export.py runs/.../best/best_model.zip --out out/export_best
-  python eval/export.py policies/TulipWalk-v0/sb3 --out out/walk --trust   # a zip from elsewhere""")
+  python eval/export.py policies/TulipWalk-v0/sb3 --out out/walk --trust   # a zip from elsewhere
+  python eval/export.py runs/.../best/best_model.zip --out out/walk --env-kwarg path_gain=3.0""")
     p.add_argument("run", help="run folder or model .zip")
     p.add_argument("--out", required=True, help="folder for policy.onnx + policy.json")
     p.add_argument("--which", choices=("final", "best", "last"), default="final",
                    help="which model of a run folder")
     p.add_argument("--trust", action="store_true", help=_TRUST_HELP)
+    p.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
+                   help="a setting the policy runs with over its training kwargs (YAML value; repeatable), "
+                        "e.g. path_gain=3.0; recorded in policy.json")
     args = p.parse_args(argv)
+    for kv in args.env_kwarg:
+        if "=" not in kv:
+            p.error(f"--env-kwarg {kv!r} must look like KEY=VALUE")
     try:
-        out = export(args.run, args.out, args.which, args.trust)
+        changed = apply_overrides({"env_kwargs": {}}, [f"env_kwargs.{kv}" for kv in args.env_kwarg])["env_kwargs"]
+        out = export(args.run, args.out, args.which, args.trust, env_kwargs=changed)
     except (ConfigError, ArtifactError, FileNotFoundError) as exc:
         p.error(str(exc))
     print(f"wrote {out / ONNX_FILE} and {out / SPEC_FILE}")

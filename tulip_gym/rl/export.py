@@ -16,6 +16,7 @@ code and is the form to share.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 from tulip_gym.policy import ONNX_FILE, SPEC_FILE, PolicySpec
+from tulip_gym.rl.errors import ConfigError
 from tulip_gym.rl.runs import LoadedRun, load_run
 from tulip_gym.robot import params as P
 
@@ -75,36 +77,52 @@ def actor_module(run: LoadedRun):
     return OnnxActor().eval(), obs_dim
 
 
-def export(run_or_model: str | Path, out: str | Path, which: str = "final", trust: bool = False) -> Path:
+def export(run_or_model: str | Path, out: str | Path, which: str = "final", trust: bool = False,
+           env_kwargs: Mapping[str, Any] | None = None) -> Path:
     """Write ``policy.onnx`` and ``policy.json`` for a run (or model file) into ``out``
-    (``trust``: see :func:`tulip_gym.rl.runs.load_run`)."""
+    (``trust``: see :func:`tulip_gym.rl.runs.load_run`).
+
+    ``env_kwargs``: settings the exported policy runs with over its training kwargs (e.g. the
+    path hold's gain at inference, ``{"path_gain": 3.0}``); they go into ``policy.json``'s
+    ``env_kwargs`` and are listed in its ``extra["env_kwargs_at_export"]``, the run keeps its
+    training config. A key the env rejects, or one that changes the observation's size, raises
+    a :class:`~tulip_gym.rl.errors.ConfigError` before anything is written to ``out``."""
     import torch
 
     run = load_run(run_or_model, which, trust=trust)
     module, obs_dim = actor_module(run)
+    changed = dict(env_kwargs or {})
+    kwargs = {**run.env_kwargs, **changed}
+    try:
+        env = gym.make(run.env_id, **kwargs)
+    except (TypeError, ValueError) as exc:
+        if not changed:
+            raise
+        raise ConfigError(f"{run.env_id} rejects the export's env kwargs {changed}: {exc}") from None
+    try:
+        spec = _spec(run, env.unwrapped, kwargs, changed)
+    finally:
+        env.close()
+    if spec.obs_dim != obs_dim:
+        problem = f"{run.env_id} observations have {spec.obs_dim} entries, the model takes {obs_dim}"
+        if changed:
+            raise ConfigError(f"{problem} (with the export's env kwargs {changed})")
+        raise ValueError(problem)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     dummy = torch.zeros(1, obs_dim, dtype=torch.float32)
-    onnx_path = out / ONNX_FILE
     with torch.no_grad(), warnings.catch_warnings():
         # The TorchScript exporter is deprecated in favour of dynamo, which needs onnxscript
         # (not a dependency); for a plain MLP both give the same graph.
         warnings.simplefilter("ignore", DeprecationWarning)
-        torch.onnx.export(module, (dummy,), str(onnx_path), input_names=["obs"], output_names=["action"],
+        torch.onnx.export(module, (dummy,), str(out / ONNX_FILE), input_names=["obs"], output_names=["action"],
                           dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}},
                           opset_version=OPSET, dynamo=False)
-    env = gym.make(run.env_id, **run.env_kwargs)
-    try:
-        spec = _spec(run, env.unwrapped)
-    finally:
-        env.close()
-    if spec.obs_dim != obs_dim:
-        raise ValueError(f"{run.env_id} observations have {spec.obs_dim} entries, the model takes {obs_dim}")
     (out / SPEC_FILE).write_text(spec.to_json() + "\n")
     return out
 
 
-def _spec(run: LoadedRun, base: Any) -> PolicySpec:
+def _spec(run: LoadedRun, base: Any, env_kwargs: Mapping[str, Any], changed: Mapping[str, Any]) -> PolicySpec:
     import stable_baselines3
 
     import tulip_gym
@@ -120,7 +138,7 @@ def _spec(run: LoadedRun, base: Any) -> PolicySpec:
         task_actions=list(base.action_names[len(P.DRIVEN_JOINTS):]),
         control_rate_hz=float(1.0 / base.dt),
         residual=bool(base.residual),
-        env_kwargs=dict(run.env_kwargs),
+        env_kwargs=dict(env_kwargs),
         extra={
             "source_model": str(run.model_path),
             "num_timesteps": int(run.model.num_timesteps),
@@ -130,5 +148,6 @@ def _spec(run: LoadedRun, base: Any) -> PolicySpec:
             "tulip_gym": tulip_gym.__version__,
             "stable_baselines3": stable_baselines3.__version__,
             "opset": OPSET,
+            **({"env_kwargs_at_export": dict(changed)} if changed else {}),
         },
     )
