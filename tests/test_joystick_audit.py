@@ -12,8 +12,9 @@ import pytest
 
 from scripts import load_script
 from tulip_gym.audit import ScriptedPush, Target, Trace, WalkCase, run_case, summarize_trace
-from tulip_gym.joystick_audit import (ENV_ID, ISSUE14_CASES, NOMINAL, ComparedCase, compare_all, phase_report, phase_starts,
-                                     phase_table, push_phase_sweep, select, table)
+from tulip_gym.joystick_audit import (ENV_ID, ISSUE14_CASES, NOMINAL, ComparedCase, compare_all, force_report,
+                                     force_table, phase_report, phase_starts, phase_table, push_force_sweep,
+                                     push_phase_sweep, select, table)
 
 
 def _straight(case: WalkCase, fwd: float, lat: float, steps: int, dt: float) -> Trace:
@@ -196,6 +197,47 @@ def test_push_phase_sweep_judges_each_start_from_the_simulation() -> None:
     assert phase_table([pol], 1) in phase_report([pol], 1) and phase_report([], 1) == ""
     with pytest.raises(ValueError, match="got none"):  # a policy's comparison swept without the policy
         push_phase_sweep(judged, [1000], None, {})
+
+
+def test_push_force_sweep_scales_the_push_in_its_own_direction() -> None:
+    """The controller alone at 0.3 m/s, a push from the front at 3 s: it survives the case's
+    40 N scaled down to 5 N (as it survives a 5 N case of its own) and not 40 N, whose survival
+    is the comparison's; the push's direction is kept (5 N from the front, not from behind, at
+    the same start), a case without a push is skipped, bad forces are refused by name."""
+    plain = _short("fwd", (0.3, 0.0, 0.0), ())
+    strong, weak = _push_case(40.0), _push_case(5.0)
+    results = compare_all([plain, strong, weak], [1000], None, {}, nthread=1)
+    out = push_force_sweep(results[:2], [1000], None, {}, forces=(5.0, 40.0), nthread=1)
+    assert [s.case for s in out] == [strong.case.name] and out[0].forces == (5.0, 40.0)
+    assert out[0].controller == (results[2].controller.figures["survival"], results[1].controller.figures["survival"])
+    assert out[0].controller == (1.0, 0.0) and out[0].policy is None
+    assert out[0].to_dict()["forces"] == [5.0, 40.0]
+    assert "| push_40 | controller (0.3, 0, 0) | 1/1 | 0/1 |" in force_table(out, 1)
+    assert force_table(out, 1) in force_report(out, 1) and force_report([], 1) == ""
+    for bad in ((), (0.0,), (float("nan"),), (-5.0, 10.0)):
+        with pytest.raises(ValueError, match="push forces"):
+            push_force_sweep(results, [1000], None, {}, forces=bad)
+
+
+def test_push_force_sweep_keeps_the_direction_start_and_duration(monkeypatch) -> None:
+    """The 40 N front push scaled to 5 N is exactly the 5 N case's push (direction, start and
+    duration kept): the sweep runs the case with that push."""
+    import tulip_gym.joystick_audit as JA
+
+    strong, weak = _push_case(40.0), _push_case(5.0)
+    (cmp,) = compare_all([strong], [1000], None, {}, nthread=1)
+    ran = []
+    real = JA.record_case
+    monkeypatch.setattr(JA, "record_case", lambda case, *a, **k: ran.append(case.push) or real(case, *a, **k))
+    push_force_sweep([cmp], [1000], None, {}, forces=(5.0,), nthread=1)
+    assert ran == [weak.case.push]
+
+
+def test_cli_refuses_bad_push_forces(capsys) -> None:
+    cli = load_script("eval/walk_v1_targets.py")
+    with pytest.raises(SystemExit):
+        cli.main(["--cases", "push_front_40N", "--push-forces", "20", "-5"])
+    assert "push forces" in capsys.readouterr().err
 
 
 def test_cli_refuses_negative_push_phases() -> None:

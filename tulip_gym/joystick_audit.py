@@ -28,6 +28,8 @@ the same point of the gait, so their 20 seeds judge one phase of the step, and a
 20/20 or 0/20 there can hold at that phase only. :func:`push_phase_sweep` runs them again
 with the push started at ``phases`` points spread over one stride (two steps of the gait
 controller's ``step_time``): a diagnostic beside the judged figure, not a target.
+:func:`push_force_sweep` runs them at other magnitudes (same direction, start and duration):
+where survival falls off below the judged 40 N.
 """
 
 from __future__ import annotations
@@ -47,7 +49,8 @@ from tulip_gym.robot import params as P
 
 __all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "DEPLOYED", "NOMINAL", "ENV_ID", "compare_all", "select",
            "FORWARD_GRID", "RANDOMIZED_PUSHES", "table", "report", "policy_targets_met", "rank_error",
-           "PhaseSweep", "phase_starts", "push_phase_sweep", "phase_table", "phase_report"]
+           "PhaseSweep", "phase_starts", "push_phase_sweep", "phase_table", "phase_report",
+           "ForceSweep", "check_push_forces", "push_force_sweep", "force_table", "force_report"]
 
 #: the env the policies of issue 14 act in (the controller runs in it too, with a zero residual)
 ENV_ID = "TulipWalk-v1"
@@ -202,10 +205,7 @@ class PhaseSweep:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data for JSON."""
-        return {"case": self.case, "starts": list(self.starts),
-                "policy": None if self.policy is None else list(self.policy),
-                "controller": None if self.controller is None else list(self.controller),
-                "controller_command": None if self.controller_command is None else list(self.controller_command)}
+        return _sweep_dict(self, "starts", self.starts)
 
 
 def phase_starts(push: ScriptedPush, phases: int, dt: float, stride: float) -> tuple[float, ...]:
@@ -233,37 +233,114 @@ def push_phase_sweep(comparisons: Sequence[Comparison], seeds: Sequence[int],
     comparison's best command where it ran that, in :data:`ENV_ID` (the controller's kwargs
     with ``residual=True``). The first start is the judged one: its survival is the
     comparison's own, not run again."""
-    seeds = tuple(int(s) for s in seeds)
     stride = 2.0 * WalkParams().step_time
     out = []
     for cmp in comparisons:
-        case = cmp.compared.case
-        if case.push is None:
+        push = cmp.compared.case.push
+        if push is None:
             continue
-        starts = phase_starts(case.push, phases, P.CONTROL_DT.value, stride)
-        runs: dict[str, tuple[float, ...]] = {}
-        for who, judged, cmd in (("policy", cmp.policy, case.schedule[0][1]),
-                                 ("controller", cmp.controller, cmp.best_command)):
-            if judged is None:
-                continue
-            if who == "policy" and policy is None:
-                raise ValueError(f"case {case.name!r}: the comparison ran a policy, push_phase_sweep got none")
-            surv = [float(judged.figures["survival"])]
-            for t0 in starts[1:]:
-                run = replace(case, push=replace(case.push, start=t0))
-                if who == "policy":
-                    tr = record_case(run, seeds, nthread=nthread, policy=policy, env_id=ENV_ID, base_kwargs=base_kwargs)
-                else:
-                    run = replace(run, command=cmd, judged_against=case.schedule[0][1])
-                    tr = record_case(run, seeds, nthread=nthread, env_id=ENV_ID,
-                                     base_kwargs={**base_kwargs, "residual": True})
-                surv.append(float(summarize_trace(run, tr)[1]["survival"]))
-            runs[who] = tuple(surv)
-        sweep = PhaseSweep(case.name, starts, runs.get("policy"), runs.get("controller"), cmp.best_command)
-        out.append(sweep)
+        starts = phase_starts(push, phases, P.CONTROL_DT.value, stride)
+        runs = _survival_over(cmp, [replace(push, start=t0) for t0 in starts], 0, seeds, policy, base_kwargs, nthread)
+        out.append(PhaseSweep(cmp.compared.case.name, starts, runs.get("policy"), runs.get("controller"),
+                              cmp.best_command))
         if progress is not None:
-            progress(f"{case.name} push phases: " + ", ".join(f"{w} {list(v)}" for w, v in runs.items()))
+            progress(f"{cmp.compared.case.name} push phases: " + ", ".join(f"{w} {list(v)}" for w, v in runs.items()))
     return out
+
+
+@dataclass(frozen=True)
+class ForceSweep:
+    """A push case run with its push's magnitude set to each of ``forces`` [N] (its direction,
+    start and duration kept): the survival on the seeds at each, for the policy and for the
+    controller at ``controller_command`` (None: not run)."""
+
+    case: str
+    forces: tuple[float, ...]
+    policy: tuple[float, ...] | None
+    controller: tuple[float, ...] | None
+    controller_command: Command | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for JSON."""
+        return _sweep_dict(self, "forces", self.forces)
+
+
+def _sweep_dict(sweep: PhaseSweep | ForceSweep, key: str, values: Sequence[float]) -> dict[str, Any]:
+    """A sweep as plain data: its case, what was varied under ``key``, the survivals."""
+    def listed(v: Sequence[float] | None) -> list[float] | None:
+        return None if v is None else list(v)
+    return {"case": sweep.case, key: list(values), "policy": listed(sweep.policy),
+            "controller": listed(sweep.controller), "controller_command": listed(sweep.controller_command)}
+
+
+def push_force_sweep(comparisons: Sequence[Comparison], seeds: Sequence[int],
+                     policy: Callable[[np.ndarray], Any] | None, base_kwargs: Mapping[str, Any],
+                     forces: Sequence[float], nthread: int | None = None,
+                     progress: Callable[[str], None] | None = None) -> list[ForceSweep]:
+    """The push cases among ``comparisons`` (as :func:`push_phase_sweep`) with the push's
+    magnitude set to each of ``forces`` [N], in the push's own direction, from its own start
+    for its own duration: where a walker's survival falls off below the judged magnitude (a
+    curve, as legged-robot push tests report). A force equal to the judged push's magnitude
+    takes the comparison's own survival. ``forces``: finite and > 0, at least one."""
+    levels = check_push_forces(forces)
+    out = []
+    for cmp in comparisons:
+        push = cmp.compared.case.push
+        if push is None:
+            continue
+        magnitude = float(np.linalg.norm(push.force))
+        if magnitude == 0:
+            continue  # no direction to scale
+        unit = np.asarray(push.force, dtype=float) / magnitude
+        pushes = [replace(push, force=tuple(float(c) for c in f * unit)) for f in levels]
+        judged = next((k for k, f in enumerate(levels) if math.isclose(f, magnitude)), None)
+        runs = _survival_over(cmp, pushes, judged, seeds, policy, base_kwargs, nthread)
+        out.append(ForceSweep(cmp.compared.case.name, levels, runs.get("policy"), runs.get("controller"),
+                              cmp.best_command))
+        if progress is not None:
+            progress(f"{cmp.compared.case.name} push forces: " + ", ".join(f"{w} {list(v)}" for w, v in runs.items()))
+    return out
+
+
+def check_push_forces(forces: Sequence[float]) -> tuple[float, ...]:
+    """``forces`` [N] as floats, refused (ValueError naming them) unless there is at least one
+    and each is finite and > 0."""
+    levels = tuple(float(f) for f in forces)
+    if not levels or not all(math.isfinite(f) and f > 0 for f in levels):
+        raise ValueError(f"push forces must be finite and > 0 [N], at least one, got {list(forces)!r}")
+    return levels
+
+
+def _survival_over(cmp: Comparison, pushes: Sequence[ScriptedPush], judged: int | None, seeds: Sequence[int],
+                   policy: Callable[[np.ndarray], Any] | None, base_kwargs: Mapping[str, Any],
+                   nthread: int | None) -> dict[str, tuple[float, ...]]:
+    """The survival on ``seeds`` of ``cmp``'s case with its push replaced by each of ``pushes``,
+    for the policy (where the comparison ran it, at the case's command) and the controller
+    (where it ran, at its best command; ``base_kwargs`` with ``residual=True``); the push at
+    index ``judged`` (None: none) is the case's own, whose survival is the comparison's."""
+    case = cmp.compared.case
+    seeds = tuple(int(s) for s in seeds)
+    runs: dict[str, tuple[float, ...]] = {}
+    for who, result, cmd in (("policy", cmp.policy, case.schedule[0][1]),
+                             ("controller", cmp.controller, cmp.best_command)):
+        if result is None:
+            continue
+        if who == "policy" and policy is None:
+            raise ValueError(f"case {case.name!r}: the comparison ran a policy, the sweep got none")
+        surv = []
+        for k, push in enumerate(pushes):
+            if k == judged:
+                surv.append(float(result.figures["survival"]))
+                continue
+            run = replace(case, push=push)
+            if who == "policy":
+                tr = record_case(run, seeds, nthread=nthread, policy=policy, env_id=ENV_ID, base_kwargs=base_kwargs)
+            else:
+                run = replace(run, command=cmd, judged_against=case.schedule[0][1])
+                tr = record_case(run, seeds, nthread=nthread, env_id=ENV_ID, base_kwargs={**base_kwargs, "residual": True})
+            surv.append(float(summarize_trace(run, tr)[1]["survival"]))
+        runs[who] = tuple(surv)
+    return runs
 
 
 def phase_table(sweeps: Sequence[PhaseSweep], n_seeds: int) -> str:
@@ -290,6 +367,30 @@ def phase_report(sweeps: Sequence[PhaseSweep], n_seeds: int) -> str:
         return ""
     return ("\nPush survival with the push started later within one stride (the judged start first; a "
             "diagnostic, not a target):\n\n" + phase_table(sweeps, n_seeds) + "\n")
+
+
+def force_table(sweeps: Sequence[ForceSweep], n_seeds: int) -> str:
+    """The force sweeps as a markdown table: a row per (case, who), survivors / seeds at each
+    push magnitude (the header's are the first case's)."""
+    if not sweeps:
+        return ""
+    head = "| case | who | " + " | ".join(f"{f:g} N" for f in sweeps[0].forces) + " |"
+    lines = [head, "|" + "---|" * (2 + len(sweeps[0].forces))]
+    for s in sweeps:
+        for who, vals in (("policy", s.policy), ("controller " + ("" if s.controller_command is None else
+                                                                   _cmd(s.controller_command)), s.controller)):
+            if vals is not None:
+                lines.append(f"| {s.case} | {who.strip()} | " + " | ".join(f"{round(v * n_seeds)}/{n_seeds}" for v in vals)
+                             + " |")
+    return "\n".join(lines)
+
+
+def force_report(sweeps: Sequence[ForceSweep], n_seeds: int) -> str:
+    """:func:`force_table` under a line that says what it is ("" when there are no sweeps)."""
+    if not sweeps:
+        return ""
+    return ("\nPush survival with the push's magnitude changed (its direction, start and duration kept; a "
+            "diagnostic, not a target):\n\n" + force_table(sweeps, n_seeds) + "\n")
 
 
 def _fmt(value: float) -> str:
