@@ -389,8 +389,8 @@ def force_report(sweeps: Sequence[ForceSweep], n_seeds: int) -> str:
     """:func:`force_table` under a line that says what it is ("" when there are no sweeps)."""
     if not sweeps:
         return ""
-    return ("\nPush survival with the push's magnitude changed (its direction, start and duration kept; a "
-            "diagnostic, not a target):\n\n" + force_table(sweeps, n_seeds) + "\n")
+    return ("\nPush survival with the push's magnitude changed (its direction, start and duration kept; the "
+            "controller at its best command for the judged push; a diagnostic, not a target):\n\n" + force_table(sweeps, n_seeds) + "\n")
 
 
 def _fmt(value: float) -> str:
