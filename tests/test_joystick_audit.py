@@ -12,9 +12,9 @@ import pytest
 
 from scripts import load_script
 from tulip_gym.audit import ScriptedPush, Target, Trace, WalkCase, run_case, summarize_trace
-from tulip_gym.joystick_audit import (ENV_ID, ISSUE14_CASES, NOMINAL, ComparedCase, compare_all, force_report,
-                                     force_table, phase_report, phase_starts, phase_table, push_force_sweep,
-                                     push_phase_sweep, select, table)
+from tulip_gym.joystick_audit import (ENV_ID, ISSUE14_CASES, NOMINAL, ComparedCase, compare_all, phase_report,
+                                     phase_starts, phase_table, push_force_sweep, push_phase_sweep,
+                                     rough_amplitude_sweep, select, sweep_report, sweep_table, table)
 
 
 def _straight(case: WalkCase, fwd: float, lat: float, steps: int, dt: float) -> Trace:
@@ -208,12 +208,13 @@ def test_push_force_sweep_scales_the_push_in_its_own_direction() -> None:
     strong, weak = _push_case(40.0), _push_case(5.0)
     results = compare_all([plain, strong, weak], [1000], None, {}, nthread=1)
     out = push_force_sweep(results[:2], [1000], None, {}, forces=(5.0, 40.0), nthread=1)
-    assert [s.case for s in out] == [strong.case.name] and out[0].forces == (5.0, 40.0)
+    assert [s.case for s in out] == [strong.case.name] and out[0].values == (5.0, 40.0)
     assert out[0].controller == (results[2].controller.figures["survival"], results[1].controller.figures["survival"])
     assert out[0].controller == (1.0, 0.0) and out[0].policy is None
-    assert out[0].to_dict()["forces"] == [5.0, 40.0]
-    assert "| push_40 | controller (0.3, 0, 0) | 1/1 | 0/1 |" in force_table(out, 1)
-    assert force_table(out, 1) in force_report(out, 1) and force_report([], 1) == ""
+    assert out[0].to_dict()["values"] == [5.0, 40.0] and out[0].to_dict()["varied"] == "push force"
+    assert "| push_40 | controller (0.3, 0, 0) | 1/1 | 0/1 |" in sweep_table(out, 1)
+    assert "| 5 N | 40 N |" in sweep_table(out, 1)
+    assert sweep_table(out, 1) in sweep_report(out, 1) and sweep_report([], 1) == ""
     for bad in ((), (0.0,), (float("nan"),), (-5.0, 10.0)):
         with pytest.raises(ValueError, match="push forces"):
             push_force_sweep(results, [1000], None, {}, forces=bad)
@@ -233,11 +234,39 @@ def test_push_force_sweep_keeps_the_direction_start_and_duration(monkeypatch) ->
     assert ran == [weak.case.push]
 
 
+def test_rough_amplitude_sweep_scales_the_field_and_keeps_the_rest(monkeypatch) -> None:
+    """The controller alone at 0.3 m/s on a rough field (5 cm cells): it falls at
+    +-1.5 cm (the comparison's own survival) and walks on at +-1 mm of the same field; the
+    variant keeps the field's cell, seed and starts; the flat case is skipped; an amplitude
+    the terrain refuses (over 1.5 cm) is refused before anything runs."""
+    import tulip_gym.joystick_audit as JA
+
+    params = {"amplitude": 0.015, "cell": 0.05, "seed": 3, "start_spread": 1.0}
+    rough = ComparedCase(WalkCase("rough", (0.3, 0.0, 0.0), duration=5.0, transient=1.0,
+                                  env_kwargs={**NOMINAL, "terrain": "rough", "terrain_params": params}), (), "speed_error")
+    plain = _short("fwd", (0.3, 0.0, 0.0), ())
+    results = compare_all([plain, rough], [1000], None, {}, nthread=1)
+    ran = []
+    real = JA.record_case
+    monkeypatch.setattr(JA, "record_case", lambda case, *a, **k: ran.append(case.env_kwargs) or real(case, *a, **k))
+    (out,) = rough_amplitude_sweep(results, [1000], None, {}, amplitudes=(0.001, 0.015), nthread=1)
+    assert out.case == "rough" and out.unit == "m" and out.controller == (1.0, 0.0)
+    assert out.controller[1] == results[1].controller.figures["survival"]
+    (kw,) = ran  # only the new amplitude ran; the judged one is the comparison's
+    assert kw["terrain_params"] == {**params, "amplitude": 0.001} and kw["terrain"] == "rough"
+    with pytest.raises(ValueError, match="amplitude"):
+        rough_amplitude_sweep(results, [1000], None, {}, amplitudes=(0.02,))
+    assert len(ran) == 1
+
+
 def test_cli_refuses_bad_push_forces(capsys) -> None:
     cli = load_script("eval/walk_v1_targets.py")
     with pytest.raises(SystemExit):
         cli.main(["--cases", "push_front_40N", "--push-forces", "20", "-5"])
     assert "push forces" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(["--cases", "rough_1.5cm", "--rough-amplitudes", "0.02"])
+    assert "amplitude" in capsys.readouterr().err
 
 
 def test_cli_refuses_negative_push_phases() -> None:

@@ -29,7 +29,8 @@ the same point of the gait, so their 20 seeds judge one phase of the step, and a
 with the push started at ``phases`` points spread over one stride (two steps of the gait
 controller's ``step_time``): a diagnostic beside the judged figure, not a target.
 :func:`push_force_sweep` runs them at other magnitudes (same direction, start and duration):
-where survival falls off below the judged 40 N.
+where survival falls off below the judged 40 N; :func:`rough_amplitude_sweep` runs the rough
+case on its field with the heights scaled.
 """
 
 from __future__ import annotations
@@ -46,11 +47,13 @@ from tulip_gym.audit import (FIGURES, CaseResult, Command, ScriptedPush, Target,
                              record_case, summarize_trace)
 from tulip_gym.control.walk import WalkParams
 from tulip_gym.robot import params as P
+from tulip_gym.robot.terrain import Terrain
 
 __all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "DEPLOYED", "NOMINAL", "ENV_ID", "compare_all", "select",
            "FORWARD_GRID", "RANDOMIZED_PUSHES", "table", "report", "policy_targets_met", "rank_error",
            "PhaseSweep", "phase_starts", "push_phase_sweep", "phase_table", "phase_report",
-           "ForceSweep", "check_push_forces", "push_force_sweep", "force_table", "force_report"]
+           "ValueSweep", "check_levels", "push_force_sweep", "rough_amplitude_sweep", "sweep_table",
+           "sweep_report"]
 
 #: the env the policies of issue 14 act in (the controller runs in it too, with a zero residual)
 ENV_ID = "TulipWalk-v1"
@@ -240,7 +243,8 @@ def push_phase_sweep(comparisons: Sequence[Comparison], seeds: Sequence[int],
         if push is None:
             continue
         starts = phase_starts(push, phases, P.CONTROL_DT.value, stride)
-        runs = _survival_over(cmp, [replace(push, start=t0) for t0 in starts], 0, seeds, policy, base_kwargs, nthread)
+        variants = [replace(cmp.compared.case, push=replace(push, start=t0)) for t0 in starts]
+        runs = _survival_over(cmp, variants, 0, seeds, policy, base_kwargs, nthread)
         out.append(PhaseSweep(cmp.compared.case.name, starts, runs.get("policy"), runs.get("controller"),
                               cmp.best_command))
         if progress is not None:
@@ -249,23 +253,25 @@ def push_phase_sweep(comparisons: Sequence[Comparison], seeds: Sequence[int],
 
 
 @dataclass(frozen=True)
-class ForceSweep:
-    """A push case run with its push's magnitude set to each of ``forces`` [N] (its direction,
-    start and duration kept): the survival on the seeds at each, for the policy and for the
-    controller at ``controller_command`` (None: not run)."""
+class ValueSweep:
+    """A case run again with one setting (``varied``, in ``unit``) at each of ``values``, the
+    rest of the case kept: the survival on the seeds at each, for the policy and for the
+    controller at ``controller_command`` (its best for the judged case; None: not run)."""
 
     case: str
-    forces: tuple[float, ...]
+    varied: str
+    unit: str
+    values: tuple[float, ...]
     policy: tuple[float, ...] | None
     controller: tuple[float, ...] | None
     controller_command: Command | None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data for JSON."""
-        return _sweep_dict(self, "forces", self.forces)
+        return {**_sweep_dict(self, "values", self.values), "varied": self.varied, "unit": self.unit}
 
 
-def _sweep_dict(sweep: PhaseSweep | ForceSweep, key: str, values: Sequence[float]) -> dict[str, Any]:
+def _sweep_dict(sweep: PhaseSweep | ValueSweep, key: str, values: Sequence[float]) -> dict[str, Any]:
     """A sweep as plain data: its case, what was varied under ``key``, the survivals."""
     def listed(v: Sequence[float] | None) -> list[float] | None:
         return None if v is None else list(v)
@@ -273,51 +279,85 @@ def _sweep_dict(sweep: PhaseSweep | ForceSweep, key: str, values: Sequence[float
             "controller": listed(sweep.controller), "controller_command": listed(sweep.controller_command)}
 
 
+def check_levels(values: Sequence[float], what: str) -> tuple[float, ...]:
+    """``values`` as floats, refused (ValueError naming ``what`` and them) unless there is at
+    least one and each is finite and > 0."""
+    levels = tuple(float(v) for v in values)
+    if not levels or not all(math.isfinite(v) and v > 0 for v in levels):
+        raise ValueError(f"{what} must be finite and > 0, at least one, got {list(values)!r}")
+    return levels
+
+
 def push_force_sweep(comparisons: Sequence[Comparison], seeds: Sequence[int],
                      policy: Callable[[np.ndarray], Any] | None, base_kwargs: Mapping[str, Any],
                      forces: Sequence[float], nthread: int | None = None,
-                     progress: Callable[[str], None] | None = None) -> list[ForceSweep]:
+                     progress: Callable[[str], None] | None = None) -> list[ValueSweep]:
     """The push cases among ``comparisons`` (as :func:`push_phase_sweep`) with the push's
     magnitude set to each of ``forces`` [N], in the push's own direction, from its own start
     for its own duration: where a walker's survival falls off below the judged magnitude (a
     curve, as legged-robot push tests report). A force equal to the judged push's magnitude
     takes the comparison's own survival. ``forces``: finite and > 0, at least one."""
-    levels = check_push_forces(forces)
+    levels = check_levels(forces, "push forces [N]")
     out = []
     for cmp in comparisons:
-        push = cmp.compared.case.push
-        if push is None:
-            continue
-        magnitude = float(np.linalg.norm(push.force))
+        case = cmp.compared.case
+        magnitude = 0.0 if case.push is None else float(np.linalg.norm(case.push.force))
         if magnitude == 0:
-            continue  # no direction to scale
-        unit = np.asarray(push.force, dtype=float) / magnitude
-        pushes = [replace(push, force=tuple(float(c) for c in f * unit)) for f in levels]
+            continue  # no push, or none with a direction to scale
+        unit = np.asarray(case.push.force, dtype=float) / magnitude
+        variants = [replace(case, push=replace(case.push, force=tuple(float(c) for c in f * unit))) for f in levels]
         judged = next((k for k, f in enumerate(levels) if math.isclose(f, magnitude)), None)
-        runs = _survival_over(cmp, pushes, judged, seeds, policy, base_kwargs, nthread)
-        out.append(ForceSweep(cmp.compared.case.name, levels, runs.get("policy"), runs.get("controller"),
-                              cmp.best_command))
-        if progress is not None:
-            progress(f"{cmp.compared.case.name} push forces: " + ", ".join(f"{w} {list(v)}" for w, v in runs.items()))
+        out.append(_value_sweep(cmp, "push force", "N", levels, variants, judged, seeds, policy, base_kwargs,
+                                nthread, progress))
     return out
 
 
-def check_push_forces(forces: Sequence[float]) -> tuple[float, ...]:
-    """``forces`` [N] as floats, refused (ValueError naming them) unless there is at least one
-    and each is finite and > 0."""
-    levels = tuple(float(f) for f in forces)
-    if not levels or not all(math.isfinite(f) and f > 0 for f in levels):
-        raise ValueError(f"push forces must be finite and > 0 [N], at least one, got {list(forces)!r}")
-    return levels
+def rough_amplitude_sweep(comparisons: Sequence[Comparison], seeds: Sequence[int],
+                          policy: Callable[[np.ndarray], Any] | None, base_kwargs: Mapping[str, Any],
+                          amplitudes: Sequence[float], nthread: int | None = None,
+                          progress: Callable[[str], None] | None = None) -> list[ValueSweep]:
+    """The rough-ground cases among ``comparisons`` (``terrain="rough"`` in the case's env
+    kwargs; as :func:`push_phase_sweep`) on the same field at each of ``amplitudes`` [m]: its
+    vertex heights scaled, the grid, the field's seed and the starts kept. An amplitude equal
+    to the case's takes the comparison's own survival. Each amplitude is checked as the
+    terrain checks it (``Terrain``: > 0 and at most issue 14's 1.5 cm) before anything runs."""
+    levels = check_levels(amplitudes, "rough amplitudes [m]")
+    out = []
+    for cmp in comparisons:
+        case = cmp.compared.case
+        if case.env_kwargs.get("terrain") != "rough":
+            continue
+        params = dict(case.env_kwargs.get("terrain_params") or {})
+        for a in levels:
+            Terrain.coerce("rough", {**params, "amplitude": a})
+        variants = [replace(case, env_kwargs={**case.env_kwargs, "terrain_params": {**params, "amplitude": a}})
+                    for a in levels]
+        own = Terrain.coerce("rough", params).amplitude
+        judged = next((k for k, a in enumerate(levels) if math.isclose(a, own)), None)
+        out.append(_value_sweep(cmp, "rough amplitude", "m", levels, variants, judged, seeds, policy, base_kwargs,
+                                nthread, progress))
+    return out
 
 
-def _survival_over(cmp: Comparison, pushes: Sequence[ScriptedPush], judged: int | None, seeds: Sequence[int],
+def _value_sweep(cmp: Comparison, varied: str, unit: str, levels: tuple[float, ...], variants: Sequence[WalkCase],
+                 judged: int | None, seeds: Sequence[int], policy: Callable[[np.ndarray], Any] | None,
+                 base_kwargs: Mapping[str, Any], nthread: int | None,
+                 progress: Callable[[str], None] | None) -> ValueSweep:
+    runs = _survival_over(cmp, variants, judged, seeds, policy, base_kwargs, nthread)
+    if progress is not None:
+        progress(f"{cmp.compared.case.name} {varied}: " + ", ".join(f"{w} {list(v)}" for w, v in runs.items()))
+    return ValueSweep(cmp.compared.case.name, varied, unit, levels, runs.get("policy"), runs.get("controller"),
+                      cmp.best_command)
+
+
+def _survival_over(cmp: Comparison, variants: Sequence[WalkCase], judged: int | None, seeds: Sequence[int],
                    policy: Callable[[np.ndarray], Any] | None, base_kwargs: Mapping[str, Any],
                    nthread: int | None) -> dict[str, tuple[float, ...]]:
-    """The survival on ``seeds`` of ``cmp``'s case with its push replaced by each of ``pushes``,
-    for the policy (where the comparison ran it, at the case's command) and the controller
-    (where it ran, at its best command; ``base_kwargs`` with ``residual=True``); the push at
-    index ``judged`` (None: none) is the case's own, whose survival is the comparison's."""
+    """The survival on ``seeds`` of each of ``variants`` (``cmp``'s case with one setting
+    changed), for the policy (where the comparison ran it, at the case's command) and the
+    controller (where it ran, at its best command; ``base_kwargs`` with ``residual=True``);
+    the variant at index ``judged`` (None: none) is the case itself, whose survival is the
+    comparison's."""
     case = cmp.compared.case
     seeds = tuple(int(s) for s in seeds)
     runs: dict[str, tuple[float, ...]] = {}
@@ -328,11 +368,10 @@ def _survival_over(cmp: Comparison, pushes: Sequence[ScriptedPush], judged: int 
         if who == "policy" and policy is None:
             raise ValueError(f"case {case.name!r}: the comparison ran a policy, the sweep got none")
         surv = []
-        for k, push in enumerate(pushes):
+        for k, run in enumerate(variants):
             if k == judged:
                 surv.append(float(result.figures["survival"]))
                 continue
-            run = replace(case, push=push)
             if who == "policy":
                 tr = record_case(run, seeds, nthread=nthread, policy=policy, env_id=ENV_ID, base_kwargs=base_kwargs)
             else:
@@ -369,13 +408,13 @@ def phase_report(sweeps: Sequence[PhaseSweep], n_seeds: int) -> str:
             "diagnostic, not a target):\n\n" + phase_table(sweeps, n_seeds) + "\n")
 
 
-def force_table(sweeps: Sequence[ForceSweep], n_seeds: int) -> str:
-    """The force sweeps as a markdown table: a row per (case, who), survivors / seeds at each
-    push magnitude (the header's are the first case's)."""
+def sweep_table(sweeps: Sequence[ValueSweep], n_seeds: int) -> str:
+    """Value sweeps as a markdown table: a row per (case, who), survivors / seeds at each value
+    (the header's are the first sweep's)."""
     if not sweeps:
         return ""
-    head = "| case | who | " + " | ".join(f"{f:g} N" for f in sweeps[0].forces) + " |"
-    lines = [head, "|" + "---|" * (2 + len(sweeps[0].forces))]
+    head = "| case | who | " + " | ".join(f"{v:g} {sweeps[0].unit}" for v in sweeps[0].values) + " |"
+    lines = [head, "|" + "---|" * (2 + len(sweeps[0].values))]
     for s in sweeps:
         for who, vals in (("policy", s.policy), ("controller " + ("" if s.controller_command is None else
                                                                    _cmd(s.controller_command)), s.controller)):
@@ -385,12 +424,12 @@ def force_table(sweeps: Sequence[ForceSweep], n_seeds: int) -> str:
     return "\n".join(lines)
 
 
-def force_report(sweeps: Sequence[ForceSweep], n_seeds: int) -> str:
-    """:func:`force_table` under a line that says what it is ("" when there are no sweeps)."""
+def sweep_report(sweeps: Sequence[ValueSweep], n_seeds: int) -> str:
+    """:func:`sweep_table` under a line that says what was varied ("" when there are no sweeps)."""
     if not sweeps:
         return ""
-    return ("\nPush survival with the push's magnitude changed (its direction, start and duration kept; the "
-            "controller at its best command for the judged push; a diagnostic, not a target):\n\n" + force_table(sweeps, n_seeds) + "\n")
+    return (f"\nSurvival with the {sweeps[0].varied} changed (the rest of the case kept; the controller at its "
+            "best command for the judged case; a diagnostic, not a target):\n\n" + sweep_table(sweeps, n_seeds) + "\n")
 
 
 def _fmt(value: float) -> str:
