@@ -343,6 +343,8 @@ def _value_sweep(cmp: Comparison, varied: str, unit: str, levels: tuple[float, .
                  judged: int | None, seeds: Sequence[int], policy: Callable[[np.ndarray], Any] | None,
                  base_kwargs: Mapping[str, Any], nthread: int | None,
                  progress: Callable[[str], None] | None) -> ValueSweep:
+    """One :class:`ValueSweep`: ``cmp``'s case run as each of ``variants`` (its setting
+    ``varied`` at ``levels``), reported through ``progress``."""
     runs = _survival_over(cmp, variants, judged, seeds, policy, base_kwargs, nthread)
     if progress is not None:
         progress(f"{cmp.compared.case.name} {varied}: " + ", ".join(f"{w} {list(v)}" for w, v in runs.items()))
