@@ -267,3 +267,75 @@ def test_vector_env_draws_the_same_lanes_bitwise(terrain: dict) -> None:
         assert np.array_equal(obs_v, np.stack([o[0] for o in out]))
         assert np.array_equal(rew_v, np.array([o[1] for o in out]))
     vec.close()
+
+
+CURRICULUM = dict(terrain="rough", terrain_params={"amplitude": 0.015, "seed": 3, "lanes": 4, "half_width": 6.0},
+                  terrain_curriculum=True, command=(0.0, 0.0, 0.0), episode_time=2.0)
+
+
+def test_next_level_moves_up_after_a_survived_episode_and_down_after_a_fall() -> None:
+    t = Terrain("rough", lanes=4, half_width=6.0)
+    level = np.array([0, 0, 1, 3, 3, 2])
+    fell = np.array([True, False, True, False, True, False])
+    survived = np.array([False, True, False, True, False, False])
+    np.testing.assert_array_equal(t.next_level(level, fell, survived), [0, 1, 0, 3, 2, 2])
+
+
+def test_terrain_curriculum_starts_each_episode_in_the_lane_it_earned() -> None:
+    """Episodes of 2 s, the gait controller stepping in place: the first starts on the flat lane;
+    each next one starts one lane up after an episode that ran its 2 s and one lane down after
+    a fall (both read from MuJoCo: the torso's height above the ground and its tilt), never below the flat
+    lane (a fall there, forced by a 300 N shove, keeps it); ``info["terrain_level"]`` is the
+    episode's lane."""
+    env = gym.make("TulipWalk-v1", **CURRICULUM).unwrapped
+    centers, root = env.terrain.lane_centers, env.robot.root_qpos_adr
+    expected, outcomes = 0, []
+    for episode in range(5):
+        env.reset(seed=episode)
+        assert env.data.qpos[root] == 0.0 and env.data.qpos[root + 1] == centers[expected], episode
+        shove = episode == 4
+        for k in range(env.max_episode_steps):
+            if shove:
+                env.data.xfrc_applied[env.robot.torso_id, 0] = 300.0
+            _, _, terminated, truncated, info = env.step(env.baseline_action())
+            assert info["terrain_level"] == expected
+            if terminated or truncated:
+                break
+        env.data.xfrc_applied[:] = 0.0
+        imu = env.data.site_xpos[env.robot.imu_site]
+        height = imu[2] - env.terrain.height(imu[None, :2])[0]
+        tilt = np.arccos(np.clip(env.data.site_xmat[env.robot.imu_site][8], -1.0, 1.0))
+        down = bool(audit.fallen_state(np.array([height]), np.array([tilt]))[0])
+        assert terminated == down and truncated == (k == env.max_episode_steps - 1 and not down)
+        outcomes.append("fell" if terminated else "ran")
+        expected = max(expected - 1, 0) if terminated else min(expected + 1, 3)
+    assert "ran" in outcomes and "fell" in outcomes, outcomes
+    with pytest.raises(ValueError, match="terrain_curriculum"):
+        gym.make("TulipWalk-v1", terrain="rough", terrain_curriculum=True)
+    with pytest.raises(TypeError, match="terrain_curriculum"):
+        gym.make("TulipWalk-v1", **{**CURRICULUM, "terrain_curriculum": "yes"})
+    with pytest.raises(ValueError, match="start lanes"):
+        env.terrain.start_xy(np.array([[0.3]]), lane=np.array([4]))
+
+
+def test_vector_env_runs_the_terrain_curriculum_as_the_single_envs() -> None:
+    """The vector env's rows move between lanes as single envs do (their own resets after each
+    ended episode): the same observations and root positions, bit for bit, over several
+    episodes of 1 s."""
+    kw = {**CURRICULUM, "episode_time": 1.0}
+    vec = gym.make_vec("TulipWalk-v1", num_envs=3, vectorization_mode="vector_entry_point", nthread=2, **kw)
+    singles = [gym.make("TulipWalk-v1", **kw) for _ in range(3)]
+    obs_v, _ = vec.reset(seed=21)
+    obs_s = [e.reset(seed=21 + i)[0] for i, e in enumerate(singles)]
+    assert np.array_equal(obs_v, np.stack(obs_s))
+    levels = set()
+    for _ in range(160):
+        obs_v, _, _, _, info_v = vec.step(np.zeros((3, 12), np.float32))
+        for i, e in enumerate(singles):
+            o, _, te, tr, info = e.step(np.zeros(12, np.float32))
+            assert info["terrain_level"] == info_v["terrain_level"][i]
+            levels.add(info["terrain_level"])
+            obs_s[i] = e.reset()[0] if te or tr else o
+        assert np.array_equal(obs_v, np.stack(obs_s))
+    assert len(levels) >= 2  # the rows did move between lanes
+    vec.close()

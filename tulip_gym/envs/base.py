@@ -130,6 +130,7 @@ class TulipEnv(MujocoEnv):
         randomization: DomainRandomization | Mapping[str, Any] | bool | None = None,
         terrain: Terrain | str = "flat",
         terrain_params: Mapping[str, Any] | None = None,
+        terrain_curriculum: bool = False,
         sensor_noise: SensorNoise | Mapping[str, float] | None = None,
         action_latency: tuple[float, float] = (0.0, 0.0),
         **kwargs: Any,
@@ -187,6 +188,16 @@ class TulipEnv(MujocoEnv):
         self.randomization = DomainRandomization.coerce(randomization)
         #: the ground (built into the scene as it is loaded; fixed for this env's lifetime)
         self.terrain = Terrain.coerce(terrain, terrain_params)
+        if not isinstance(terrain_curriculum, bool):
+            raise TypeError(f"terrain_curriculum must be True or False, got {terrain_curriculum!r}")
+        if terrain_curriculum and self.terrain.lanes < 2:
+            raise ValueError("terrain_curriculum needs lanes to move between: a rough terrain with "
+                             f"terrain_params lanes >= 2, got terrain {self.terrain.kind!r} with {self.terrain.lanes} lane(s)")
+        #: lanes as levels (:meth:`Terrain.next_level`): each episode starts in the lane its
+        #: predecessors earned, from the flat first lane up; False: lanes drawn at random
+        self.terrain_curriculum = terrain_curriculum
+        self._terrain_level = 0
+        self._episode_end: tuple[bool, bool] | None = None  # (fell, survived) of the episode that ended
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / control_dt))}
         self._obs_layout: ObsLayout | None = None
         self._render_ok = False  # the first render() created its OpenGL context
@@ -471,7 +482,14 @@ class TulipEnv(MujocoEnv):
         drawn = self.start_poses([self.np_random], np.zeros(1, dtype=int))
         quat, q = (self._initial_root_quat(), self._initial_qpos()) if drawn is None else (drawn[0][0], drawn[1][0])
         self.data.qpos[adr + 3 : adr + 7] = quat
-        start = draw_start_xy(self.terrain, [self.np_random], np.zeros(1, dtype=int))
+        lane = None
+        if self.terrain_curriculum:
+            if self._episode_end is not None:
+                self._terrain_level = int(self.terrain.next_level(np.array([self._terrain_level]),
+                                                                  *(np.array([v]) for v in self._episode_end))[0])
+            self._episode_end = None
+            lane = np.array([self._terrain_level])
+        start = draw_start_xy(self.terrain, [self.np_random], np.zeros(1, dtype=int), lane)
         if start is not None:
             self.data.qpos[adr : adr + 2] = start[0]
         self.robot.set_qpos(self.data, q + noise_q)
@@ -567,6 +585,7 @@ class TulipEnv(MujocoEnv):
         reward = float(sum(terms.values()))
         if terminated or truncated:
             info["episode_metrics"] = self.episode_metrics()
+        self._note_terrain_level(info, terminated, truncated)
         if self.render_mode == "human":
             self.render()
         return self._get_obs(), reward, terminated, truncated, info
@@ -583,7 +602,16 @@ class TulipEnv(MujocoEnv):
         info = row_to_python(self.kernel.diverged_info(self._core))
         info["divergence"] = cause
         info["episode_metrics"] = self.episode_metrics()
+        self._note_terrain_level(info, True, truncated)
         return self._get_obs(), 0.0, True, truncated, info
+
+    def _note_terrain_level(self, info: dict[str, Any], terminated: bool, truncated: bool) -> None:
+        """With the terrain curriculum: ``info["terrain_level"]`` (this episode's lane) and, when
+        the episode ends, how (the next reset moves the lane by it)."""
+        if self.terrain_curriculum:
+            info["terrain_level"] = self._terrain_level
+            if terminated or truncated:
+                self._episode_end = (bool(terminated), bool(truncated and not terminated))
 
     def episode_metrics(self) -> dict[str, float]:
         """Metrics of the episode so far (tasks add theirs); evaluation reads these.

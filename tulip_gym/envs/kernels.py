@@ -172,13 +172,15 @@ def draw_uniform(rngs: Sequence[np.random.Generator], ids: np.ndarray, low: floa
     return out
 
 
-def draw_start_xy(terrain: Terrain, rngs: Sequence[np.random.Generator], ids: np.ndarray) -> np.ndarray | None:
+def draw_start_xy(terrain: Terrain, rngs: Sequence[np.random.Generator], ids: np.ndarray,
+                  lane: np.ndarray | None = None) -> np.ndarray | None:
     """The start positions (len(ids), 2) [m] of the envs ``ids``' episodes on ``terrain``
-    (:meth:`Terrain.start_xy`, its ``start_draws`` uniform draws per env), or None where the
-    terrain has one start (the origin; nothing drawn)."""
+    (:meth:`Terrain.start_xy`, its ``start_draws`` uniform draws per env; ``lane``: the envs'
+    lanes instead of the drawn ones), or None where the terrain has one start (the origin;
+    nothing drawn)."""
     if not terrain.start_draws:
         return None
-    return terrain.start_xy(draw_uniform(rngs, ids, 0.0, 1.0, size=terrain.start_draws))
+    return terrain.start_xy(draw_uniform(rngs, ids, 0.0, 1.0, size=terrain.start_draws), lane)
 
 
 def latency_substeps(rngs: Sequence[np.random.Generator], ids: np.ndarray, latency: tuple[float, float],

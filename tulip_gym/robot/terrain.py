@@ -10,7 +10,8 @@ so it has no row in the parameter table): a frozen, validated description of the
   with ``lanes`` = L > 1 the field's width is split into L lanes along x, lane k's heights
   scaled by k / (L - 1): lane 0 flat, the last at the full amplitude, and each episode starts
   in a lane drawn per env (:meth:`Terrain.start_xy`; legged_gym's terrain rows, one field for
-  every env of a batch); ``start_spread`` = s > 0 moves each episode's start sideways by a
+  every env of a batch), or, under an env's ``terrain_curriculum``, in the lane its earlier
+  episodes earned (:meth:`Terrain.next_level`); ``start_spread`` = s > 0 moves each episode's start sideways by a
   uniform draw in [-s, s] about its lane's centre line, so that the episodes of one field
   walk different ground (the field is the same for every seed);
   ``steps`` lowers the floor plane to the lowest level and adds one box per level above it
@@ -194,21 +195,37 @@ class Terrain:
         several), one for the sideways spread (with one); 0: every episode starts at the origin."""
         return int(self.lanes > 1) + int(self.start_spread > 0)
 
-    def start_xy(self, u: np.ndarray) -> np.ndarray | None:
+    def start_xy(self, u: np.ndarray, lane: np.ndarray | None = None) -> np.ndarray | None:
         """The episodes' start positions (n, 2) [m] from uniform draws ``u`` (n, start_draws)
         in [0, 1): x = 0, y on the centre line of lane floor(u[:, 0] lanes) (with several),
         plus (2 u[:, -1] - 1) start_spread (with a spread); None when nothing is drawn
-        (everything starts at the origin)."""
+        (everything starts at the origin). ``lane`` (n,) whole numbers in [0, lanes): these
+        lanes instead of the drawn ones (a terrain curriculum; the draw is made all the same,
+        so the generator's stream does not depend on it)."""
         if not self.start_draws:
             return None
         u = np.asarray(u, dtype=float).reshape(-1, self.start_draws)
         y = np.zeros(u.shape[0])
         if self.lanes > 1:
-            lane = np.minimum((u[:, 0] * self.lanes).astype(int), self.lanes - 1)
-            y = self.lane_centers[lane]
+            drawn = np.minimum((u[:, 0] * self.lanes).astype(int), self.lanes - 1)
+            if lane is not None:
+                lane = np.asarray(lane)
+                if lane.shape != drawn.shape or not np.all((lane >= 0) & (lane < self.lanes) & (lane == np.round(lane))):
+                    raise ValueError(f"start lanes must be {drawn.shape[0]} whole numbers in [0, {self.lanes}), "
+                                     f"got {lane!r}")
+            y = self.lane_centers[drawn if lane is None else lane.astype(int)]
         if self.start_spread > 0:
             y = y + (2 * u[:, -1] - 1) * self.start_spread
         return np.stack([np.zeros(y.shape), y], axis=-1)
+
+    def next_level(self, level: np.ndarray, fell: np.ndarray, survived: np.ndarray) -> np.ndarray:
+        """A terrain curriculum's next lanes (legged_gym's terrain levels, with the lanes as the
+        levels): an episode that ran to its time limit (``survived``) moves its env one lane
+        up, to rougher ground (at most the last), one that ended in a fall (``fell``) one lane
+        down (at least the flat first); any other keeps its lane. Arrays of one shape, (n,)."""
+        level = np.asarray(level, dtype=np.int64)
+        return np.where(fell, np.maximum(level - 1, 0),
+                        np.where(survived, np.minimum(level + 1, self.lanes - 1), level))
 
     def height(self, xy: np.ndarray) -> np.ndarray:
         """The ground's height [m] under the points ``xy`` (..., 2): 0 (flat), x tan(angle)

@@ -86,6 +86,8 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._obs = np.zeros(self.observation_space.shape)
         self._started = False
+        #: (num_envs,) each env's lane under the terrain curriculum (the template's ``terrain_curriculum``)
+        self._terrain_level = np.zeros(self.num_envs, dtype=np.int64)
         r = t.robot
         self._ctrl_pos, self._ctrl_vel = r.ctrl_pos_adr, r.ctrl_vel_adr
         self._qpos0 = t.init_qpos.copy()
@@ -206,6 +208,10 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         done = terminated | truncated
         obs = k.observation(f, c, task.task_obs(f, c), task.privileged_obs)
         infos = _masked(info, ~done)
+        if self.template.terrain_curriculum:  # this episode's lane; an ended one moves it (Terrain.next_level)
+            infos["terrain_level"] = self._terrain_level.copy()
+            self._terrain_level = self.template.terrain.next_level(self._terrain_level, done & terminated,
+                                                                   done & truncated & ~terminated)
         if done.any():
             infos.update(self._final(obs, info, done, diverged, physics.divergence))
             self._reset_rows(done)
@@ -265,7 +271,7 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         drawn = t.start_poses(self._rngs, ids)
         quat, start_q = (self._start_quat, self._start_q) if drawn is None else drawn
         qpos[:, root + 3:root + 7] = quat
-        start = draw_start_xy(t.terrain, self._rngs, ids)
+        start = draw_start_xy(t.terrain, self._rngs, ids, self._terrain_level[ids] if t.terrain_curriculum else None)
         if start is not None:
             qpos[:, root:root + 2] = start
         qpos[:, r.qpos_adr] = start_q + noise_q
