@@ -333,7 +333,8 @@ def test_vector_env_runs_the_terrain_curriculum_as_the_single_envs() -> None:
         obs_v, _, _, _, info_v = vec.step(np.zeros((3, 12), np.float32))
         for i, e in enumerate(singles):
             o, _, te, tr, info = e.step(np.zeros(12, np.float32))
-            assert info["terrain_level"] == info_v["terrain_level"][i]
+            row = info_v["final_info"] if te or tr else info_v  # Gymnasium's vector info: an ended row's is final
+            assert row["_terrain_level"][i] and info["terrain_level"] == row["terrain_level"][i]
             levels.add(info["terrain_level"])
             obs_s[i] = e.reset()[0] if te or tr else o
         assert np.array_equal(obs_v, np.stack(obs_s))

@@ -30,10 +30,16 @@ def _same_info(x, y, path: str) -> None:
         assert type(x) is type(y) and (x == y or (x != x and y != y)), f"{path}: {x!r} vs {y!r}"
 
 
-def test_adapter_gives_what_dummy_vec_env_gives() -> None:
+CURRICULUM = dict(KWARGS, terrain="rough", terrain_params={"amplitude": 0.015, "lanes": 3}, terrain_curriculum=True)
+
+
+@pytest.mark.parametrize("kwargs", [KWARGS, CURRICULUM], ids=["plain", "terrain_curriculum"])
+def test_adapter_gives_what_dummy_vec_env_gives(kwargs: dict) -> None:
+    """The per-row infos (the terrain curriculum's ``terrain_level`` too), observations, rewards
+    and dones of the adapter equal DummyVecEnv's over the single envs."""
     n = 3
-    ours = _adapter(n, **KWARGS)
-    ref = DummyVecEnv([lambda: gym.make("TulipStand-v0", **KWARGS) for _ in range(n)])
+    ours = _adapter(n, **kwargs)
+    ref = DummyVecEnv([lambda: gym.make("TulipStand-v0", **kwargs) for _ in range(n)])
     ours.seed(7)
     ref.seed(7)
     obs, ref_obs = ours.reset(), ref.reset()

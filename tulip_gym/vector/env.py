@@ -207,11 +207,11 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         terminated = terminated | diverged
         done = terminated | truncated
         obs = k.observation(f, c, task.task_obs(f, c), task.privileged_obs)
-        infos = _masked(info, ~done)
-        if self.template.terrain_curriculum:  # this episode's lane; an ended one moves it (Terrain.next_level)
-            infos["terrain_level"] = self._terrain_level.copy()
+        if self.template.terrain_curriculum:  # the episode's lane (an ended one's in final_info)
+            info = {**info, "terrain_level": self._terrain_level.copy()}
             self._terrain_level = self.template.terrain.next_level(self._terrain_level, done & terminated,
                                                                    done & truncated & ~terminated)
+        infos = _masked(info, ~done)
         if done.any():
             infos.update(self._final(obs, info, done, diverged, physics.divergence))
             self._reset_rows(done)
@@ -347,6 +347,8 @@ class TulipVectorEnv(gym.vector.VectorEnv):
             for i in np.flatnonzero(diverged):
                 cause[i] = divergence[i]
             div = self.kernel.diverged_info(self.core)
+            if "terrain_level" in info:  # as the single env's diverged step reports it
+                div = {**div, "terrain_level": info["terrain_level"]}
             for key, value in div.items():  # a diverged env's entries replace its step info's
                 base = final.get(key, np.zeros(n, dtype=value.dtype))
                 final[key] = np.where(diverged, value, base)
