@@ -512,3 +512,49 @@ def test_every_evaluation_runs_the_same_episodes(tmp_path) -> None:
     assert len(results) == 3
     np.testing.assert_allclose(results, np.broadcast_to(results[0], results.shape), rtol=1e-6)
     assert abs(results[0, 0] - results[0, 1]) > 1e-3 * abs(results[0, 0])  # two different episodes
+
+
+CURRICULUM_KWARGS = ("-p", "env_kwargs.terrain=rough", "-p", "env_kwargs.terrain_params={amplitude: 0.015, lanes: 3}",
+                     "-p", "env_kwargs.terrain_curriculum=true")
+
+
+def test_a_terrain_curriculum_trains_and_its_evaluations_run_the_same_episodes(tmp_path) -> None:
+    """Under ``terrain_curriculum`` the training envs move between lanes, the evaluation env does
+    not (the curriculum is off there: its lanes are drawn, the same ones every evaluation), so
+    an unchanging policy scores the same at every evaluation; the training logs its envs' mean
+    lane through TerrainLevelLog."""
+    run_dir = tmp_path / "run"
+    argv = ["--env", "TulipStand-v0", "--total-timesteps", "384", "--run-dir", str(run_dir), *TINY,
+            "-p", "n_eval_episodes=2", "-p", "learning_rate=1e-12", "-p", "normalize=false", "--seed", "3",
+            *CURRICULUM_KWARGS]
+    assert train_main(argv) == 0
+    results = np.load(run_dir / "eval" / "evaluations.npz")["results"]
+    np.testing.assert_allclose(results, np.broadcast_to(results[0], results.shape), rtol=1e-6)
+    cfg = yaml.safe_load((run_dir / "config.yml").read_text())["TulipStand-v0"]
+    assert cfg["env_kwargs"]["terrain_curriculum"] is True
+    cbs = callbacks.training_callbacks(runs.RunArtifacts(tmp_path / "other"), {**cfg, "eval_freq": 0}, "TulipStand-v0",
+                                       2, 3)
+    assert [type(cb) for cb in cbs if isinstance(cb, callbacks.TerrainLevelLog)] == [callbacks.TerrainLevelLog]
+    env = factory.evaluation_env("TulipStand-v0", cfg, seed=1, n_envs=1)
+    assert env.get_attr("terrain_curriculum") == [False]
+    env.close()
+
+
+def test_terrain_level_log_records_the_mean_lane() -> None:
+    class Logger:
+        def __init__(self) -> None:
+            self.records: dict[str, float] = {}
+
+        def record(self, key: str, value: float) -> None:
+            self.records[key] = value
+
+    cb = callbacks.TerrainLevelLog()
+    log = Logger()
+    cb.model = type("Model", (), {"logger": log})()
+    cb.locals = {"infos": [{"terrain_level": 1}, {"terrain_level": 4}, {}]}
+    cb._on_rollout_end()
+    assert log.records == {"rollout/terrain_level": 2.5}
+    log.records.clear()
+    cb.locals = {"infos": [{}, {}]}
+    cb._on_rollout_end()
+    assert log.records == {}

@@ -23,7 +23,7 @@ from tulip_gym.rl.errors import ConfigError
 from tulip_gym.rl.factory import evaluation_env
 from tulip_gym.rl.runs import STATS_FILE, RunArtifacts
 
-__all__ = ["ActionLogStd", "check_action_log_std", "set_action_log_std", "training_callbacks", "save_checkpoint",
+__all__ = ["ActionLogStd", "TerrainLevelLog", "check_action_log_std", "set_action_log_std", "training_callbacks", "save_checkpoint",
            "EVAL_SEED_OFFSET"]
 
 #: The evaluation env's seed is the run's seed plus this (its episodes differ from training's).
@@ -177,7 +177,23 @@ def training_callbacks(run: RunArtifacts, cfg: dict[str, Any], env_id: str, n_en
                         best_model_save_path=None, deterministic=True, verbose=0)
         _restore_eval_history(cb, run, done_steps)
         out.append(cb)
+    if (cfg.get("env_kwargs") or {}).get("terrain_curriculum"):
+        out.append(TerrainLevelLog())
     return out
+
+
+class TerrainLevelLog(BaseCallback):
+    """Under a terrain curriculum, the training envs' mean lane (``info["terrain_level"]``) at
+    each rollout's end, logged as ``rollout/terrain_level`` (tensorboard and the progress log):
+    how far up the lanes the policy has earned its way."""
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        levels = [info["terrain_level"] for info in self.locals.get("infos", ()) if "terrain_level" in info]
+        if levels:
+            self.logger.record("rollout/terrain_level", float(np.mean(levels)))
 
 
 class _TimedEval(EvalCallback):

@@ -116,8 +116,13 @@ def evaluation_env(env_id: str, cfg: dict[str, Any], seed: int, n_envs: int = 1,
     """``n_envs`` envs for periodic evaluation (SB3's evaluation spreads its episodes over them:
     one each when ``n_envs`` is the episode count, run side by side in a batched vector env),
     wrapped in VecNormalize without training or reward normalization when ``cfg`` normalizes
-    (SB3's EvalCallback copies the training statistics into it)."""
-    venv = make_vec_env(env_id, n_envs, seed, dict(cfg.get("env_kwargs") or {}), vec_env)
+    (SB3's EvalCallback copies the training statistics into it). A terrain curriculum
+    (``terrain_curriculum``) is switched off there: its lanes move with the episodes, so each
+    evaluation would run other ground; the evaluation draws its lanes at random, the same
+    episodes every time."""
+    kwargs = dict(cfg.get("env_kwargs") or {})
+    kwargs.pop("terrain_curriculum", None)
+    venv = make_vec_env(env_id, n_envs, seed, kwargs, vec_env)
     norm = normalize_config(cfg)
     if norm is None:
         return venv
