@@ -313,3 +313,27 @@ def test_every_case_runs_the_path_hold_for_a_policy_trained_without_it_at_times(
     kept = run_case(case, [1000], nthread=1, env_id=ENV_ID, base_kwargs={**base, "path_hold_dropout": 0.0})
     assert dropped.figures["path_drift"] == kept.figures["path_drift"]
     assert dropped.figures["controller_lateral"] == kept.figures["controller_lateral"]
+
+
+def test_every_case_runs_on_its_own_ground_for_a_policy_trained_on_rough_lanes() -> None:
+    """A policy trained on rough lanes under a terrain curriculum: the flat-ground cases run on
+    flat ground, the slopes and the rough case on theirs (the judged field: one lane, seed 0),
+    none under the curriculum (the envs as MuJoCo built them: the floor's geom type)."""
+    import mujoco
+
+    from tulip_gym.audit import make_case_env
+
+    base = {"residual": True, "terrain": "rough", "terrain_curriculum": True,
+            "terrain_params": {"amplitude": 0.015, "lanes": 6, "seed": 1, "start_spread": 0.35}}
+    kinds = {}
+    for c in ISSUE14_CASES:
+        envs = make_case_env(c.case, 2, env_id=ENV_ID, base_kwargs=base, nthread=1)
+        t = envs.template
+        hfield = t.model.geom("floor").type == mujoco.mjtGeom.mjGEOM_HFIELD
+        kinds[c.case.name] = (t.terrain.kind, t.terrain.lanes, t.terrain.seed, bool(hfield), t.terrain_curriculum)
+        envs.close()
+    assert kinds["rough_1.5cm"] == ("rough", 1, 0, True, False)
+    assert kinds["slope_+3"][:1] == ("slope",) and kinds["slope_-3"][:1] == ("slope",)
+    others = {k: v for k, v in kinds.items() if not k.startswith(("rough", "slope"))}
+    assert len(others) == len(ISSUE14_CASES) - 3
+    assert set(others.values()) == {("flat", 1, 0, False, False)}, others

@@ -8,8 +8,9 @@ and so on). A :class:`ComparedCase` is one of the issue's cases: a :class:`~tuli
 * The **policy** runs the case as it is, at the case's command, in TulipWalk-v1 with its
   training kwargs under the case's (``NOMINAL`` switches the training's randomization, sensor
   noise, action latency and random pushes off; the ``randomized_*`` cases keep them). Every case
-  runs the path hold in every episode (``DEPLOYED``), also for a policy trained with
-  ``path_hold_dropout``.
+  runs the path hold in every episode and on the case's own ground (``DEPLOYED``: flat unless
+  the case names a terrain), also for a policy trained with ``path_hold_dropout`` or on rough
+  lanes under a terrain curriculum.
 * The **gait controller** runs the same case, the same env and seeds, at each of the
   ``candidates`` commands, and is judged for the case's command (``WalkCase.judged_against``):
   its **best setting** is the candidate with the smallest tracking error over all seeds, a
@@ -58,8 +59,11 @@ __all__ = ["ComparedCase", "Comparison", "ISSUE14_CASES", "DEPLOYED", "NOMINAL",
 #: the env the policies of issue 14 act in (the controller runs in it too, with a zero residual)
 ENV_ID = "TulipWalk-v1"
 #: kwargs every case runs with, whatever the policy trained with: the path hold in every episode
-#: (``path_hold_dropout`` drops it from training episodes only; a deployed walk runs its hold)
-DEPLOYED: dict[str, Any] = {"path_hold_dropout": 0.0}
+#: (``path_hold_dropout`` drops it from training episodes only; a deployed walk runs its hold),
+#: flat ground unless the case names its own (a policy trained on rough lanes is judged on the
+#: case's ground, not on its training field), no terrain curriculum
+DEPLOYED: dict[str, Any] = {"path_hold_dropout": 0.0, "terrain": "flat", "terrain_params": None,
+                            "terrain_curriculum": False}
 #: kwargs that switch the training's randomization off: the nominal robot, exact sensors, no
 #: latency, no random pushes
 NOMINAL: dict[str, Any] = {"randomization": None, "sensor_noise": None, "action_latency": (0.0, 0.0),
