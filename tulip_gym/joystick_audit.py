@@ -397,12 +397,16 @@ def phase_table(sweeps: Sequence[PhaseSweep], n_seeds: int) -> str:
     head = "| case | who | " + " | ".join(f"+{o:.2f} s" for o in offsets) + " |"
     lines = [head, "|" + "---|" * (2 + len(offsets))]
     for s in sweeps:
-        for who, vals in (("policy", s.policy), ("controller " + ("" if s.controller_command is None else
-                                                                   _cmd(s.controller_command)), s.controller)):
-            if vals is not None:
-                lines.append(f"| {s.case} (from {s.starts[0]:g} s) | {who.strip()} | "
-                             + " | ".join(f"{round(v * n_seeds)}/{n_seeds}" for v in vals) + " |")
+        lines += _survival_rows(s, f"{s.case} (from {s.starts[0]:g} s)", n_seeds)
     return "\n".join(lines)
+
+
+def _survival_rows(sweep: PhaseSweep | ValueSweep, label: str, n_seeds: int) -> list[str]:
+    """A sweep's table rows: the policy's and the controller's (at its command) survivors /
+    seeds at each point, those that ran, under ``label`` in the case column."""
+    ctl = "controller" + ("" if sweep.controller_command is None else " " + _cmd(sweep.controller_command))
+    return [f"| {label} | {who} | " + " | ".join(f"{round(v * n_seeds)}/{n_seeds}" for v in vals) + " |"
+            for who, vals in (("policy", sweep.policy), (ctl, sweep.controller)) if vals is not None]
 
 
 def phase_report(sweeps: Sequence[PhaseSweep], n_seeds: int) -> str:
@@ -422,11 +426,7 @@ def sweep_table(sweeps: Sequence[ValueSweep], n_seeds: int) -> str:
     head = "| case | who | " + " | ".join(f"{v:g} {sweeps[0].unit}" for v in sweeps[0].values) + " |"
     lines = [head, "|" + "---|" * (2 + len(sweeps[0].values))]
     for s in sweeps:
-        for who, vals in (("policy", s.policy), ("controller " + ("" if s.controller_command is None else
-                                                                   _cmd(s.controller_command)), s.controller)):
-            if vals is not None:
-                lines.append(f"| {s.case} | {who.strip()} | " + " | ".join(f"{round(v * n_seeds)}/{n_seeds}" for v in vals)
-                             + " |")
+        lines += _survival_rows(s, s.case, n_seeds)
     return "\n".join(lines)
 
 
