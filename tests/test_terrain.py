@@ -318,11 +318,39 @@ def test_terrain_curriculum_starts_each_episode_in_the_lane_it_earned() -> None:
         env.terrain.start_xy(np.array([[0.3]]), lane=np.array([4]))
 
 
-def test_vector_env_runs_the_terrain_curriculum_as_the_single_envs() -> None:
+def test_terrain_init_level_spreads_the_first_episodes_over_the_lower_lanes() -> None:
+    """``terrain_init_level=2``: each env's first episode starts on the centre line of a lane
+    from 0 to 2 (read from the root position MuJoCo starts it at), drawn per env, so 24 envs
+    of other seeds start in each of the three and never in lane 3; a later ``reset(seed=...)``
+    of the same env draws no new lane (it keeps the one its episodes reached). Without the
+    curriculum, outside the lanes or not a whole number, it is refused, naming the argument."""
+    kw = {**CURRICULUM, "terrain_init_level": 2}
+    first = []
+    for seed in range(24):
+        env = gym.make("TulipWalk-v1", **kw).unwrapped
+        env.reset(seed=seed)
+        centers, root = env.terrain.lane_centers, env.robot.root_qpos_adr
+        lane = int(np.flatnonzero(np.isclose(centers, env.data.qpos[root + 1]))[0])
+        first.append(lane)
+        if seed == 0:  # the next reset, reseeded, starts where the first episode left the level
+            env.reset(seed=1000)
+            assert env.data.qpos[root + 1] == centers[lane]
+    assert set(first) == {0, 1, 2}, first
+    with pytest.raises(ValueError, match="terrain_init_level.*terrain_curriculum"):
+        gym.make("TulipWalk-v1", **{**kw, "terrain_curriculum": False})
+    with pytest.raises(ValueError, match="terrain_init_level must be a lane, 0 to 3"):
+        gym.make("TulipWalk-v1", **{**kw, "terrain_init_level": 4})
+    with pytest.raises(TypeError, match="terrain_init_level"):
+        gym.make("TulipWalk-v1", **{**kw, "terrain_init_level": True})
+
+
+@pytest.mark.parametrize("init_level", [0, 3])
+def test_vector_env_runs_the_terrain_curriculum_as_the_single_envs(init_level: int) -> None:
     """The vector env's rows move between lanes as single envs do (their own resets after each
-    ended episode): the same observations and root positions, bit for bit, over several
-    episodes of 1 s."""
-    kw = {**CURRICULUM, "episode_time": 1.0}
+    ended episode; with ``terrain_init_level`` each row's first lane drawn as the single env
+    seeded ``seed + i`` draws it): the same observations and root positions, bit for bit, over
+    several episodes of 1 s."""
+    kw = {**CURRICULUM, "episode_time": 1.0, "terrain_init_level": init_level}
     vec = gym.make_vec("TulipWalk-v1", num_envs=3, vectorization_mode="vector_entry_point", nthread=2, **kw)
     singles = [gym.make("TulipWalk-v1", **kw) for _ in range(3)]
     obs_v, _ = vec.reset(seed=21)

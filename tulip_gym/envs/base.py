@@ -70,8 +70,8 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from tulip_gym.control.pid import PidGains
 from tulip_gym.envs.config import TaskConfig
-from tulip_gym.envs.kernels import (BatchedTask, EnvCore, MjDataFrame, TulipKernel, draw_start_xy, latency_substeps,
-                                    push_force_range, row_to_python)
+from tulip_gym.envs.kernels import (BatchedTask, EnvCore, MjDataFrame, TulipKernel, draw_initial_level, draw_start_xy,
+                                    latency_substeps, push_force_range, row_to_python)
 from tulip_gym.envs.randomization import DomainRandomization, DomainRandomizer
 from tulip_gym.envs.noise import SensorNoise, draw_keys
 from tulip_gym.envs.servos import ServoBank
@@ -131,6 +131,7 @@ class TulipEnv(MujocoEnv):
         terrain: Terrain | str = "flat",
         terrain_params: Mapping[str, Any] | None = None,
         terrain_curriculum: bool = False,
+        terrain_init_level: int = 0,
         sensor_noise: SensorNoise | Mapping[str, float] | None = None,
         action_latency: tuple[float, float] = (0.0, 0.0),
         **kwargs: Any,
@@ -196,7 +197,19 @@ class TulipEnv(MujocoEnv):
         #: lanes as levels (:meth:`Terrain.next_level`): each episode starts in the lane its
         #: predecessors earned, from the flat first lane up; False: lanes drawn at random
         self.terrain_curriculum = terrain_curriculum
+        if isinstance(terrain_init_level, bool) or not isinstance(terrain_init_level, (int, np.integer)):
+            raise TypeError(f"terrain_init_level must be a whole number of lanes, got {terrain_init_level!r}")
+        if terrain_init_level and not terrain_curriculum:
+            raise ValueError(f"terrain_init_level ({terrain_init_level}) is the curriculum's highest first lane: "
+                             "it needs terrain_curriculum=True")
+        if not 0 <= terrain_init_level < max(self.terrain.lanes, 1):
+            raise ValueError(f"terrain_init_level must be a lane, 0 to {self.terrain.lanes - 1}, "
+                             f"got {terrain_init_level}")
+        #: under the curriculum, the highest lane an env's first episode may start in (drawn
+        #: uniformly from 0 to it at the first reset; 0: every env starts on the flat lane)
+        self.terrain_init_level = int(terrain_init_level)
         self._terrain_level = 0
+        self._terrain_level_drawn = False
         self._episode_end: tuple[bool, bool] | None = None  # (fell, survived) of the episode that ended
         self.metadata = {**type(self).metadata, "render_fps": int(round(1.0 / control_dt))}
         self._obs_layout: ObsLayout | None = None
@@ -484,6 +497,10 @@ class TulipEnv(MujocoEnv):
         self.data.qpos[adr + 3 : adr + 7] = quat
         lane = None
         if self.terrain_curriculum:
+            if self.terrain_init_level and not self._terrain_level_drawn:
+                self._terrain_level = int(draw_initial_level([self.np_random], np.zeros(1, dtype=int),
+                                                             self.terrain_init_level)[0])
+            self._terrain_level_drawn = True
             if self._episode_end is not None:
                 self._terrain_level = int(self.terrain.next_level(np.array([self._terrain_level]),
                                                                   *(np.array([v]) for v in self._episode_end))[0])

@@ -183,6 +183,14 @@ def draw_start_xy(terrain: Terrain, rngs: Sequence[np.random.Generator], ids: np
     return terrain.start_xy(draw_uniform(rngs, ids, 0.0, 1.0, size=terrain.start_draws), lane)
 
 
+def draw_initial_level(rngs: Sequence[np.random.Generator], ids: np.ndarray, top: int) -> np.ndarray:
+    """The first lanes (len(ids),) of the envs ``ids`` under a terrain curriculum whose
+    ``terrain_init_level`` is ``top``: one ``rngs[i].integers(0, top + 1)`` per env, uniform over
+    lanes 0..top (legged_gym's ``max_init_terrain_level``: a batch that starts spread over the
+    levels instead of waiting, episode by episode, to climb from the flat lane)."""
+    return np.array([rngs[i].integers(0, top + 1) for i in ids], dtype=np.int64)
+
+
 def latency_substeps(rngs: Sequence[np.random.Generator], ids: np.ndarray, latency: tuple[float, float],
                      timestep: float) -> np.ndarray:
     """Each env of ``ids``'s action latency for its episode: :func:`draw_uniform` in

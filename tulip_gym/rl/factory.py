@@ -117,11 +117,12 @@ def evaluation_env(env_id: str, cfg: dict[str, Any], seed: int, n_envs: int = 1,
     one each when ``n_envs`` is the episode count, run side by side in a batched vector env),
     wrapped in VecNormalize without training or reward normalization when ``cfg`` normalizes
     (SB3's EvalCallback copies the training statistics into it). A terrain curriculum
-    (``terrain_curriculum``) is switched off there: its lanes move with the episodes, so each
+    (``terrain_curriculum``, with its ``terrain_init_level``) is switched off there: its lanes move with the episodes, so each
     evaluation would run other ground; the evaluation draws its lanes at random, the same
     episodes every time."""
     kwargs = dict(cfg.get("env_kwargs") or {})
     kwargs.pop("terrain_curriculum", None)
+    kwargs.pop("terrain_init_level", None)
     venv = make_vec_env(env_id, n_envs, seed, kwargs, vec_env)
     norm = normalize_config(cfg)
     if norm is None:

@@ -39,7 +39,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from tulip_gym.envs.base import N_DRIVEN, N_JOINTS, TulipEnv
-from tulip_gym.envs.kernels import EnvCore, draw_start_xy, draw_uniform, latency_substeps
+from tulip_gym.envs.kernels import EnvCore, draw_initial_level, draw_start_xy, draw_uniform, latency_substeps
 from tulip_gym.envs.noise import draw_keys
 from tulip_gym.vector.physics import BatchPhysics, default_threads
 
@@ -88,6 +88,8 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         self._started = False
         #: (num_envs,) each env's lane under the terrain curriculum (the template's ``terrain_curriculum``)
         self._terrain_level = np.zeros(self.num_envs, dtype=np.int64)
+        #: (num_envs,) whether each env's first lane was drawn (``terrain_init_level``: at its first reset)
+        self._terrain_level_drawn = np.zeros(self.num_envs, dtype=bool)
         r = t.robot
         self._ctrl_pos, self._ctrl_vel = r.ctrl_pos_adr, r.ctrl_vel_adr
         self._qpos0 = t.init_qpos.copy()
@@ -271,6 +273,11 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         drawn = t.start_poses(self._rngs, ids)
         quat, start_q = (self._start_quat, self._start_q) if drawn is None else drawn
         qpos[:, root + 3:root + 7] = quat
+        if t.terrain_curriculum:  # a first episode's lane, as the single env draws it
+            first = ids[~self._terrain_level_drawn[ids]]
+            if t.terrain_init_level and first.size:
+                self._terrain_level[first] = draw_initial_level(self._rngs, first, t.terrain_init_level)
+            self._terrain_level_drawn[ids] = True
         start = draw_start_xy(t.terrain, self._rngs, ids, self._terrain_level[ids] if t.terrain_curriculum else None)
         if start is not None:
             qpos[:, root:root + 2] = start
