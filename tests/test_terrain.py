@@ -344,19 +344,64 @@ def test_terrain_init_level_spreads_the_first_episodes_over_the_lower_lanes() ->
         gym.make("TulipWalk-v1", **{**kw, "terrain_init_level": True})
 
 
-@pytest.mark.parametrize("init_level", [0, 3])
-def test_vector_env_runs_the_terrain_curriculum_as_the_single_envs(init_level: int) -> None:
+def test_curriculum_outcome_demotes_only_early_falls() -> None:
+    """Of four ended episodes of at most 100 steps with ``demote_fraction`` 0.5: a fall at step 30
+    demotes, one at step 70 keeps the lane, a run to the limit promotes, a fall on the last step
+    neither promotes nor demotes; with 1.0 every fall demotes."""
+    from tulip_gym.envs.kernels import curriculum_outcome
+    terminated = np.array([True, True, False, True])
+    truncated = np.array([False, False, True, True])
+    steps = np.array([30, 70, 100, 100])
+    fell, survived = curriculum_outcome(terminated, truncated, steps, 100, 0.5)
+    np.testing.assert_array_equal(fell, [True, False, False, False])
+    np.testing.assert_array_equal(survived, [False, False, True, False])
+    fell, _ = curriculum_outcome(terminated, truncated, steps, 100, 1.0)
+    np.testing.assert_array_equal(fell, [True, True, False, True])
+
+
+def test_terrain_demote_fraction_keeps_the_lane_after_a_late_fall() -> None:
+    """``terrain_demote_fraction=0.5``, episodes of 2 s stepping in place: the first runs its 2 s
+    (lane 0 -> 1); the second is shoved over (300 N) from 1.2 s on and falls after half its time,
+    so the third starts in lane 1 again; the third is shoved from its start, falls early, and
+    the fourth starts on the flat lane (lanes read from the root's start position in MuJoCo)."""
+    env = gym.make("TulipWalk-v1", **{**CURRICULUM, "terrain_demote_fraction": 0.5}).unwrapped
+    centers, root = env.terrain.lane_centers, env.robot.root_qpos_adr
+    lanes, fall_steps = [], []
+    for episode, shove_from in enumerate([None, 60, 0, None]):
+        env.reset(seed=episode)
+        lanes.append(int(np.flatnonzero(np.isclose(centers, env.data.qpos[root + 1]))[0]))
+        for k in range(env.max_episode_steps):
+            if shove_from is not None and k >= shove_from:
+                env.data.xfrc_applied[env.robot.torso_id, 0] = 300.0
+            _, _, terminated, truncated, _ = env.step(env.baseline_action())
+            if terminated or truncated:
+                break
+        env.data.xfrc_applied[:] = 0.0
+        fall_steps.append(k + 1 if terminated else None)
+    assert fall_steps[0] is None and fall_steps[1] > 50 and fall_steps[2] <= 50, fall_steps
+    assert lanes == [0, 1, 1, 0], (lanes, fall_steps)
+    with pytest.raises(ValueError, match="terrain_demote_fraction.*terrain_curriculum"):
+        gym.make("TulipWalk-v1", terrain_demote_fraction=0.5)
+    with pytest.raises(ValueError, match=r"terrain_demote_fraction must be in \(0, 1\]"):
+        gym.make("TulipWalk-v1", **{**CURRICULUM, "terrain_demote_fraction": 0.0})
+
+
+@pytest.mark.parametrize("extra", [{"terrain_init_level": 0},
+                                   {"terrain_init_level": 3, "terrain_demote_fraction": 0.5,
+                                    "push_force": 300.0, "push_interval": (0.05, 0.6)}])
+def test_vector_env_runs_the_terrain_curriculum_as_the_single_envs(extra: dict) -> None:
     """The vector env's rows move between lanes as single envs do (their own resets after each
     ended episode; with ``terrain_init_level`` each row's first lane drawn as the single env
-    seeded ``seed + i`` draws it): the same observations and root positions, bit for bit, over
-    several episodes of 1 s."""
-    kw = {**CURRICULUM, "episode_time": 1.0, "terrain_init_level": init_level}
+    seeded ``seed + i`` draws it; with ``terrain_demote_fraction`` and hard pushes, falls early
+    and late): the same observations and root positions, bit for bit, over several episodes of
+    1 s."""
+    kw = {**CURRICULUM, "episode_time": 1.0, **extra}
     vec = gym.make_vec("TulipWalk-v1", num_envs=3, vectorization_mode="vector_entry_point", nthread=2, **kw)
     singles = [gym.make("TulipWalk-v1", **kw) for _ in range(3)]
     obs_v, _ = vec.reset(seed=21)
     obs_s = [e.reset(seed=21 + i)[0] for i, e in enumerate(singles)]
     assert np.array_equal(obs_v, np.stack(obs_s))
-    levels = set()
+    levels, falls = set(), set()
     for _ in range(160):
         obs_v, _, _, _, info_v = vec.step(np.zeros((3, 12), np.float32))
         for i, e in enumerate(singles):
@@ -364,7 +409,11 @@ def test_vector_env_runs_the_terrain_curriculum_as_the_single_envs(init_level: i
             row = info_v["final_info"] if te or tr else info_v  # Gymnasium's vector info: an ended row's is final
             assert row["_terrain_level"][i] and info["terrain_level"] == row["terrain_level"][i]
             levels.add(info["terrain_level"])
+            if te:  # early (demoting) or late (keeping the lane) under the demote fraction
+                falls.add(info["episode_metrics"]["duration"] <= 0.5 * kw["episode_time"])
             obs_s[i] = e.reset()[0] if te or tr else o
         assert np.array_equal(obs_v, np.stack(obs_s))
     assert len(levels) >= 2  # the rows did move between lanes
+    if "terrain_demote_fraction" in extra:
+        assert falls == {True, False}, falls
     vec.close()

@@ -515,7 +515,8 @@ def test_every_evaluation_runs_the_same_episodes(tmp_path) -> None:
 
 
 CURRICULUM_KWARGS = ("-p", "env_kwargs.terrain=rough", "-p", "env_kwargs.terrain_params={amplitude: 0.015, lanes: 3}",
-                     "-p", "env_kwargs.terrain_curriculum=true", "-p", "env_kwargs.terrain_init_level=2")
+                     "-p", "env_kwargs.terrain_curriculum=true", "-p", "env_kwargs.terrain_init_level=2",
+                     "-p", "env_kwargs.terrain_demote_fraction=0.5")
 
 
 def test_a_terrain_curriculum_trains_and_its_evaluations_run_the_same_episodes(tmp_path) -> None:
@@ -537,6 +538,7 @@ def test_a_terrain_curriculum_trains_and_its_evaluations_run_the_same_episodes(t
     assert [type(cb) for cb in cbs if isinstance(cb, callbacks.TerrainLevelLog)] == [callbacks.TerrainLevelLog]
     env = factory.evaluation_env("TulipStand-v0", cfg, seed=1, n_envs=1)
     assert env.get_attr("terrain_curriculum") == [False] and env.get_attr("terrain_init_level") == [0]
+    assert env.get_attr("terrain_demote_fraction") == [1.0]
     env.close()
 
 

@@ -63,7 +63,8 @@ ENV_ID = "TulipWalk-v1"
 #: flat ground unless the case names its own (a policy trained on rough lanes is judged on the
 #: case's ground, not on its training field), no terrain curriculum
 DEPLOYED: dict[str, Any] = {"path_hold_dropout": 0.0, "terrain": "flat", "terrain_params": None,
-                            "terrain_curriculum": False, "terrain_init_level": 0}
+                            "terrain_curriculum": False, "terrain_init_level": 0,
+                            "terrain_demote_fraction": 1.0}
 #: kwargs that switch the training's randomization off: the nominal robot, exact sensors, no
 #: latency, no random pushes
 NOMINAL: dict[str, Any] = {"randomization": None, "sensor_noise": None, "action_latency": (0.0, 0.0),

@@ -70,8 +70,9 @@ from gymnasium.envs.mujoco.mujoco_env import MujocoEnv
 
 from tulip_gym.control.pid import PidGains
 from tulip_gym.envs.config import TaskConfig
-from tulip_gym.envs.kernels import (BatchedTask, EnvCore, MjDataFrame, TulipKernel, draw_initial_level, draw_start_xy,
-                                    latency_substeps, push_force_range, row_to_python)
+from tulip_gym.envs.kernels import (BatchedTask, EnvCore, MjDataFrame, TulipKernel, curriculum_outcome,
+                                    draw_initial_level, draw_start_xy, latency_substeps, push_force_range,
+                                    row_to_python)
 from tulip_gym.envs.randomization import DomainRandomization, DomainRandomizer
 from tulip_gym.envs.noise import SensorNoise, draw_keys
 from tulip_gym.envs.servos import ServoBank
@@ -132,6 +133,7 @@ class TulipEnv(MujocoEnv):
         terrain_params: Mapping[str, Any] | None = None,
         terrain_curriculum: bool = False,
         terrain_init_level: int = 0,
+        terrain_demote_fraction: float = 1.0,
         sensor_noise: SensorNoise | Mapping[str, float] | None = None,
         action_latency: tuple[float, float] = (0.0, 0.0),
         **kwargs: Any,
@@ -208,6 +210,14 @@ class TulipEnv(MujocoEnv):
         #: under the curriculum, the highest lane an env's first episode may start in (drawn
         #: uniformly from 0 to it at the first reset; 0: every env starts on the flat lane)
         self.terrain_init_level = int(terrain_init_level)
+        if not (isinstance(terrain_demote_fraction, (int, float)) and 0.0 < terrain_demote_fraction <= 1.0):
+            raise ValueError(f"terrain_demote_fraction must be in (0, 1], got {terrain_demote_fraction!r}")
+        if terrain_demote_fraction != 1.0 and not terrain_curriculum:
+            raise ValueError(f"terrain_demote_fraction ({terrain_demote_fraction}) moves the curriculum's lanes: "
+                             "it needs terrain_curriculum=True")
+        #: under the curriculum, a fall moves an env down a lane only within this fraction of the
+        #: episode's time (1.0: every fall; a later one keeps the lane)
+        self.terrain_demote_fraction = float(terrain_demote_fraction)
         self._terrain_level = 0
         self._terrain_level_drawn = False
         self._episode_end: tuple[bool, bool] | None = None  # (fell, survived) of the episode that ended
@@ -628,7 +638,9 @@ class TulipEnv(MujocoEnv):
         if self.terrain_curriculum:
             info["terrain_level"] = self._terrain_level
             if terminated or truncated:
-                self._episode_end = (bool(terminated), bool(truncated and not terminated))
+                fell, survived = curriculum_outcome(np.array([terminated]), np.array([truncated]), self._core.steps,
+                                                    self.max_episode_steps, self.terrain_demote_fraction)
+                self._episode_end = (bool(fell[0]), bool(survived[0]))
 
     def episode_metrics(self) -> dict[str, float]:
         """Metrics of the episode so far (tasks add theirs); evaluation reads these.

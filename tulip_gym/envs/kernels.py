@@ -191,6 +191,18 @@ def draw_initial_level(rngs: Sequence[np.random.Generator], ids: np.ndarray, top
     return np.array([rngs[i].integers(0, top + 1) for i in ids], dtype=np.int64)
 
 
+def curriculum_outcome(terminated: np.ndarray, truncated: np.ndarray, steps: np.ndarray, max_steps: int,
+                       demote_fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    """How ended episodes move a terrain curriculum (:meth:`Terrain.next_level`'s ``fell`` and
+    ``survived``, arrays of one shape): survived = ran to the time limit without a fall; fell =
+    a fall within the first ``demote_fraction`` of the episode's ``max_steps`` control steps
+    (``steps``: the steps it ran). A later fall keeps the lane (legged_gym moves a robot down
+    only when it walked less than half its commanded distance); 1.0: every fall."""
+    terminated, truncated = np.asarray(terminated, dtype=bool), np.asarray(truncated, dtype=bool)
+    fell = terminated & (np.asarray(steps) <= demote_fraction * max_steps)
+    return fell, truncated & ~terminated
+
+
 def latency_substeps(rngs: Sequence[np.random.Generator], ids: np.ndarray, latency: tuple[float, float],
                      timestep: float) -> np.ndarray:
     """Each env of ``ids``'s action latency for its episode: :func:`draw_uniform` in

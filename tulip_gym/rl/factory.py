@@ -123,6 +123,7 @@ def evaluation_env(env_id: str, cfg: dict[str, Any], seed: int, n_envs: int = 1,
     kwargs = dict(cfg.get("env_kwargs") or {})
     kwargs.pop("terrain_curriculum", None)
     kwargs.pop("terrain_init_level", None)
+    kwargs.pop("terrain_demote_fraction", None)
     venv = make_vec_env(env_id, n_envs, seed, kwargs, vec_env)
     norm = normalize_config(cfg)
     if norm is None:

@@ -39,7 +39,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from tulip_gym.envs.base import N_DRIVEN, N_JOINTS, TulipEnv
-from tulip_gym.envs.kernels import EnvCore, draw_initial_level, draw_start_xy, draw_uniform, latency_substeps
+from tulip_gym.envs.kernels import EnvCore, curriculum_outcome, draw_initial_level, draw_start_xy, draw_uniform, latency_substeps
 from tulip_gym.envs.noise import draw_keys
 from tulip_gym.vector.physics import BatchPhysics, default_threads
 
@@ -211,8 +211,9 @@ class TulipVectorEnv(gym.vector.VectorEnv):
         obs = k.observation(f, c, task.task_obs(f, c), task.privileged_obs)
         if self.template.terrain_curriculum:  # the episode's lane (an ended one's in final_info)
             info = {**info, "terrain_level": self._terrain_level.copy()}
-            self._terrain_level = self.template.terrain.next_level(self._terrain_level, done & terminated,
-                                                                   done & truncated & ~terminated)
+            fell, survived = curriculum_outcome(done & terminated, done & truncated, c.steps,
+                                                self.max_episode_steps, self.template.terrain_demote_fraction)
+            self._terrain_level = self.template.terrain.next_level(self._terrain_level, fell, survived)
         infos = _masked(info, ~done)
         if done.any():
             infos.update(self._final(obs, info, done, diverged, physics.divergence))
