@@ -47,6 +47,7 @@ import numpy as np
 from tulip_gym.audit import (FIGURES, CaseResult, Command, ScriptedPush, Target, Trace, WalkCase, pick_named,
                              record_case, summarize_trace)
 from tulip_gym.control.walk import WalkParams
+from tulip_gym.envs.base import CURRICULUM_OFF
 from tulip_gym.robot import params as P
 from tulip_gym.robot.terrain import Terrain
 
@@ -62,9 +63,7 @@ ENV_ID = "TulipWalk-v1"
 #: (``path_hold_dropout`` drops it from training episodes only; a deployed walk runs its hold),
 #: flat ground unless the case names its own (a policy trained on rough lanes is judged on the
 #: case's ground, not on its training field), no terrain curriculum
-DEPLOYED: dict[str, Any] = {"path_hold_dropout": 0.0, "terrain": "flat", "terrain_params": None,
-                            "terrain_curriculum": False, "terrain_init_level": 0,
-                            "terrain_demote_fraction": 1.0}
+DEPLOYED: dict[str, Any] = {"path_hold_dropout": 0.0, "terrain": "flat", "terrain_params": None, **CURRICULUM_OFF}
 #: kwargs that switch the training's randomization off: the nominal robot, exact sensors, no
 #: latency, no random pushes
 NOMINAL: dict[str, Any] = {"randomization": None, "sensor_noise": None, "action_latency": (0.0, 0.0),

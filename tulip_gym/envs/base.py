@@ -88,6 +88,9 @@ ObsLayout = list[tuple[str, int]]
 
 N_DRIVEN = len(P.DRIVEN_JOINTS)
 N_JOINTS = len(P.JOINT_NAMES)
+#: the terrain curriculum's kwargs at their "off" values (an env whose lanes do not move with its
+#: episodes: the periodic evaluation's and issue 14's judged cases')
+CURRICULUM_OFF: dict[str, Any] = {"terrain_curriculum": False, "terrain_init_level": 0, "terrain_demote_fraction": 1.0}
 
 
 _RENDER_HINT = ("render offscreen instead: render_mode='rgb_array' with MUJOCO_GL=egl (Debian: "

@@ -116,14 +116,13 @@ def evaluation_env(env_id: str, cfg: dict[str, Any], seed: int, n_envs: int = 1,
     """``n_envs`` envs for periodic evaluation (SB3's evaluation spreads its episodes over them:
     one each when ``n_envs`` is the episode count, run side by side in a batched vector env),
     wrapped in VecNormalize without training or reward normalization when ``cfg`` normalizes
-    (SB3's EvalCallback copies the training statistics into it). A terrain curriculum
-    (``terrain_curriculum``, with its ``terrain_init_level``) is switched off there: its lanes move with the episodes, so each
+    (SB3's EvalCallback copies the training statistics into it). A terrain curriculum is
+    switched off there (``CURRICULUM_OFF``): its lanes move with the episodes, so each
     evaluation would run other ground; the evaluation draws its lanes at random, the same
     episodes every time."""
-    kwargs = dict(cfg.get("env_kwargs") or {})
-    kwargs.pop("terrain_curriculum", None)
-    kwargs.pop("terrain_init_level", None)
-    kwargs.pop("terrain_demote_fraction", None)
+    from tulip_gym.envs.base import CURRICULUM_OFF
+
+    kwargs = {**(cfg.get("env_kwargs") or {}), **CURRICULUM_OFF}
     venv = make_vec_env(env_id, n_envs, seed, kwargs, vec_env)
     norm = normalize_config(cfg)
     if norm is None:

@@ -39,7 +39,8 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from tulip_gym.envs.base import N_DRIVEN, N_JOINTS, TulipEnv
-from tulip_gym.envs.kernels import EnvCore, curriculum_outcome, draw_initial_level, draw_start_xy, draw_uniform, latency_substeps
+from tulip_gym.envs.kernels import (EnvCore, curriculum_outcome, draw_initial_level, draw_start_xy, draw_uniform,
+                                    latency_substeps)
 from tulip_gym.envs.noise import draw_keys
 from tulip_gym.vector.physics import BatchPhysics, default_threads
 
